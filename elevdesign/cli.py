@@ -1,0 +1,89 @@
+"""The ``elevdesign`` command: a thin skin over :mod:`elevdesign.jobs`.
+
+Exit status: 0 success; 2 bad input (problem file, ``--set``, arguments);
+1 a computation failed (e.g. a solver) or an output could not be written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+from .errors import ElevdesignError, ModelError, ProblemError
+from .jobs import modes_report, run_scenario, write_scenario_run
+from .problem import load_problem
+
+__all__ = ["main", "build_parser"]
+
+
+def _add_problem_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("problem", help="problem file (TOML), e.g. problems/paper.toml")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                   help="override a field of the problem file, e.g. --set shoes.ke_x=5e4 "
+                        "(repeatable; dotted path = TOML path)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``elevdesign`` command."""
+    parser = argparse.ArgumentParser(
+        prog="elevdesign",
+        description="Horizontal vibration of high-speed elevator cars: model, simulate, design.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    modes = sub.add_parser("modes", help="natural frequencies, damping ratios, dominant coordinates")
+    _add_problem_args(modes)
+    modes.add_argument("--load", type=float, default=None, metavar="KG",
+                       help="passenger load in kg (default: load.nominal_kg of the problem)")
+    modes.add_argument("--json", action="store_true", help="print one JSON object")
+
+    sim = sub.add_parser("simulate", help="simulate the passive car under one scenario")
+    _add_problem_args(sim)
+    sim.add_argument("--scenario", required=True, help="scenario name in the problem file")
+    sim.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    sim.add_argument("--load", type=float, default=None, metavar="KG",
+                     help="passenger load in kg (default: load.nominal_kg of the problem)")
+    return parser
+
+
+def _run(args: argparse.Namespace) -> int:
+    problem = load_problem(args.problem, args.overrides)
+    if args.command == "modes":
+        report = modes_report(problem, args.load)
+        print(json.dumps(report.to_dict(), indent=2) if args.json else report.to_text())
+        return 0
+    if args.command == "simulate":
+        run = run_scenario(problem, args.scenario, args.load)
+        paths = write_scenario_run(run, args.out)
+        m = run.metrics.signals
+        print(f"scenario '{run.scenario}' at load {run.load_kg:g} kg: "
+              f"max |x| = {m['x_m'].max_abs * 1e3:.3f} mm, max |y| = {m['y_m'].max_abs * 1e3:.3f} mm, "
+              f"IAE x = {m['x_m'].iae * 1e3:.3f} mm s, IAE y = {m['y_m'].iae * 1e3:.3f} mm s")
+        for name, rq in run.metrics.ride.items():
+            print(f"  {name}: A95 p-p = {rq.a95_peak_to_peak_mg:.2f} mg, "
+                  f"max p-p = {rq.max_peak_to_peak_mg:.2f} mg (Wd-weighted)")
+        for path in paths:
+            print(f"wrote {path}")
+        return 0
+    raise AssertionError(args.command)  # pragma: no cover - argparse restricts commands
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return _run(args)
+    except (ProblemError, ModelError) as exc:
+        print(f"elevdesign: error: {exc}", file=sys.stderr)
+        return 2
+    except ElevdesignError as exc:
+        print(f"elevdesign: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"elevdesign: error: cannot write output: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

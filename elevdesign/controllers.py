@@ -1,0 +1,58 @@
+"""The discrete-time controller interface, and the passive (no-force) controller.
+
+A controller runs at its own sample time. At each of its samples the closed-loop
+simulator hands it the current measurement (plant outputs named by
+``measurement_names``, taken just before the new force is applied) and holds the
+force it returns until its next sample. Later controllers (PD + compensation,
+sky-hook, LQR, MPC) implement the same three members.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Controller", "PassiveController"]
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """What the closed-loop simulator needs from a controller.
+
+    Attributes
+    ----------
+    sample_time_s : float
+        Controller period, s; a whole multiple of the simulation step.
+    measurement_names : tuple of str
+        Plant outputs the controller reads, in the order of ``step``'s argument.
+    force_names : tuple of str
+        Plant force inputs it drives, in the order of ``step``'s result.
+    """
+
+    sample_time_s: float
+    measurement_names: tuple[str, ...]
+    force_names: tuple[str, ...]
+
+    def reset(self) -> None:
+        """Forget all internal state (called once before a simulation)."""
+
+    def step(self, measurement: np.ndarray) -> np.ndarray:
+        """Return the force (N) to hold until the next sample."""
+
+
+@dataclass
+class PassiveController:
+    """No controller: the actuators (if any) apply zero force."""
+
+    force_names: tuple[str, ...] = ()
+    sample_time_s: float = 1e-3
+    measurement_names: tuple[str, ...] = ()
+
+    def reset(self) -> None:
+        """Nothing to reset."""
+
+    def step(self, measurement: np.ndarray) -> np.ndarray:
+        """Zero force on every actuator."""
+        return np.zeros(len(self.force_names))

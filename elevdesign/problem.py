@@ -1,0 +1,414 @@
+"""Problem files: the typed, frozen description of one elevator car study.
+
+A problem file is TOML (see ``problems/paper.toml``). Every value is SI; the
+unit of each field is in its name or in the schema below (and in the file's
+comments). :func:`load_problem` parses, applies ``--set`` overrides and validates;
+bad input raises :class:`~elevdesign.errors.ProblemError` naming the file (or the
+``--set`` argument), the dotted field, the value and the allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .errors import ProblemError
+from .schema import parse_dataclass, spec
+
+__all__ = [
+    "CarSpec", "ShoeOverride", "ShoeSpec", "LoadSpec", "SimulationSpec", "PulseScenario",
+    "StepScenario", "RideScenario", "Scenario", "Problem", "load_problem", "parse_problem",
+    "parse_override", "SCENARIO_KINDS",
+]
+
+_SHOE_IDS = (1, 2, 3, 4)
+
+
+@dataclass(frozen=True)
+class CarSpec:
+    """The empty car (car + frame as one rigid body), about its own centre of mass."""
+
+    mass_kg: float = spec("kg", low=0, high=1e5, low_open=True, doc="car + frame mass, empty")
+    Jx_kg_m2: float = spec("kg m^2", low=0, high=1e6, low_open=True,
+                           doc="inertia about the x axis (pitch)")
+    Jy_kg_m2: float = spec("kg m^2", low=0, high=1e6, low_open=True,
+                           doc="inertia about the y axis (tilt)")
+    Jz_kg_m2: float = spec("kg m^2", low=0, high=1e6, low_open=True,
+                           doc="inertia about the vertical z axis (yaw)")
+    a_m: float = spec("m", low=0, high=20, low_open=True,
+                      doc="height of the top shoes above the empty car's centre of mass")
+    b_m: float = spec("m", low=0, high=20, low_open=True,
+                      doc="depth of the bottom shoes below the empty car's centre of mass")
+    d_m: float = spec("m", low=0, high=10, low_open=True,
+                      doc="half distance between the rails (x) from the car centreline")
+
+
+def _stiffness(doc: str, default: Any = dataclasses.MISSING) -> Any:
+    return spec("N/m", low=0, high=1e9, low_open=True, doc=doc, default=default)
+
+
+def _damping(doc: str, default: Any = dataclasses.MISSING) -> Any:
+    return spec("N s/m", low=0, high=1e7, doc=doc, default=default)
+
+
+@dataclass(frozen=True)
+class ShoeOverride:
+    """Per-shoe values that replace the common ones in :class:`ShoeSpec` (any subset)."""
+
+    ke_x: float | None = _stiffness("shoe spring, x", default=None)
+    ke_y: float | None = _stiffness("shoe spring, y", default=None)
+    ce_x: float | None = _damping("shoe damper, x", default=None)
+    ce_y: float | None = _damping("shoe damper, y", default=None)
+    kr_x: float | None = _stiffness("roller tyre stiffness, x", default=None)
+    kr_y: float | None = _stiffness("roller tyre stiffness, y", default=None)
+    cr_x: float | None = _damping("roller tyre damping, x", default=None)
+    cr_y: float | None = _damping("roller tyre damping, y", default=None)
+    roller_mass_kg: float | None = spec("kg", low=0, high=1e3, low_open=True,
+                                        doc="roller mass", default=None)
+
+
+@dataclass(frozen=True)
+class ShoeSpec:
+    """Guide shoes: spring/damper car-to-roller, tyre roller-to-rail, per axis."""
+
+    ke_x: float = _stiffness("shoe spring (passive shock absorber), x")
+    ke_y: float = _stiffness("shoe spring (passive shock absorber), y")
+    ce_x: float = _damping("shoe damper, x")
+    ce_y: float = _damping("shoe damper, y")
+    kr_x: float = _stiffness("roller tyre stiffness, x")
+    kr_y: float = _stiffness("roller tyre stiffness, y")
+    cr_x: float = _damping("roller tyre damping, x")
+    cr_y: float = _damping("roller tyre damping, y")
+    roller_mass_kg: float = spec("kg", low=0, high=1e3, low_open=True, doc="roller (guide wheel) mass")
+    shoe1: ShoeOverride | None = None
+    shoe2: ShoeOverride | None = None
+    shoe3: ShoeOverride | None = None
+    shoe4: ShoeOverride | None = None
+
+    def value(self, name: str, shoe: int) -> float:
+        """Value of ``name`` (e.g. ``"ke_x"``) at ``shoe`` (1-4), override first."""
+        override = getattr(self, f"shoe{shoe}")
+        if override is not None and getattr(override, name) is not None:
+            return float(getattr(override, name))
+        return float(getattr(self, name))
+
+
+@dataclass(frozen=True)
+class LoadSpec:
+    """Passenger load envelope and how the load sits in the car (DEFAULTS.md)."""
+
+    rated_kg: float = spec("kg", low=0, high=1e5, low_open=True, doc="rated load")
+    min_kg: float = spec("kg", low=0, high=1e5, doc="lightest load of the envelope")
+    nominal_kg: float = spec("kg", low=0, high=1e5,
+                             doc="load used when a command is given no --load")
+    floor_width_x_m: float = spec("m", low=0, high=10, low_open=True, doc="car floor width (x)")
+    floor_depth_y_m: float = spec("m", low=0, high=10, low_open=True, doc="car floor depth (y)")
+    cg_height_above_floor_m: float = spec("m", low=0, high=5, low_open=True,
+                                          doc="height of the load's centre of mass above the floor")
+    floor_height_above_bottom_shoes_m: float = spec(
+        "m", low=-10, high=10, doc="floor height relative to the bottom shoes", default=0.0)
+    offset_x_m: float = spec("m", low=-5, high=5, default=0.0,
+                             doc="load centre offset from the floor centre, x")
+    offset_y_m: float = spec("m", low=-5, high=5, default=0.0,
+                             doc="load centre offset from the floor centre, y")
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    """Time grid of simulations."""
+
+    duration_s: float = spec("s", low=0, high=3600, low_open=True, doc="simulated time")
+    dt_s: float = spec("s", low=0, high=0.1, low_open=True,
+                       doc="sample time of the exact (zero-order-hold) discretisation")
+
+    @property
+    def n_steps(self) -> int:
+        """Number of sample intervals in the simulation."""
+        return int(round(self.duration_s / self.dt_s))
+
+
+_AXIS = ("x", "y", "xy")
+
+
+@dataclass(frozen=True)
+class PulseScenario:
+    """Rail-displacement pulse at one or more shoes."""
+
+    kind: str = spec(choices=("pulse",), doc="scenario kind")
+    shape: str = spec(choices=("rectangular", "half_sine"), doc="pulse shape")
+    axis: str = spec(choices=_AXIS, doc="axis (or both) the rail moves in")
+    shoes: tuple[int, ...] = spec(item_choices=_SHOE_IDS, doc="excited shoes (1-4)")
+    amplitude_m: float = spec("m", low=-0.1, high=0.1, doc="rail displacement amplitude")
+    start_s: float = spec("s", low=0, doc="start time")
+    duration_s: float = spec("s", low=0, low_open=True, high=100, doc="pulse duration")
+
+
+@dataclass(frozen=True)
+class StepScenario:
+    """Rail-displacement step at one or more shoes."""
+
+    kind: str = spec(choices=("step",), doc="scenario kind")
+    axis: str = spec(choices=_AXIS, doc="axis (or both) the rail moves in")
+    shoes: tuple[int, ...] = spec(item_choices=_SHOE_IDS, doc="excited shoes (1-4)")
+    amplitude_m: float = spec("m", low=-0.1, high=0.1, doc="rail step height")
+    start_s: float = spec("s", low=0, doc="step time")
+
+
+@dataclass(frozen=True)
+class RideScenario:
+    """A run along rails with random irregularity and joint steps.
+
+    Left and right rails, each in x and y, are independent random profiles with the
+    one-sided spatial PSD ``S(n) = psd_level_m3 * (n / psd_reference_cycles_per_m)
+    ** -psd_exponent`` for ``1/max_wavelength_m <= n <= 1/min_wavelength_m``
+    (n in cycles/m, S in m^2/(cycle/m) = m^3), plus a random offset per rail section
+    (normal, RMS ``joint_offset_rms_m``), i.e. steps at the joints. The bottom shoes
+    see the top shoes' profile delayed by (a + b) / speed.
+    """
+
+    kind: str = spec(choices=("ride",), doc="scenario kind")
+    speed_m_s: float = spec("m/s", low=0, high=30, low_open=True, doc="running speed")
+    seed: int = spec(low=0, high=2**32 - 1, doc="seed of the random profile")
+    psd_level_m3: float = spec("m^3", low=0, high=1e-3,
+                               doc="rail-profile PSD at the reference spatial frequency")
+    psd_reference_cycles_per_m: float = spec("1/m", low=0, low_open=True, high=100,
+                                             doc="reference spatial frequency of the PSD")
+    psd_exponent: float = spec(low=0, high=6, doc="power-law exponent of the PSD")
+    min_wavelength_m: float = spec("m", low=0, low_open=True, high=1e3,
+                                   doc="shortest wavelength in the profile")
+    max_wavelength_m: float = spec("m", low=0, low_open=True, high=1e4,
+                                   doc="longest wavelength in the profile")
+    section_length_m: float = spec("m", low=0, low_open=True, high=100,
+                                   doc="rail section length (joint spacing)")
+    joint_offset_rms_m: float = spec("m", low=0, high=0.01,
+                                     doc="RMS offset of each rail section (joint steps)")
+
+
+Scenario = PulseScenario | StepScenario | RideScenario
+SCENARIO_KINDS: dict[str, type] = {"pulse": PulseScenario, "step": StepScenario,
+                                   "ride": RideScenario}
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A validated problem file.
+
+    Attributes
+    ----------
+    name : str
+        Short name of the study.
+    car, shoes, load, simulation
+        See :class:`CarSpec`, :class:`ShoeSpec`, :class:`LoadSpec`, :class:`SimulationSpec`.
+    scenarios : dict of str to Scenario
+        Named excitation scenarios.
+    description : str
+        Free text.
+    source : str
+        The file the problem was read from (``"<string>"`` if parsed from text).
+    """
+
+    name: str
+    car: CarSpec
+    shoes: ShoeSpec
+    load: LoadSpec
+    simulation: SimulationSpec
+    scenarios: Mapping[str, Scenario]
+    description: str = ""
+    source: str = "<string>"
+
+    def scenario(self, name: str) -> Scenario:
+        """The scenario called ``name``; :class:`ProblemError` listing the choices if absent."""
+        if name not in self.scenarios:
+            raise ProblemError(self.source, f"scenarios.{name}",
+                               f"no such scenario; the file defines: {', '.join(self.scenarios)}")
+        return self.scenarios[name]
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Split ``"shoes.ke_x=5e4"`` into ``("shoes.ke_x", 50000.0)``.
+
+    The value is read as a TOML value (numbers, ``true``, ``[1, 2]``, quoted
+    strings); anything that is not valid TOML is taken as a bare string.
+    """
+    if "=" not in text:
+        raise ProblemError(f"--set {text}", text or "(empty)",
+                           "expected PATH=VALUE, e.g. --set shoes.ke_x=5e4")
+    path, raw = text.split("=", 1)
+    path = path.strip()
+    if not path or any(not part for part in path.split(".")):
+        raise ProblemError(f"--set {text}", path or "(empty)",
+                           "expected a dotted path such as shoes.ke_x")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return path, value
+
+
+def _apply_override(data: dict[str, Any], path: str, value: Any, source: str) -> None:
+    parts = path.split(".")
+    node = data
+    for k, part in enumerate(parts[:-1]):
+        child = node.get(part)
+        if child is None:
+            child = node[part] = {}
+        if not isinstance(child, dict):
+            raise ProblemError(source, ".".join(parts[:k + 1]),
+                               f"is a value ({child!r}), not a table, so it has no field '{parts[k + 1]}'")
+        node = child
+    node[parts[-1]] = value
+
+
+def _check_consistency(problem: Problem, source_of: Any) -> None:
+    load = problem.load
+    if load.min_kg > load.rated_kg:
+        raise ProblemError(source_of("load.min_kg"), "load.min_kg",
+                           f"value {load.min_kg!r} exceeds load.rated_kg = {load.rated_kg!r}; "
+                           f"allowed 0 <= value <= {load.rated_kg:g} kg")
+    if not load.min_kg <= load.nominal_kg <= load.rated_kg:
+        raise ProblemError(source_of("load.nominal_kg"), "load.nominal_kg",
+                           f"value {load.nominal_kg!r} is outside the load envelope; allowed "
+                           f"{load.min_kg:g} <= value <= {load.rated_kg:g} kg")
+    for axis, half in (("x", load.floor_width_x_m / 2), ("y", load.floor_depth_y_m / 2)):
+        offset = getattr(load, f"offset_{axis}_m")
+        if abs(offset) > half:
+            raise ProblemError(source_of(f"load.offset_{axis}_m"), f"load.offset_{axis}_m",
+                               f"value {offset!r} puts the load centre off the floor; "
+                               f"allowed {-half:g} <= value <= {half:g} m")
+    sim = problem.simulation
+    ratio = sim.duration_s / sim.dt_s
+    if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
+        raise ProblemError(source_of("simulation.dt_s"), "simulation.dt_s",
+                           f"value {sim.dt_s!r} does not divide simulation.duration_s = "
+                           f"{sim.duration_s!r} into whole steps")
+    if sim.n_steps > 20_000_000:
+        raise ProblemError(source_of("simulation.dt_s"), "simulation.dt_s",
+                           f"value {sim.dt_s!r} gives {sim.n_steps} steps; allowed <= 2e7 steps")
+    for name, sc in problem.scenarios.items():
+        base = f"scenarios.{name}"
+        end = sc.start_s + getattr(sc, "duration_s", 0.0) if not isinstance(sc, RideScenario) else 0.0
+        if end > sim.duration_s:
+            field = f"{base}.start_s"
+            raise ProblemError(source_of(field), field,
+                               f"the excitation ends at {end:g} s, after the simulation "
+                               f"(simulation.duration_s = {sim.duration_s:g} s); allowed "
+                               f"start_s + duration_s <= {sim.duration_s:g} s")
+        if isinstance(sc, RideScenario) and sc.max_wavelength_m <= sc.min_wavelength_m:
+            field = f"{base}.max_wavelength_m"
+            raise ProblemError(source_of(field), field,
+                               f"value {sc.max_wavelength_m!r} must exceed min_wavelength_m = "
+                               f"{sc.min_wavelength_m!r}; allowed > {sc.min_wavelength_m:g} m")
+
+
+def parse_problem(data: Mapping[str, Any], source: str = "<string>",
+                  overrides: Sequence[str] = ()) -> Problem:
+    """Validate an already-parsed TOML document (plus overrides) into a :class:`Problem`.
+
+    Parameters
+    ----------
+    data : mapping
+        The TOML document as a dict.
+    source : str
+        Name of the file, for messages.
+    overrides : sequence of str
+        ``PATH=VALUE`` strings applied on top of ``data`` (see :func:`parse_override`).
+    """
+    doc = _deep_copy(data)
+    set_by: dict[str, str] = {}
+    for text in overrides:
+        path, value = parse_override(text)
+        _apply_override(doc, path, value, f"{source} (--set {text})")
+        set_by[path] = f"{source} (--set {text})"
+
+    def source_of(path: str) -> str:
+        for candidate, arg in set_by.items():
+            if path == candidate or path.startswith(candidate + ".") or \
+                    candidate.startswith(path + "."):
+                return arg
+        return source
+
+    allowed_top = {"name", "description", "car", "shoes", "load", "simulation", "scenarios"}
+    for key in doc:
+        if key not in allowed_top:
+            raise ProblemError(source_of(key), key,
+                               f"unknown field (value {doc[key]!r}); the top level allows: "
+                               f"{', '.join(sorted(allowed_top))}")
+    for key in ("name", "car", "shoes", "load", "simulation", "scenarios"):
+        if key not in doc:
+            raise ProblemError(source_of(key), key, "missing required field")
+    for key in ("name", "description"):
+        if key in doc and not isinstance(doc[key], str):
+            raise ProblemError(source_of(key), key,
+                               f"value {doc[key]!r} has the wrong type; expected a string")
+    sections = {}
+    for key, cls in (("car", CarSpec), ("shoes", ShoeSpec), ("load", LoadSpec),
+                     ("simulation", SimulationSpec)):
+        if not isinstance(doc[key], Mapping):
+            raise ProblemError(source_of(key), key,
+                               f"value {doc[key]!r} has the wrong type; expected a table [{key}]")
+        sections[key] = parse_dataclass(cls, doc[key], key, source_of)
+    raw_scenarios = doc["scenarios"]
+    if not isinstance(raw_scenarios, Mapping) or not raw_scenarios:
+        raise ProblemError(source_of("scenarios"), "scenarios",
+                           "expected at least one table [scenarios.NAME]")
+    scenarios: dict[str, Scenario] = {}
+    for name, table in raw_scenarios.items():
+        path = f"scenarios.{name}"
+        if not isinstance(table, Mapping):
+            raise ProblemError(source_of(path), path,
+                               f"value {table!r} has the wrong type; expected a table")
+        kind = table.get("kind")
+        if kind not in SCENARIO_KINDS:
+            raise ProblemError(source_of(f"{path}.kind"), f"{path}.kind",
+                               f"value {kind!r} is not allowed; choose one of "
+                               f"{', '.join(repr(k) for k in SCENARIO_KINDS)}")
+        scenarios[name] = parse_dataclass(SCENARIO_KINDS[kind], table, path, source_of)
+    problem = Problem(name=doc["name"], description=doc.get("description", ""),
+                      scenarios=scenarios, source=source, **sections)
+    _check_consistency(problem, source_of)
+    return problem
+
+
+def _deep_copy(data: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: _deep_copy(v) if isinstance(v, Mapping) else
+            (list(v) if isinstance(v, list) else v) for k, v in data.items()}
+
+
+def load_problem(path: str | Path, overrides: Sequence[str] = ()) -> Problem:
+    """Read, override and validate a problem file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The TOML problem file.
+    overrides : sequence of str
+        ``PATH=VALUE`` strings, e.g. ``["shoes.ke_x=5e4"]`` (dotted path = TOML path).
+
+    Returns
+    -------
+    Problem
+
+    Raises
+    ------
+    ProblemError
+        If the file cannot be read, is not valid TOML, or any field is missing,
+        unknown, mistyped, non-finite or out of range.
+    """
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ProblemError(source, "(file)", f"cannot read the file: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ProblemError(source, "(file)", f"is not UTF-8 text: {exc.reason}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ProblemError(source, "(TOML syntax)", f"malformed TOML: {exc}") from None
+    return parse_problem(data, source=source, overrides=overrides)
+
+

@@ -1,0 +1,29 @@
+"""Shared fixtures: the bundled paper problem and its plants."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from elevdesign import build_plant, load_problem
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "problems" / "paper.toml"
+
+
+@pytest.fixture(scope="session")
+def paper():
+    """The bundled problem file (Ren et al. 2024 car)."""
+    return load_problem(PAPER)
+
+
+@pytest.fixture(scope="session")
+def paper_plant(paper):
+    """The empty paper car, passive, all outputs."""
+    return build_plant(paper, 0.0)
+
+
+def short_problem(seconds: float = 5.0, extra: tuple[str, ...] = ()):
+    """The paper problem with a shorter simulation (fast tests)."""
+    return load_problem(PAPER, [f"simulation.duration_s={seconds}", *extra])
