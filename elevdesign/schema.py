@@ -223,9 +223,10 @@ def describe_fields(cls: type, path: str = "") -> list[tuple[str, str, str, str]
     hints = typing.get_type_hints(cls)
     for fld in dataclasses.fields(cls):
         full = f"{path}.{fld.name}" if path else fld.name
-        tp, _ = _unwrap_optional(hints[fld.name])
+        tp, optional = _unwrap_optional(hints[fld.name])
         if dataclasses.is_dataclass(tp):
-            rows.extend(describe_fields(tp, full))
+            if not optional:  # optional sub-tables are documented on their own
+                rows.extend(describe_fields(tp, full))
             continue
         meta = fld.metadata
         allowed = (", ".join(meta["choices"]) if meta.get("choices")

@@ -21,6 +21,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from .car_model import RAIL_INPUTS
 from .controllers import Controller
 from .discretize import discretize_zoh
 from .errors import ModelError
@@ -59,9 +60,10 @@ def _input_array(plant: Plant, excitations: Sequence[Excitation],
                  forces_N: np.ndarray | None) -> np.ndarray:
     nt = excitations[0].time_s.size
     u = np.zeros((len(excitations), nt, len(plant.input_names)))
-    rail = plant.rail_input_indices
+    rail = [(k, RAIL_INPUTS.index(n)) for k, n in enumerate(plant.input_names) if n in RAIL_INPUTS]
     for s, e in enumerate(excitations):
-        u[s, :, rail] = e.rail_m.T
+        for k, col in rail:
+            u[s, :, k] = e.rail_m[:, col]
     force = plant.force_input_indices
     if forces_N is not None:
         forces_N = np.asarray(forces_N, float)
@@ -86,14 +88,27 @@ def decoupled_blocks(plants: Sequence[Plant]) -> list[np.ndarray]:
 
 
 def _modal(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float) -> tuple[np.ndarray, ...] | None:
+    """Modal form of one block: one representative per complex-conjugate pair.
+
+    Returns ``(mu, Bm, Cw, V, Vinv)`` for the representatives, with ``Cw`` already
+    carrying the factor 2 of a pair (its conjugate's contribution), or None if the
+    eigenvector matrix is too ill-conditioned to trust.
+    """
     lam, V = np.linalg.eig(A)
     if not np.all(np.isfinite(V)) or np.linalg.cond(V) > MAX_EIGENVECTOR_CONDITION:
         return None
     Vinv = np.linalg.inv(V)
+    scale = np.abs(lam) + 1e-300
+    real = np.abs(lam.imag) <= 1e-12 * scale
+    rep = np.flatnonzero(real | (lam.imag > 0))
+    if 2 * np.count_nonzero(lam.imag > 0) + np.count_nonzero(real) != lam.size:
+        return None  # pairs were not returned as exact conjugates; use the real recursion
+    weight = np.where(real[rep], 1.0, 2.0)
+    lam, V, Vinv = lam[rep], V[:, rep], Vinv[rep]
     mu = np.exp(lam * dt)
     small = np.abs(lam * dt) < 1e-9
     gain = np.where(small, dt * (1 + lam * dt / 2), (mu - 1) / np.where(small, 1, lam))
-    return mu, gain[:, None] * (Vinv @ B), C @ V, V, Vinv
+    return mu, gain[:, None] * (Vinv @ B), (C @ V) * weight, V * weight, Vinv
 
 
 def _initial_states(plant: Plant, u: np.ndarray, equilibrium: Sequence[bool]) -> np.ndarray:
@@ -142,15 +157,21 @@ def simulate(plants: Plant | Sequence[Plant], excitations: Excitation | Sequence
     u = _input_array(first, excitations, forces_N)
     n_scen, nt, _ = u.shape
     nx, ny, nc = first.n_states, len(first.output_names), len(plants)
-    outputs = np.empty((nc, n_scen, nt, ny))
-    states = np.empty((nc, n_scen, nt, nx)) if store_states else None
+    # Stored signal-major (one contiguous time series per signal, case, scenario) and
+    # returned as (case, scenario, time, signal) views.
+    outputs_t = np.zeros((ny, nc, n_scen, nt))
+    states_t = np.zeros((nx, nc, n_scen, nt)) if store_states else None
+    outputs = outputs_t.transpose(1, 2, 3, 0)
+    states = None if states_t is None else states_t.transpose(1, 2, 3, 0)
     equilibrium = [e.start_at_equilibrium for e in excitations]
 
     if initial_states is None:
         x0 = np.stack([_initial_states(p, u, equilibrium) for p in plants])   # (c, s, nx)
     else:
         x0 = np.broadcast_to(np.asarray(initial_states, float), (nc, n_scen, nx)).copy()
-    outputs[:] = np.einsum("coi,sti->csto", np.stack([p.D for p in plants]), u)
+    D_all = np.stack([p.D for p in plants])
+    if np.any(D_all):
+        outputs += (u[None] @ D_all.transpose(0, 2, 1)[:, None])
     direct = set()
     for block in decoupled_blocks(plants):
         modal = []
@@ -161,7 +182,7 @@ def simulate(plants: Plant | Sequence[Plant], excitations: Excitation | Sequence
             else:
                 modal.append((c, m))
         if modal:
-            _run_modal(modal, block, u, x0, outputs, states)
+            _run_modal(modal, block, u, x0, outputs_t, states_t)
     for c in sorted(direct):  # redo ill-conditioned cases whole, with real matrices
         _run_direct(plants[c], dt, u, x0[c], outputs, states, c)
 
@@ -175,35 +196,145 @@ def simulate(plants: Plant | Sequence[Plant], excitations: Excitation | Sequence
                             scenario_names=tuple(e.name for e in excitations))
 
 
+_MIN_CLOSED_FORM_RUN = 32   # constant-input stretches at least this long use closed form
+_POWER_BLOCK = 512          # samples per block of precomputed powers mu^j
+
+
+def _constant_runs(u: np.ndarray) -> list[tuple[int, int]]:
+    """Maximal index ranges [k0, k1) over which every scenario's input is constant."""
+    change = np.flatnonzero(np.any(u[:, 1:] != u[:, :-1], axis=(0, 2))) + 1
+    edges = np.concatenate([[0], change, [u.shape[1]]])
+    return list(zip(edges[:-1].tolist(), edges[1:].tolist(), strict=True))
+
+
+def _as_index(idx: list[int]) -> slice | list[int]:
+    """A slice when the case indices are contiguous (avoids fancy-index copies)."""
+    if idx == list(range(idx[0], idx[-1] + 1)):
+        return slice(idx[0], idx[-1] + 1)
+    return idx
+
+
+def _split(x: np.ndarray | tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(x, tuple):
+        return x
+    return np.ascontiguousarray(x.real), np.ascontiguousarray(x.imag)
+
+
+def _real_matmul(a: np.ndarray | tuple[np.ndarray, np.ndarray],
+                 b: np.ndarray | tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Re(a @ b) for complex a, b with two real products instead of four.
+
+    Either operand may be given pre-split as contiguous ``(real, imag)``; the parts
+    are made contiguous so that numpy hands each product to BLAS.
+    """
+    ar, ai = _split(a)
+    br, bi = _split(b)
+    return ar @ br - ai @ bi
+
+
 def _run_modal(modal: list, block: np.ndarray, u: np.ndarray, x0: np.ndarray,
-               outputs: np.ndarray, states: np.ndarray | None) -> None:
-    """Advance one decoupled block of every well-conditioned case in modal coordinates;
-    add its output contribution and fill its states."""
-    idx = [c for c, _ in modal]
-    mu = np.stack([m[0] for _, m in modal])            # (c, n)
-    Bm = np.stack([m[1] for _, m in modal])            # (c, n, nu)
-    Cm = np.stack([m[2] for _, m in modal])            # (c, ny, n)
-    V = np.stack([m[3] for _, m in modal])             # (c, nb, n)
-    Vinv = np.stack([m[4] for _, m in modal])          # (c, n, nb)
-    n_scen, nt, _ = u.shape
+               outputs_t: np.ndarray, states_t: np.ndarray | None) -> None:
+    """Advance one decoupled block of well-conditioned cases in modal coordinates; add its
+    output contribution and fill its states.
+
+    Cases are grouped by their number of modal representatives (so arrays stack).
+    Stretches where the input is constant advance in closed form,
+    ``xi[k0 + j] = mu^j (xi[k0] - xi_eq) + xi_eq`` with ``xi_eq = g / (1 - mu)``;
+    elsewhere one vectorised step per sample.
+    """
+    groups: dict[int, list] = {}
+    for c, m in modal:
+        groups.setdefault(m[0].size, []).append((c, m))
+    active = np.flatnonzero(np.any(u != 0, axis=(0, 1)))
+    ua = u[:, :, active]
+    runs = _constant_runs(u)
+    for members in groups.values():
+        _advance_group(members, block, ua, active, runs, x0, outputs_t, states_t)
+
+
+def _advance_group(members: list, block: np.ndarray, ua: np.ndarray, active: np.ndarray,
+                   runs: list[tuple[int, int]], x0: np.ndarray, outputs_t: np.ndarray,
+                   states_t: np.ndarray | None) -> None:
+    """Advance one group of cases; ``outputs_t``/``states_t`` are (signal, c, s, t)."""
+    idx = [c for c, _ in members]
+    rows = _as_index(idx)
+    mu = np.stack([m[0] for _, m in members])                    # (c, n)
+    Bm = np.stack([m[1][:, active] for _, m in members])         # (c, n, na)
+    Cw = np.stack([m[2] for _, m in members])                    # (c, ny, n)
+    Vw = np.stack([m[3] for _, m in members])                    # (c, nb, n)
+    Vinv = np.stack([m[4] for _, m in members])                  # (c, n, nb)
+    n_scen, nt, _ = ua.shape
     nc, n = mu.shape
     xi = np.einsum("cmb,csb->csm", Vinv, x0[idx][:, :, block])   # (c, s, n)
     mu_b = mu[:, None, :]
-    chunk = max(1, min(nt, _CHUNK_ELEMENTS // max(1, nc * n_scen * n)))
-    for k0 in range(0, nt, chunk):
-        k1 = min(nt, k0 + chunk)
-        forced = np.einsum("cmi,sti->cstm", Bm, u[:, k0:k1])   # (c, s, T, n)
-        hist = np.empty_like(forced)
-        for t in range(k1 - k0):
-            hist[:, :, t] = xi
-            xi = mu_b * xi + forced[:, :, t]
+    powers = np.empty((nc, _POWER_BLOCK, n), complex)            # mu^j, (c, j, n)
+    powers[:, 0] = 1.0
+    powers[:, 1:] = mu[:, None, :]
+    np.cumprod(powers, axis=1, out=powers)
+    powers_t = powers.transpose(0, 2, 1)                         # (c, n, j)
+    powers_re = np.ascontiguousarray(powers_t.real)
+    powers_im = np.ascontiguousarray(powers_t.imag)
+    mu_block = mu_b ** _POWER_BLOCK
+    stable = np.all(np.abs(1 - mu) > 1e-12)
+    # signals this block reaches (with decoupled blocks, about half of the outputs)
+    targets = [(outputs_t, Cw, np.flatnonzero(np.any(Cw != 0, axis=(0, 2))))]
+    if states_t is not None:
+        targets.append((states_t, Vw, block))
+
+    def emit(k0: int, hist: np.ndarray) -> None:
+        """Add the signals of the modal history ``hist`` (c, s, T, n) from sample k0."""
+        length = hist.shape[2]
         flat = hist.reshape(nc, -1, n)
-        outputs[idx, :, k0:k1] += (flat @ Cm.transpose(0, 2, 1)).real.reshape(
-            nc, n_scen, k1 - k0, -1)
-        if states is not None:
-            blk = (flat @ V.transpose(0, 2, 1)).real.reshape(nc, n_scen, k1 - k0, -1)
-            for j, c in enumerate(idx):
-                states[c, :, k0:k1][..., block] = blk[j]
+        for target, proj, sig in targets:
+            live = proj if sig is block else proj[:, sig]
+            y = _real_matmul(flat, live.transpose(0, 2, 1)).reshape(nc, n_scen, length, -1)
+            for j, o in enumerate(sig):
+                target[o, rows, :, k0:k0 + length] += y[..., j]
+
+    def emit_closed_form(k0: int, length: int, dev: np.ndarray, eq: np.ndarray) -> None:
+        """Signals of xi[k0 + j] = mu^j dev + eq (j < length) without forming xi:
+        y = Re((dev * C) @ mu^j) + Re(C eq)."""
+        pw = (powers_re[:, :, :length], powers_im[:, :, :length])    # (c, n, L)
+        for target, proj, sig in targets:
+            live = proj if sig is block else proj[:, sig]             # (c, w, n)
+            mixed = dev[:, :, None, :] * live[:, None]                # (c, s, w, n)
+            y = _real_matmul(mixed.reshape(nc, -1, n), pw)             # (c, s*w, L)
+            y = y.reshape(nc, n_scen, len(sig), length)
+            y += _real_matmul(eq, live.transpose(0, 2, 1))[:, :, :, None]
+            for j, o in enumerate(sig):
+                target[o, rows, :, k0:k0 + length] += y[:, :, j]
+
+    def forced(k0: int, k1: int) -> np.ndarray:
+        return (ua[None, :, k0:k1] @ Bm.transpose(0, 2, 1)[:, None])   # (c, s, T, n)
+
+    chunk = max(1, min(nt, _CHUNK_ELEMENTS // max(1, nc * n_scen * n)))
+    pending: list[tuple[int, int]] = []
+    for k0, k1 in runs + [(nt, nt)]:
+        if (k1 - k0 >= _MIN_CLOSED_FORM_RUN and stable) or k0 == nt:
+            for a, b in pending:                  # short runs: one step per sample
+                for c0 in range(a, b, chunk):
+                    c1 = min(b, c0 + chunk)
+                    g = forced(c0, c1)
+                    hist = np.empty_like(g)
+                    for t in range(c1 - c0):
+                        hist[:, :, t] = xi
+                        xi = mu_b * xi + g[:, :, t]
+                    emit(c0, hist)
+            pending = []
+            if k0 == nt:
+                break
+            g = forced(k0, k0 + 1)[:, :, 0]       # constant forcing over the run
+            eq = g / (1 - mu_b)
+            for b0 in range(k0, k1, _POWER_BLOCK):
+                length = min(_POWER_BLOCK, k1 - b0)
+                dev = xi - eq                        # (c, s, n)
+                emit_closed_form(b0, length, dev, eq)
+                xi = (mu_block * dev + eq) if length == _POWER_BLOCK else \
+                    (mu_b ** length) * dev + eq
+        elif pending and pending[-1][1] == k0:
+            pending[-1] = (pending[-1][0], k1)
+        else:
+            pending.append((k0, k1))
 
 
 def _run_direct(plant: Plant, dt: float, u: np.ndarray, x0: np.ndarray,

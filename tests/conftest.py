@@ -27,3 +27,15 @@ def paper_plant(paper):
 def short_problem(seconds: float = 5.0, extra: tuple[str, ...] = ()):
     """The paper problem with a shorter simulation (fast tests)."""
     return load_problem(PAPER, [f"simulation.duration_s={seconds}", *extra])
+
+
+def pytest_collection_modifyitems(config, items):
+    """Keep tests marked ``slow`` out of CI (CI=true) unless ``-m`` selects them."""
+    import os
+
+    if os.environ.get("CI", "").lower() != "true" or config.getoption("-m"):
+        return
+    skip = pytest.mark.skip(reason="slow: skipped when CI=true (run with -m slow)")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)

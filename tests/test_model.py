@@ -7,16 +7,25 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from elevdesign import (OUTPUT_NAMES, PARAMETER_NAMES, RotationSigns, build_car_model,
-                        build_plant, car_parameters, excitation_for, modal_analysis, simulate)
+from elevdesign import (
+    OUTPUT_NAMES,
+    PARAMETER_NAMES,
+    RotationSigns,
+    build_car_model,
+    build_plant,
+    car_parameters,
+    excitation_for,
+    modal_analysis,
+    simulate,
+)
 from elevdesign.errors import ModelError
 from elevdesign.lagrange import EnergySystem, second_order_matrices
 
 from .conftest import PAPER, short_problem
 
 
-def _matrices(params: dict[str, float], signs: RotationSigns = RotationSigns()):
-    model = build_car_model(signs)
+def _matrices(params: dict[str, float], signs: RotationSigns | None = None):
+    model = build_car_model(signs or RotationSigns())
     vals = model.matrices_function(ca.DM([params[n] for n in PARAMETER_NAMES]))
     return [np.asarray(v) for v in vals]
 
@@ -111,7 +120,7 @@ def test_modal_frequencies_match_undamped_generalised_eigenproblem(paper):
     # Second method: with light damping (zeta ~ 0.02-0.08) |lambda| of the damped system is
     # within 0.5 % of the undamped frequencies from K phi = w^2 M phi.
     params = car_parameters(paper, 1600.0)
-    M, C, K, *_ = _matrices(params)
+    M, _, K, *_ = _matrices(params)
     w2 = scipy.linalg.eigh(K, M, eigvals_only=True)
     f_undamped = np.sort(np.sqrt(w2) / (2 * np.pi))
     f_modes = np.sort([m.frequency_hz for m in modal_analysis(build_plant(paper, 1600.0))])
