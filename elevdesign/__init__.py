@@ -9,6 +9,7 @@ The public API, in the order data flows (problem file -> figure)::
     metrics = run_metrics(result)                        # max, IAE, RMS, settling, Wd/A95
 """
 
+from .actuator import ActuatorModel, actuated_plant
 from .car_model import (
                         FORCE_INPUTS,
                         OUTPUT_NAMES,
@@ -19,6 +20,8 @@ from .car_model import (
                         RotationSigns,
                         build_car_model,
 )
+from .closed_loop import simulate_closed_loop
+from .control_laws import PDCompensationController, SkyhookController
 from .controllers import Controller, PassiveController
 from .discretize import DiscreteSystem, discretize_zoh
 from .errors import ElevdesignError, ModelError, ProblemError, SolverError
@@ -31,7 +34,8 @@ from .plant import Plant, build_plant, build_plants, car_parameters
 from .problem import Problem, load_problem, parse_problem
 from .results import SimulationResult
 from .ride_quality import RideQuality, ride_quality, wd_filter, wd_gain
-from .simulator import simulate, simulate_closed_loop
+from .sensors import SensorModel
+from .simulator import simulate
 
 __version__ = "0.1.0"
 
@@ -44,5 +48,6 @@ __all__ = [
     "mass_properties", "RunMetrics", "SignalMetrics", "run_metrics", "signal_metrics", "Mode",
     "modal_analysis", "Plant", "build_plant", "build_plants", "car_parameters", "Problem",
     "load_problem", "parse_problem", "SimulationResult", "RideQuality", "ride_quality",
-    "wd_filter", "wd_gain", "simulate", "simulate_closed_loop", "__version__",
+    "wd_filter", "wd_gain", "simulate", "simulate_closed_loop", "ActuatorModel", "actuated_plant",
+    "SensorModel", "PDCompensationController", "SkyhookController", "__version__",
 ]

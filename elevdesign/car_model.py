@@ -96,6 +96,7 @@ STATE_NAMES: tuple[str, ...] = COORDINATES + tuple(
 )
 OUTPUT_NAMES: tuple[str, ...] = (
     ("x_m", "y_m", "yaw_rad", "pitch_rad", "tilt_rad")
+    + tuple(f"car_{ax}{i}_m" for ax in AXES for i in SHOES)
     + tuple(f"delta_{ax}{i}_m" for ax in AXES for i in SHOES)
     + tuple(f"delta_rate_{ax}{i}_m_s" for ax in AXES for i in SHOES)
     + tuple(f"vel_{ax}{i}_m_s" for ax in AXES for i in SHOES)
@@ -211,7 +212,7 @@ def build_car_model(signs: RotationSigns = RotationSigns()) -> CarModel:
     potential = ca.SX(0)
     dissipation = ca.SX(0)
     virtual_work = ca.SX(0)
-    deltas, delta_rates, velocities, accelerations = {}, {}, {}, {}
+    points, deltas, delta_rates, velocities, accelerations = {}, {}, {}, {}, {}
     for i in SHOES:
         r = shoe_position(i)
         u = dict(zip(AXES, point(q, r), strict=True))
@@ -227,6 +228,7 @@ def build_car_model(signs: RotationSigns = RotationSigns()) -> CarModel:
             dissipation += 0.5 * shoe_param("ce_N_s_m", ax, i) * delta_rate ** 2
             dissipation += 0.5 * shoe_param("cr_N_s_m", ax, i) * tyre_rate ** 2
             virtual_work += f[4 * k_ax + (i - 1)] * delta
+            points[(ax, i)] = u[ax]
             deltas[(ax, i)] = delta
             delta_rates[(ax, i)] = delta_rate
             velocities[(ax, i)] = ud[ax]
@@ -240,6 +242,7 @@ def build_car_model(signs: RotationSigns = RotationSigns()) -> CarModel:
     floor_acc = point(qdd, floor)
     outputs = (
         [q[0], q[1], q[2], q[3], q[4]]
+        + [points[(ax, i)] for ax in AXES for i in SHOES]
         + [deltas[(ax, i)] for ax in AXES for i in SHOES]
         + [delta_rates[(ax, i)] for ax in AXES for i in SHOES]
         + [velocities[(ax, i)] for ax in AXES for i in SHOES]

@@ -3,8 +3,10 @@
 A controller runs at its own sample time. At each of its samples the closed-loop
 simulator hands it the current measurement (plant outputs named by
 ``measurement_names``, taken just before the new force is applied) and holds the
-force it returns until its next sample. Later controllers (PD + compensation,
-sky-hook, LQR, MPC) implement the same three members.
+force it returns until its next sample. The simulator runs many runs (cases x
+scenarios) at once, so ``measurement`` has shape (n_runs, n_measurements) and the
+force returned (n_runs, n_forces). Every controller (passive, PD + compensation,
+sky-hook, LQR, MPC) implements the same members.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ class Controller(Protocol):
         """Forget all internal state (called once before a simulation)."""
 
     def step(self, measurement: np.ndarray) -> np.ndarray:
-        """Return the force (N) to hold until the next sample."""
+        """Return the force (n_runs, n_forces), N, to hold until the next sample."""
 
 
 @dataclass
@@ -54,5 +56,5 @@ class PassiveController:
         """Nothing to reset."""
 
     def step(self, measurement: np.ndarray) -> np.ndarray:
-        """Zero force on every actuator."""
-        return np.zeros(len(self.force_names))
+        """Zero force on every actuator of every run."""
+        return np.zeros((np.atleast_2d(measurement).shape[0], len(self.force_names)))

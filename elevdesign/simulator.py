@@ -8,9 +8,7 @@ scalar recursions ``xi[k+1] = exp(lambda dt) xi[k] + (exp(lambda dt) - 1)/lambda
 eigenvector matrix is ill-conditioned (a defective or nearly defective A) is
 advanced with the real matrices ``e^{A dt}`` instead.
 
-:func:`simulate_closed_loop` steps one plant with a discrete-time
-:class:`~elevdesign.controllers.Controller` in the loop at the controller's own
-sample rate.
+Closed loops (a controller in the loop) are in :mod:`elevdesign.closed_loop`.
 """
 
 from __future__ import annotations
@@ -22,21 +20,22 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .car_model import RAIL_INPUTS
-from .controllers import Controller
 from .discretize import discretize_zoh
 from .errors import ModelError
 from .excitation import Excitation
 from .plant import Plant
 from .results import SimulationResult
 
-__all__ = ["simulate", "simulate_closed_loop", "decoupled_blocks", "MAX_EIGENVECTOR_CONDITION"]
+__all__ = ["simulate", "decoupled_blocks", "MAX_EIGENVECTOR_CONDITION", "check_batch",
+           "input_array", "starting_states"]
 
 #: eigenvector-matrix condition number above which a plant is simulated without modes
 MAX_EIGENVECTOR_CONDITION = 1e8
 _CHUNK_ELEMENTS = 4_000_000  # complex modal samples held in memory per time chunk
 
 
-def _check_batch(plants: Sequence[Plant], excitations: Sequence[Excitation]) -> float:
+def check_batch(plants: Sequence[Plant], excitations: Sequence[Excitation]) -> float:
+    """Check that plants share their signals and excitations one uniform grid; return dt."""
     if not plants:
         raise ModelError("simulate: no plants given")
     if not excitations:
@@ -56,8 +55,9 @@ def _check_batch(plants: Sequence[Plant], excitations: Sequence[Excitation]) -> 
     return dt
 
 
-def _input_array(plant: Plant, excitations: Sequence[Excitation],
-                 forces_N: np.ndarray | None) -> np.ndarray:
+def input_array(plant: Plant, excitations: Sequence[Excitation],
+                forces_N: np.ndarray | None) -> np.ndarray:
+    """Inputs (n_scen, nt, n_inputs) of ``plant``: rail columns by name, forces given or 0."""
     nt = excitations[0].time_s.size
     u = np.zeros((len(excitations), nt, len(plant.input_names)))
     rail = [(k, RAIL_INPUTS.index(n)) for k, n in enumerate(plant.input_names) if n in RAIL_INPUTS]
@@ -111,7 +111,9 @@ def _modal(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float) -> tuple[np.n
     return mu, gain[:, None] * (Vinv @ B), (C @ V) * weight, V * weight, Vinv
 
 
-def _initial_states(plant: Plant, u: np.ndarray, equilibrium: Sequence[bool]) -> np.ndarray:
+def starting_states(plant: Plant, u: np.ndarray, equilibrium: Sequence[bool]) -> np.ndarray:
+    """Initial state per scenario (n_scen, n_states): static equilibrium with the first
+    input sample where ``equilibrium`` says so, else rest at zero."""
     x0 = np.zeros((u.shape[0], plant.n_states))
     for s, eq in enumerate(equilibrium):
         if eq:
@@ -152,9 +154,9 @@ def simulate(plants: Plant | Sequence[Plant], excitations: Excitation | Sequence
     """
     plants = [plants] if isinstance(plants, Plant) else list(plants)
     excitations = [excitations] if isinstance(excitations, Excitation) else list(excitations)
-    dt = _check_batch(plants, excitations)
+    dt = check_batch(plants, excitations)
     first = plants[0]
-    u = _input_array(first, excitations, forces_N)
+    u = input_array(first, excitations, forces_N)
     n_scen, nt, _ = u.shape
     nx, ny, nc = first.n_states, len(first.output_names), len(plants)
     # Stored signal-major (one contiguous time series per signal, case, scenario) and
@@ -166,7 +168,7 @@ def simulate(plants: Plant | Sequence[Plant], excitations: Excitation | Sequence
     equilibrium = [e.start_at_equilibrium for e in excitations]
 
     if initial_states is None:
-        x0 = np.stack([_initial_states(p, u, equilibrium) for p in plants])   # (c, s, nx)
+        x0 = np.stack([starting_states(p, u, equilibrium) for p in plants])   # (c, s, nx)
     else:
         x0 = np.broadcast_to(np.asarray(initial_states, float), (nc, n_scen, nx)).copy()
     D_all = np.stack([p.D for p in plants])
@@ -349,65 +351,3 @@ def _run_direct(plant: Plant, dt: float, u: np.ndarray, x0: np.ndarray,
         outputs[c, s] = traj @ plant.C.T + u[s] @ plant.D.T
         if states is not None:
             states[c, s] = traj
-
-
-def simulate_closed_loop(plant: Plant, excitation: Excitation, controller: Controller,
-                         *, store_states: bool = True) -> SimulationResult:
-    """Simulate one plant with a discrete-time controller in the loop.
-
-    Parameters
-    ----------
-    plant : Plant
-        Its force inputs must be exactly ``controller.force_names``.
-    excitation : Excitation
-        The rail input; its sample time is the simulation step.
-    controller : Controller
-        Runs every ``controller.sample_time_s`` (a whole multiple of the step). At a
-        controller sample ``k`` it reads ``y[k]`` computed with the force held so far,
-        and its answer is held from ``t[k]`` until its next sample.
-    store_states : bool
-        Keep the state trajectory.
-
-    Returns
-    -------
-    SimulationResult
-        One case, one scenario; ``inputs`` holds the rail input and the applied forces.
-    """
-    dt = _check_batch([plant], [excitation])
-    force_idx = plant.force_input_indices
-    force_names = tuple(plant.input_names[k] for k in force_idx)
-    if tuple(controller.force_names) != force_names:
-        raise ModelError(f"controller drives {tuple(controller.force_names)} but the plant's "
-                         f"force inputs are {force_names}")
-    ratio = controller.sample_time_s / dt
-    n_hold = int(round(ratio))
-    if n_hold < 1 or abs(ratio - n_hold) > 1e-6 * ratio:
-        raise ModelError(f"controller sample time {controller.sample_time_s!r} s is not a whole "
-                         f"multiple of the simulation step {dt!r} s")
-    meas_idx = [plant.output_index(n) for n in controller.measurement_names]
-    sysd = discretize_zoh(plant.A, plant.B, plant.C, plant.D, dt)
-    u = _input_array(plant, [excitation], None)[0]
-    nt = u.shape[0]
-    x = _initial_states(plant, u[None], [excitation.start_at_equilibrium])[0]
-    Cm, Dm = plant.C[meas_idx], plant.D[meas_idx]
-    traj = np.empty((nt, plant.n_states))
-    force = np.zeros(force_idx.size)
-    controller.reset()
-    for k in range(nt):
-        if k % n_hold == 0:
-            u[k, force_idx] = force
-            measurement = Cm @ x + Dm @ u[k]
-            force = np.asarray(controller.step(measurement), float).reshape(force_idx.size)
-            if not np.all(np.isfinite(force)):
-                raise ModelError(f"controller returned a non-finite force {force!r} at "
-                                 f"t = {excitation.time_s[k]:.6g} s")
-        u[k, force_idx] = force
-        traj[k] = x
-        x = sysd.Ad @ x + sysd.Bd @ u[k]
-    outputs = traj @ plant.C.T + u @ plant.D.T
-    return SimulationResult(time_s=excitation.time_s.copy(), outputs=outputs[None, None],
-                            inputs=u[None, None], states=traj[None, None] if store_states else None,
-                            output_names=plant.output_names, input_names=plant.input_names,
-                            state_names=plant.state_names,
-                            case_labels=(f"load={plant.load_kg:g}kg",),
-                            scenario_names=(excitation.name,))

@@ -1,0 +1,168 @@
+"""Controllers of the active shoe, behind the :class:`~elevdesign.controllers.Controller`
+interface: ``reset()``, ``step(measurement) -> force`` at ``sample_time_s``.
+
+Every controller works on a batch of parallel runs: ``measurement`` has shape
+(n_runs, len(measurement_names)) and the returned force (n_runs, len(force_names)), N.
+
+- :class:`PDCompensationController` -- the paper's "PD control with disturbance
+  compensation" as we read it (docs/MODEL.md): the wanted total shoe force on the car is
+  a PD law on the car's own motion at the shoe, ``F = -(kp u + kd u')``; the passive
+  spring/damper already pushes the car with ``-(ke delta + ce delta')``, so the motor
+  supplies the difference, ``f = F + g (ke delta + ce delta')`` with compensation gain
+  ``g`` (1 = full compensation).
+- :class:`SkyhookController` -- sky-hook damping ``f = -c v`` with ``v`` the car's absolute
+  velocity at the shoe (Su et al. 2023 use it for elevator cars).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ModelError
+
+__all__ = ["PDCompensationController", "SkyhookController"]
+
+
+def _per_axis(value: float | Sequence[float], axes: tuple[str, ...], name: str) -> np.ndarray:
+    arr = np.broadcast_to(np.asarray(value, float), (len(axes),)).copy()
+    if not np.all(np.isfinite(arr)):
+        raise ModelError(f"{name} = {value!r}: must be finite")
+    return arr
+
+
+@dataclass
+class PDCompensationController:
+    """PD on the car's motion at the active shoe plus compensation of the passive force.
+
+    Parameters
+    ----------
+    shoe : int
+        The active shoe (1-4).
+    axes : tuple of str
+        Axes the motor acts in, ``("x",)``, ``("y",)`` or ``("x", "y")``.
+    kp_N_m, kd_N_s_m : float or sequence
+        PD gains of the wanted total shoe force, per axis.
+    ke_N_m, ce_N_s_m : float or sequence
+        The passive spring and damper the compensation assumes, per axis.
+    compensation_gain : float
+        Fraction of the passive force compensated (1 = the paper's full compensation).
+    sample_time_s : float
+        Controller period, s.
+    derive_velocity : bool
+        Take u' and delta' as backward differences of the displacements (True) or read
+        them from velocity sensors (False, default).
+    """
+
+    shoe: int
+    axes: tuple[str, ...]
+    kp_N_m: float | Sequence[float]
+    kd_N_s_m: float | Sequence[float]
+    ke_N_m: float | Sequence[float]
+    ce_N_s_m: float | Sequence[float]
+    compensation_gain: float = 1.0
+    sample_time_s: float = 1e-3
+    derive_velocity: bool = False
+    _previous: np.ndarray | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.axes = tuple(self.axes)
+        for name in ("kp_N_m", "kd_N_s_m", "ke_N_m", "ce_N_s_m"):
+            setattr(self, name, _per_axis(getattr(self, name), self.axes, name))
+
+    @property
+    def measurement_names(self) -> tuple[str, ...]:
+        """Car-point displacement and shoe deflection (and their rates unless derived)."""
+        i = self.shoe
+        names = [f"car_{ax}{i}_m" for ax in self.axes] + [f"delta_{ax}{i}_m" for ax in self.axes]
+        if not self.derive_velocity:
+            names += [f"vel_{ax}{i}_m_s" for ax in self.axes]
+            names += [f"delta_rate_{ax}{i}_m_s" for ax in self.axes]
+        return tuple(names)
+
+    @property
+    def force_names(self) -> tuple[str, ...]:
+        """Motor force inputs driven."""
+        return tuple(f"force_{ax}{self.shoe}_N" for ax in self.axes)
+
+    def reset(self) -> None:
+        """Forget the previous sample (used by derived velocities)."""
+        self._previous = None
+
+    def gains(self) -> np.ndarray:
+        """Static output-feedback matrix K with ``force = K @ measurement`` (velocities
+        measured), one row per axis: the law written as a matrix, for linear analysis."""
+        na = len(self.axes)
+        K = np.zeros((na, 4 * na))
+        for a in range(na):
+            K[a, a] = -self.kp_N_m[a]
+            K[a, na + a] = self.compensation_gain * self.ke_N_m[a]
+            K[a, 2 * na + a] = -self.kd_N_s_m[a]
+            K[a, 3 * na + a] = self.compensation_gain * self.ce_N_s_m[a]
+        return K
+
+    def step(self, measurement: np.ndarray) -> np.ndarray:
+        """Motor force (n_runs, n_axes), N."""
+        na = len(self.axes)
+        m = np.atleast_2d(measurement)
+        u, delta = m[:, :na], m[:, na:2 * na]
+        if self.derive_velocity:
+            now = m[:, :2 * na]
+            prev = now if self._previous is None else self._previous
+            rates = (now - prev) / self.sample_time_s
+            self._previous = now.copy()
+            u_rate, delta_rate = rates[:, :na], rates[:, na:]
+        else:
+            u_rate, delta_rate = m[:, 2 * na:3 * na], m[:, 3 * na:]
+        wanted = -(self.kp_N_m * u + self.kd_N_s_m * u_rate)
+        passive = self.ke_N_m * delta + self.ce_N_s_m * delta_rate
+        return wanted + self.compensation_gain * passive
+
+
+@dataclass
+class SkyhookController:
+    """Sky-hook damping at the active shoe: ``f = -c v``, v the car's absolute velocity there.
+
+    Parameters
+    ----------
+    shoe : int
+        The active shoe.
+    axes : tuple of str
+        Axes the motor acts in.
+    c_N_s_m : float or sequence
+        Sky-hook damping coefficient per axis, N s/m.
+    sample_time_s : float
+        Controller period, s.
+    """
+
+    shoe: int
+    axes: tuple[str, ...]
+    c_N_s_m: float | Sequence[float]
+    sample_time_s: float = 1e-3
+
+    def __post_init__(self) -> None:
+        self.axes = tuple(self.axes)
+        self.c_N_s_m = _per_axis(self.c_N_s_m, self.axes, "c_N_s_m")
+
+    @property
+    def measurement_names(self) -> tuple[str, ...]:
+        """Car-point velocity at the shoe."""
+        return tuple(f"vel_{ax}{self.shoe}_m_s" for ax in self.axes)
+
+    @property
+    def force_names(self) -> tuple[str, ...]:
+        """Motor force inputs driven."""
+        return tuple(f"force_{ax}{self.shoe}_N" for ax in self.axes)
+
+    def reset(self) -> None:
+        """Stateless."""
+
+    def gains(self) -> np.ndarray:
+        """``force = K @ measurement``."""
+        return -np.diag(self.c_N_s_m)
+
+    def step(self, measurement: np.ndarray) -> np.ndarray:
+        """Motor force (n_runs, n_axes), N."""
+        return -self.c_N_s_m * np.atleast_2d(measurement)
