@@ -3,6 +3,8 @@ interface: ``reset()``, ``step(measurement) -> force`` at ``sample_time_s``.
 
 Every controller works on a batch of parallel runs: ``measurement`` has shape
 (n_runs, len(measurement_names)) and the returned force (n_runs, len(force_names)), N.
+Gains are given per axis, or per run and axis (an (n_runs, n_axes) array) for sweeps
+in which each run has its own car.
 
 - :class:`PDCompensationController` -- the paper's "PD control with disturbance
   compensation" as we read it (docs/MODEL.md): the wanted total shoe force on the car is
@@ -26,8 +28,15 @@ from .errors import ModelError
 __all__ = ["PDCompensationController", "SkyhookController"]
 
 
-def _per_axis(value: float | Sequence[float], axes: tuple[str, ...], name: str) -> np.ndarray:
-    arr = np.broadcast_to(np.asarray(value, float), (len(axes),)).copy()
+def _per_axis(value: float | Sequence[float] | np.ndarray, axes: tuple[str, ...],
+              name: str) -> np.ndarray:
+    """A gain per axis (shape (n_axes,)), or per run and axis (shape (n_runs, n_axes))."""
+    arr = np.asarray(value, float)
+    if arr.ndim <= 1:
+        arr = np.broadcast_to(arr, (len(axes),)).copy()
+    elif arr.ndim != 2 or arr.shape[1] != len(axes):
+        raise ModelError(f"{name}: expected shape ({len(axes)},) or (n_runs, {len(axes)}), "
+                         f"got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ModelError(f"{name} = {value!r}: must be finite")
     return arr
@@ -91,16 +100,20 @@ class PDCompensationController:
         """Forget the previous sample (used by derived velocities)."""
         self._previous = None
 
-    def gains(self) -> np.ndarray:
+    def gains(self, run: int = 0) -> np.ndarray:
         """Static output-feedback matrix K with ``force = K @ measurement`` (velocities
-        measured), one row per axis: the law written as a matrix, for linear analysis."""
+        measured) of run ``run``, one row per axis: the law as a matrix, for linear analysis."""
         na = len(self.axes)
+
+        def gain(name: str) -> np.ndarray:
+            arr = getattr(self, name)
+            return arr if arr.ndim == 1 else arr[run]
+
         K = np.zeros((na, 4 * na))
-        for a in range(na):
-            K[a, a] = -self.kp_N_m[a]
-            K[a, na + a] = self.compensation_gain * self.ke_N_m[a]
-            K[a, 2 * na + a] = -self.kd_N_s_m[a]
-            K[a, 3 * na + a] = self.compensation_gain * self.ce_N_s_m[a]
+        K[np.arange(na), np.arange(na)] = -gain("kp_N_m")
+        K[np.arange(na), na + np.arange(na)] = self.compensation_gain * gain("ke_N_m")
+        K[np.arange(na), 2 * na + np.arange(na)] = -gain("kd_N_s_m")
+        K[np.arange(na), 3 * na + np.arange(na)] = self.compensation_gain * gain("ce_N_s_m")
         return K
 
     def step(self, measurement: np.ndarray) -> np.ndarray:

@@ -20,6 +20,7 @@ from .errors import ProblemError
 from .schema import parse_dataclass, spec
 
 __all__ = [
+    "ActuatorSpec", "SensorSpec", "PDSpec", "SkyhookSpec", "ControlSpec",
     "CarSpec", "ShoeOverride", "ShoeSpec", "LoadSpec", "SimulationSpec", "PulseScenario",
     "StepScenario", "RideScenario", "Scenario", "Problem", "load_problem", "parse_problem",
     "parse_override", "SCENARIO_KINDS",
@@ -135,6 +136,71 @@ _AXIS = ("x", "y", "xy")
 
 
 @dataclass(frozen=True)
+class ActuatorSpec:
+    """The active shock absorber: a linear motor beside the passive spring at one shoe."""
+
+    shoe: int = spec(low=1, high=4, default=1, doc="active shoe (1-4); paper: one of four")
+    axes: str = spec(choices=_AXIS, default="xy", doc="axes the motor acts in")
+    force_limit_N: float = spec("N", low=0, low_open=True, high=1e6, default=300.0,
+                                doc="force limit per axis (saturation)")
+    lag_s: float = spec("s", low=0, high=1.0, default=0.002,
+                        doc="first-order current-loop time constant (0 = none)")
+    sample_time_s: float = spec("s", low=0, low_open=True, high=0.1, default=0.001,
+                                doc="controller sample time (sample-and-hold)")
+    stroke_limit_m: float = spec("m", low=0, low_open=True, high=1.0, default=0.01,
+                                 doc="usable relative car-to-roller travel, +/-")
+
+    @property
+    def locations(self) -> tuple[tuple[str, int], ...]:
+        """(axis, shoe) pairs where the motor acts."""
+        return tuple((ax, self.shoe) for ax in ("x", "y") if ax in self.axes)
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """What the controller measures, and how well (default: ideal sensors)."""
+
+    displacement_noise_m: float = spec("m", low=0, high=0.1, default=0.0,
+                                       doc="RMS white noise on displacement signals")
+    velocity_noise_m_s: float = spec("m/s", low=0, high=10, default=0.0,
+                                     doc="RMS white noise on velocity signals")
+    acceleration_noise_m_s2: float = spec("m/s^2", low=0, high=100, default=0.0,
+                                          doc="RMS white noise on acceleration signals")
+    delay_s: float = spec("s", low=0, high=1.0, default=0.0, doc="measurement delay")
+    seed: int = spec(low=0, high=2**32 - 1, default=0, doc="seed of the sensor noise")
+    derive_velocity: bool = spec(default=False,
+                                 doc="velocities by differencing displacements (no velocity sensor)")
+
+
+@dataclass(frozen=True)
+class PDSpec:
+    """Gains of the paper's PD + disturbance-compensation law (docs/MODEL.md)."""
+
+    kp_x_N_m: float = spec("N/m", low=0, high=1e8, default=4.0e4, doc="PD stiffness gain, x")
+    kp_y_N_m: float = spec("N/m", low=0, high=1e8, default=4.0e4, doc="PD stiffness gain, y")
+    kd_x_N_s_m: float = spec("N s/m", low=0, high=1e7, default=4000.0, doc="PD damping gain, x")
+    kd_y_N_s_m: float = spec("N s/m", low=0, high=1e7, default=4000.0, doc="PD damping gain, y")
+    compensation_gain: float = spec(low=0, high=2, default=1.0,
+                                    doc="fraction of the passive force compensated")
+
+
+@dataclass(frozen=True)
+class SkyhookSpec:
+    """Sky-hook damping gains."""
+
+    c_x_N_s_m: float = spec("N s/m", low=0, high=1e7, default=5000.0, doc="sky-hook damping, x")
+    c_y_N_s_m: float = spec("N s/m", low=0, high=1e7, default=5000.0, doc="sky-hook damping, y")
+
+
+@dataclass(frozen=True)
+class ControlSpec:
+    """Controller settings."""
+
+    pd: PDSpec = PDSpec()
+    skyhook: SkyhookSpec = SkyhookSpec()
+
+
+@dataclass(frozen=True)
 class PulseScenario:
     """Rail-displacement pulse at one or more shoes."""
 
@@ -217,6 +283,9 @@ class Problem:
     load: LoadSpec
     simulation: SimulationSpec
     scenarios: Mapping[str, Scenario]
+    actuator: ActuatorSpec = ActuatorSpec()
+    sensors: SensorSpec = SensorSpec()
+    control: ControlSpec = ControlSpec()
     description: str = ""
     source: str = "<string>"
 
@@ -280,6 +349,12 @@ def _check_consistency(problem: Problem, source_of: Any) -> None:
                                f"value {offset!r} puts the load centre off the floor; "
                                f"allowed {-half:g} <= value <= {half:g} m")
     sim = problem.simulation
+    act = problem.actuator
+    hold = act.sample_time_s / sim.dt_s
+    if abs(hold - round(hold)) > 1e-6 * hold or round(hold) < 1:
+        raise ProblemError(source_of("actuator.sample_time_s"), "actuator.sample_time_s",
+                           f"value {act.sample_time_s!r} is not a whole multiple of "
+                           f"simulation.dt_s = {sim.dt_s!r}")
     ratio = sim.duration_s / sim.dt_s
     if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
         raise ProblemError(source_of("simulation.dt_s"), "simulation.dt_s",
@@ -331,7 +406,8 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
                 return arg
         return source
 
-    allowed_top = {"name", "description", "car", "shoes", "load", "simulation", "scenarios"}
+    allowed_top = {"name", "description", "car", "shoes", "load", "simulation", "scenarios",
+                   "actuator", "sensors", "control"}
     for key in doc:
         if key not in allowed_top:
             raise ProblemError(source_of(key), key,
@@ -351,6 +427,13 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
             raise ProblemError(source_of(key), key,
                                f"value {doc[key]!r} has the wrong type; expected a table [{key}]")
         sections[key] = parse_dataclass(cls, doc[key], key, source_of)
+    for key, cls in (("actuator", ActuatorSpec), ("sensors", SensorSpec),
+                     ("control", ControlSpec)):
+        if key in doc:  # optional sections: defaults from docs/DEFAULTS.md
+            if not isinstance(doc[key], Mapping):
+                raise ProblemError(source_of(key), key,
+                                   f"value {doc[key]!r} has the wrong type; expected a table [{key}]")
+            sections[key] = parse_dataclass(cls, doc[key], key, source_of)
     raw_scenarios = doc["scenarios"]
     if not isinstance(raw_scenarios, Mapping) or not raw_scenarios:
         raise ProblemError(source_of("scenarios"), "scenarios",

@@ -7,10 +7,13 @@ checks that the committed file matches, so the reference cannot drift from the c
 from __future__ import annotations
 
 from .problem import (
+    ActuatorSpec,
     CarSpec,
+    ControlSpec,
     LoadSpec,
     PulseScenario,
     RideScenario,
+    SensorSpec,
     ShoeOverride,
     ShoeSpec,
     SimulationSpec,
@@ -39,9 +42,10 @@ ends inside the simulated time; `max_wavelength_m > min_wavelength_m`.
 
 
 def _table(title: str, cls: type, path: str) -> list[str]:
-    out = [f"## {title}", "", "| field | unit | allowed | meaning |", "|---|---|---|---|"]
-    for field, unit, allowed, doc in describe_fields(cls, path):
-        out.append(f"| `{field}` | {unit or '-'} | {allowed} | {doc} |")
+    out = [f"## {title}", "", "| field | unit | allowed | default | meaning |",
+           "|---|---|---|---|---|"]
+    for field, unit, allowed, default, doc in describe_fields(cls, path):
+        out.append(f"| `{field}` | {unit or '-'} | {allowed} | {default} | {doc} |")
     return [*out, ""]
 
 
@@ -55,6 +59,11 @@ def problem_file_reference() -> str:
     lines += _table("`[shoes.shoeN]`", ShoeOverride, "shoes.shoeN")
     lines += _table("`[load]`", LoadSpec, "load")
     lines += _table("`[simulation]`", SimulationSpec, "simulation")
+    lines += ["The next three tables are optional; a missing table or field takes the default "
+              "(docs/DEFAULTS.md).", ""]
+    lines += _table("`[actuator]`", ActuatorSpec, "actuator")
+    lines += _table("`[sensors]`", SensorSpec, "sensors")
+    lines += _table("`[control.pd]` and `[control.skyhook]`", ControlSpec, "control")
     lines += ["## `[scenarios.NAME]`", "",
               "Each scenario is a table named by the user; `kind` selects its fields.", ""]
     lines += _table('scenario of `kind = "pulse"`', PulseScenario, "scenarios.NAME")

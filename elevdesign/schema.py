@@ -202,7 +202,8 @@ def parse_dataclass(cls: type, table: Mapping[str, Any], path: str, source: Sour
         full = prefix + name
         tp, optional = _unwrap_optional(hints[name])
         if name not in table:
-            if fld.default is not dataclasses.MISSING or fld.default_factory is not dataclasses.MISSING:
+            if fld.default is not dataclasses.MISSING or \
+                    fld.default_factory is not dataclasses.MISSING:
                 continue
             meta = fld.metadata
             what = meta.get("doc", "") if meta else ""
@@ -217,8 +218,9 @@ def parse_dataclass(cls: type, table: Mapping[str, Any], path: str, source: Sour
     return cls(**values)
 
 
-def describe_fields(cls: type, path: str = "") -> list[tuple[str, str, str, str]]:
-    """Rows ``(dotted field, unit, allowed, doc)`` for documentation of a schema."""
+def describe_fields(cls: type, path: str = "") -> list[tuple[str, str, str, str, str]]:
+    """Rows ``(dotted field, unit, allowed, default, doc)`` for documentation of a schema
+    (default ``"required"`` for a field the file must give)."""
     rows = []
     hints = typing.get_type_hints(cls)
     for fld in dataclasses.fields(cls):
@@ -229,7 +231,19 @@ def describe_fields(cls: type, path: str = "") -> list[tuple[str, str, str, str]
                 rows.extend(describe_fields(tp, full))
             continue
         meta = fld.metadata
-        allowed = (", ".join(meta["choices"]) if meta.get("choices")
-                   else meta["range"].describe(""))
-        rows.append((full, meta.get("unit", ""), allowed, meta.get("doc", "")))
+        if tp is bool:
+            allowed = "true, false"
+        elif meta.get("choices"):
+            allowed = ", ".join(meta["choices"])
+        elif meta.get("item_choices"):
+            allowed = "list of " + ", ".join(str(c) for c in meta["item_choices"])
+        else:
+            allowed = meta["range"].describe("") + (" (integer)" if tp is int else "")
+        if fld.default is dataclasses.MISSING:
+            default = "required"
+        elif fld.default is None:
+            default = "common value"
+        else:
+            default = repr(fld.default).lower() if tp is bool else f"{fld.default!r}"
+        rows.append((full, meta.get("unit", ""), allowed, default, meta.get("doc", "")))
     return rows

@@ -1,0 +1,75 @@
+"""The active shoe of a problem: actuator, sensors and controllers built from its settings."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .actuator import ActuatorModel
+from .control_laws import PDCompensationController, SkyhookController
+from .controllers import PassiveController
+from .problem import Problem
+from .sensors import SensorModel
+
+__all__ = ["actuator_model", "sensor_model", "pd_controller", "skyhook_controller",
+           "passive_controller", "active_axes"]
+
+
+def active_axes(problem: Problem) -> tuple[str, ...]:
+    """Axes the active shoe acts in, e.g. ``("x", "y")``."""
+    return tuple(ax for ax, _ in problem.actuator.locations)
+
+
+def actuator_model(problem: Problem, force_limit_N: float | None = None,
+                   lag_s: float | None = None) -> ActuatorModel:
+    """The problem's actuator (optionally with another force limit or lag)."""
+    act = problem.actuator
+    return ActuatorModel(locations=act.locations,
+                         force_limit_N=act.force_limit_N if force_limit_N is None else force_limit_N,
+                         lag_s=act.lag_s if lag_s is None else lag_s)
+
+
+def sensor_model(problem: Problem) -> SensorModel:
+    """The problem's sensors."""
+    s = problem.sensors
+    return SensorModel(displacement_noise_m=s.displacement_noise_m,
+                       velocity_noise_m_s=s.velocity_noise_m_s,
+                       acceleration_noise_m_s2=s.acceleration_noise_m_s2,
+                       delay_s=s.delay_s, seed=s.seed)
+
+
+def pd_controller(problem: Problem, ke_N_m: np.ndarray | None = None,
+                  ce_N_s_m: np.ndarray | None = None) -> PDCompensationController:
+    """The paper's PD + compensation law with the problem's gains.
+
+    ``ke_N_m``/``ce_N_s_m`` (per axis, or (n_runs, n_axes)) replace the active shoe's
+    passive values that the compensation assumes -- for sweeps where each run has its
+    own spring. Default: the problem's values at the active shoe.
+    """
+    axes = active_axes(problem)
+    shoe = problem.actuator.shoe
+    pd = problem.control.pd
+    ke = [problem.shoes.value(f"ke_{ax}", shoe) for ax in axes] if ke_N_m is None else ke_N_m
+    ce = [problem.shoes.value(f"ce_{ax}", shoe) for ax in axes] if ce_N_s_m is None else ce_N_s_m
+    return PDCompensationController(
+        shoe=shoe, axes=axes, kp_N_m=[getattr(pd, f"kp_{ax}_N_m") for ax in axes],
+        kd_N_s_m=[getattr(pd, f"kd_{ax}_N_s_m") for ax in axes], ke_N_m=ke, ce_N_s_m=ce,
+        compensation_gain=pd.compensation_gain, sample_time_s=problem.actuator.sample_time_s,
+        derive_velocity=problem.sensors.derive_velocity)
+
+
+def skyhook_controller(problem: Problem) -> SkyhookController:
+    """Sky-hook damping with the problem's gains."""
+    axes = active_axes(problem)
+    sky = problem.control.skyhook
+    return SkyhookController(shoe=problem.actuator.shoe, axes=axes,
+                             c_N_s_m=[getattr(sky, f"c_{ax}_N_s_m") for ax in axes],
+                             sample_time_s=problem.actuator.sample_time_s)
+
+
+def passive_controller(problem: Problem, names: Sequence[str] | None = None) -> PassiveController:
+    """No force, at the problem's actuator locations and rate."""
+    force_names = ActuatorModel(problem.actuator.locations).force_names if names is None else names
+    return PassiveController(force_names=tuple(force_names),
+                             sample_time_s=problem.actuator.sample_time_s)
