@@ -11,8 +11,9 @@ import json
 import sys
 from collections.abc import Sequence
 
+from .bundled import bundled_problem_path
 from .errors import ElevdesignError, ModelError, ProblemError
-from .jobs import modes_report, run_scenario, write_scenario_run
+from .jobs import modes_report, reproduce, run_scenario, write_scenario_run
 from .problem import load_problem
 
 __all__ = ["main", "build_parser"]
@@ -44,11 +45,19 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", required=True, metavar="DIR", help="output folder")
     sim.add_argument("--load", type=float, default=None, metavar="KG",
                      help="passenger load in kg (default: load.nominal_kg of the problem)")
+
+    rep = sub.add_parser("reproduce", help="the paper's study on our model: figures + REPORT.md")
+    rep.add_argument("problem", nargs="?", default=None,
+                     help="problem file (default: the bundled problems/paper.toml)")
+    rep.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                     help="override a field of the problem file (repeatable)")
+    rep.add_argument("--out", default="results/reproduce", metavar="DIR",
+                     help="output folder (default: results/reproduce)")
     return parser
 
 
 def _run(args: argparse.Namespace) -> int:
-    problem = load_problem(args.problem, args.overrides)
+    problem = load_problem(args.problem or bundled_problem_path(), args.overrides)
     if args.command == "modes":
         report = modes_report(problem, args.load)
         print(json.dumps(report.to_dict(), indent=2) if args.json else report.to_text())
@@ -65,6 +74,17 @@ def _run(args: argparse.Namespace) -> int:
                   f"max p-p = {rq.max_peak_to_peak_mg:.2f} mg (Wd-weighted)")
         for path in paths:
             print(f"wrote {path}")
+        return 0
+    if args.command == "reproduce":
+        report, paths = reproduce(problem, args.out)
+        t2 = report.table2
+        print(f"Table 2 on our model (pulse at shoe 1, {report.force_limit_N:g} N limit): "
+              f"x max {t2.quantity('x').max_change_pct:+.1f} %, IAE "
+              f"{t2.quantity('x').iae_change_pct:+.1f} %; y max "
+              f"{t2.quantity('y').max_change_pct:+.1f} %, IAE {t2.quantity('y').iae_change_pct:+.1f} %")
+        agree = sum(t.agrees for t in report.trends)
+        print(f"paper's sweep statements: {agree} of {len(report.trends)} agree (see REPORT.md)")
+        print(f"wrote {len(paths)} files to {args.out} in {report.wall_time_s:.1f} s")
         return 0
     raise AssertionError(args.command)  # pragma: no cover - argparse restricts commands
 

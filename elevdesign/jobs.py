@@ -19,11 +19,13 @@ from .modal import Mode, modal_analysis
 from .plant import build_plant
 from .plotting import Trace, plot_six_panel
 from .problem import Problem
+from .reproduce import ReproduceReport, reproduce_study
+from .reproduce_report import write_reproduction
 from .results import SimulationResult
 from .simulator import simulate
 
 __all__ = ["ModesReport", "modes_report", "ScenarioRun", "run_scenario", "write_scenario_run",
-           "resolve_load"]
+           "resolve_load", "reproduce"]
 
 #: loads above the rated load are allowed up to this factor (static overload tests use 1.25)
 OVERLOAD_FACTOR = 1.25
@@ -109,3 +111,8 @@ def write_scenario_run(run: ScenarioRun, out_dir: str | os.PathLike[str]) -> lis
     plot_six_panel([Trace(run.result, "passive")], png_path,
                    title=f"{run.problem}: scenario '{run.scenario}', load {run.load_kg:g} kg")
     return [csv_path, json_path, png_path]
+
+
+def reproduce(problem: Problem, out_dir: str | os.PathLike[str]) -> tuple[ReproduceReport, list[Path]]:
+    """Run the paper's study on ``problem`` and write its figures, REPORT.md and report.json."""
+    return write_reproduction(reproduce_study(problem), out_dir)

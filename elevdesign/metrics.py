@@ -4,7 +4,8 @@ For every output: largest magnitude ``max |y|``, the time it occurs, IAE
 ``integral |y| dt`` (the paper's "cumulative displacement"), RMS
 ``sqrt(integral y^2 dt / T)`` and settling time. Integrals use the trapezoidal
 rule on the sample grid. **Settling time** is the last time |y| exceeds 5 % of its
-own peak (0 for a signal that is zero throughout). For acceleration outputs
+own peak (0 for a signal that is zero throughout); for a step response it is measured
+about the final value instead (``settle_to``). For acceleration outputs
 ``max |y|`` is the peak acceleration. Floor accelerations also get ride-quality
 figures (:mod:`elevdesign.ride_quality`).
 """
@@ -51,8 +52,14 @@ class SignalMetrics:
 
 
 def signal_metrics(time_s: np.ndarray, y: np.ndarray, name: str,
-                   settling_fraction: float = SETTLING_FRACTION) -> SignalMetrics:
-    """Metrics of the samples ``y`` at times ``time_s`` of the signal ``name``."""
+                   settling_fraction: float = SETTLING_FRACTION,
+                   settle_to: float | None = None) -> SignalMetrics:
+    """Metrics of the samples ``y`` at times ``time_s`` of the signal ``name``.
+
+    ``settle_to`` (default 0) is the value the signal settles to: for a step response
+    pass its final value, and the settling time becomes the last time
+    ``|y - settle_to|`` exceeds ``settling_fraction`` of its own peak.
+    """
     t = np.asarray(time_s, float)
     y = np.asarray(y, float)
     mag = np.abs(y)
@@ -61,7 +68,10 @@ def signal_metrics(time_s: np.ndarray, y: np.ndarray, name: str,
     duration = float(t[-1] - t[0])
     iae = float(np.trapezoid(mag, t))
     rms = float(np.sqrt(np.trapezoid(y ** 2, t) / duration)) if duration > 0 else peak
-    above = np.flatnonzero(mag > settling_fraction * peak) if peak > 0 else np.empty(0, int)
+    dev = mag if settle_to is None else np.abs(y - settle_to)
+    dev_peak = float(dev.max())
+    above = np.flatnonzero(dev > settling_fraction * dev_peak) if dev_peak > 0 else \
+        np.empty(0, int)
     settling = float(t[above[-1]] - t[0]) if above.size else 0.0
     return SignalMetrics(signal=name, unit=unit_of(name), max_abs=peak,
                          time_of_max_s=float(t[k]), iae=iae, rms=rms, settling_time_s=settling)

@@ -20,8 +20,12 @@ import numpy as np
 from .atomic_io import write_bytes_atomic
 from .modal import Mode
 from .results import SimulationResult
+from .ride_quality import wd_filter
+from .sweeps import SweepResult
+from .units import MG_M_S2
 
-__all__ = ["Trace", "plot_six_panel", "plot_modes", "save_figure"]
+__all__ = ["Trace", "plot_six_panel", "plot_modes", "plot_sweep", "plot_floor_acceleration",
+           "save_figure"]
 
 _PANELS = (
     ("excitation", "(a) rail excitation at the shoes", "rail displacement [mm]", 1e3),
@@ -103,4 +107,62 @@ def plot_modes(modes: Sequence[Mode], path: str | os.PathLike[str], title: str =
     ax.grid(True, which="both", alpha=0.3)
     if title:
         ax.set_title(title)
+    save_figure(fig, path)
+
+
+_SWEEP_PANELS = (
+    ("max_x_m", "(a) max displacement x", "max |x| [mm]", 1e3),
+    ("max_y_m", "(b) max displacement y", "max |y| [mm]", 1e3),
+    ("max_acc_x_m_s2", "(c) peak acceleration x (centre of mass)", "max |a_x| [m/s^2]", 1.0),
+    ("max_acc_y_m_s2", "(d) peak acceleration y (centre of mass)", "max |a_y| [m/s^2]", 1.0),
+    ("iae_x_m_s", "(e) cumulative displacement x (IAE)", "IAE x [mm s]", 1e3),
+    ("iae_y_m_s", "(f) cumulative displacement y (IAE)", "IAE y [mm s]", 1e3),
+)
+
+
+def plot_sweep(sweep: SweepResult, path: str | os.PathLike[str], title: str = "",
+               reference: SweepResult | None = None) -> None:
+    """The paper's Figs 7-8 / 11-12 layout: six metrics against the swept parameter,
+    one curve per load; ``reference`` (e.g. the passive sweep) is drawn dashed."""
+    fig, axes = plt.subplots(3, 2, figsize=(11, 9), sharex=True)
+    is_ke = sweep.parameter == "ke_N_m"
+    xs = sweep.values / (1e4 if is_ke else 1.0)
+    xlabel = "shoe stiffness ke [1e4 N/m]" if is_ke else "shoe damping ce [N s/m]"
+    for ax, (key, panel_title, ylabel, scale) in zip(axes.ravel(), _SWEEP_PANELS, strict=True):
+        for k, load in enumerate(sweep.loads_kg):
+            line, = ax.plot(xs, sweep.metrics[key][k] * scale, "o-", ms=3,
+                            label=f"{load:.0f} kg")
+            if reference is not None:
+                ax.plot(xs, reference.metrics[key][k] * scale, "--", color=line.get_color(),
+                        lw=0.8)
+        ax.set_title(panel_title, fontsize=10)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        if not is_ke:
+            ax.set_xscale("log")
+    axes[0, 0].legend(title="load", fontsize=8, loc="best")
+    for ax in axes[-1]:
+        ax.set_xlabel(xlabel)
+    if title:
+        fig.suptitle(title + ("  (dashed: passive)" if reference is not None else ""))
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def plot_floor_acceleration(traces: Sequence[Trace], path: str | os.PathLike[str],
+                            title: str = "") -> None:
+    """Wd-weighted floor acceleration in x and y (mg) against time, one line per trace."""
+    fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
+    for ax, axis in zip(axes, ("x", "y"), strict=True):
+        for tr in traces:
+            t = tr.result.time_s
+            a = tr.result.signal(f"acc_floor_{axis}_m_s2", tr.case, tr.scenario)
+            ax.plot(t, wd_filter(a, float(t[1] - t[0])) / MG_M_S2, lw=0.8, label=tr.label)
+        ax.set_ylabel(f"Wd-weighted floor acc. {axis} [mg]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[-1].set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
     save_figure(fig, path)
