@@ -5,10 +5,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from elevdesign import (ActuatorModel, Excitation, PassiveController, PDCompensationController,
-                        SensorModel, SkyhookController, actuated_plant, build_plant,
-                        discretize_zoh, excitation_for, simulate, simulate_closed_loop, step,
-                        time_grid)
+from elevdesign import (
+    ActuatorModel,
+    Excitation,
+    PassiveController,
+    PDCompensationController,
+    SensorModel,
+    SkyhookController,
+    actuated_plant,
+    build_plant,
+    discretize_zoh,
+    excitation_for,
+    simulate,
+    simulate_closed_loop,
+    step,
+    time_grid,
+)
 from elevdesign.errors import ModelError
 
 from .conftest import short_problem

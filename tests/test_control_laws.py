@@ -5,8 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from elevdesign import (ActuatorModel, Excitation, build_plant, discretize_zoh, excitation_for,
-                        simulate, simulate_closed_loop)
+from elevdesign import (
+    ActuatorModel,
+    Excitation,
+    build_plant,
+    discretize_zoh,
+    excitation_for,
+    simulate,
+    simulate_closed_loop,
+)
 from elevdesign.active import actuator_model, pd_controller, skyhook_controller
 from elevdesign.metrics import signal_metrics
 

@@ -9,7 +9,6 @@ from scipy.special import roots_legendre
 
 from elevdesign import (
     PARAMETER_NAMES,
-    PassiveController,
     Plant,
     build_car_model,
     build_plant,
@@ -19,11 +18,9 @@ from elevdesign import (
     excitation_for,
     pulse,
     simulate,
-    simulate_closed_loop,
     step,
     time_grid,
 )
-from elevdesign.errors import ModelError
 from elevdesign.lagrange import EnergySystem, second_order_matrices, symbolic_state_space
 from elevdesign.reference import simulate_solve_ivp
 from elevdesign.simulator import _run_direct
