@@ -20,7 +20,8 @@ from .errors import ProblemError
 from .schema import parse_dataclass, spec
 
 __all__ = [
-    "ActuatorSpec", "SensorSpec", "PDSpec", "SkyhookSpec", "ControlSpec",
+    "ActuatorSpec", "SensorSpec", "PDSpec", "SkyhookSpec", "ControlSpec", "DesignSpec",
+    "DesignVariable", "DesignVariables", "DesignWeights",
     "CarSpec", "ShoeOverride", "ShoeSpec", "LoadSpec", "SimulationSpec", "PulseScenario",
     "StepScenario", "RideScenario", "Scenario", "Problem", "load_problem", "parse_problem",
     "parse_override", "SCENARIO_KINDS",
@@ -193,6 +194,81 @@ class SkyhookSpec:
 
 
 @dataclass(frozen=True)
+class DesignVariable:
+    """Bounds of one design variable; ``fixed`` keeps it at the problem's current value."""
+
+    lower: float = spec(low=0, high=1e9, doc="lower bound (SI unit of the variable)")
+    upper: float = spec(low=0, high=1e9, doc="upper bound (SI unit of the variable)")
+    fixed: bool = spec(default=False, doc="keep at the problem's value")
+
+
+def _var(lower: float, upper: float, doc: str) -> Any:
+    return dataclasses.field(default=DesignVariable(lower, upper), metadata={"doc": doc})
+
+
+@dataclass(frozen=True)
+class DesignVariables:
+    """The design variables: passive shoe (per axis, common to the four shoes) and gains."""
+
+    ke_x: DesignVariable = _var(1.0e4, 1.5e5, "shoe spring x, N/m")
+    ke_y: DesignVariable = _var(1.0e4, 1.5e5, "shoe spring y, N/m")
+    ce_x: DesignVariable = _var(50.0, 5000.0, "shoe damper x, N s/m")
+    ce_y: DesignVariable = _var(50.0, 5000.0, "shoe damper y, N s/m")
+    kp_x: DesignVariable = _var(0.0, 2.0e5, "PD stiffness gain x, N/m")
+    kp_y: DesignVariable = _var(0.0, 2.0e5, "PD stiffness gain y, N/m")
+    kd_x: DesignVariable = _var(0.0, 2.0e4, "PD damping gain x, N s/m")
+    kd_y: DesignVariable = _var(0.0, 2.0e4, "PD damping gain y, N s/m")
+    compensation_gain: DesignVariable = _var(0.0, 1.0, "compensation gain, -")
+
+
+@dataclass(frozen=True)
+class DesignWeights:
+    """Weights of the objective terms; each term is normalised by its value for the
+    problem's own (baseline) design at the nominal load, so weights are dimensionless."""
+
+    ride_acc: float = spec(low=0, high=1e6, default=1.0,
+                           doc="Wd-weighted floor acceleration RMS under the ride spectrum (H2)")
+    pulse_peak: float = spec(low=0, high=1e6, default=1.0, doc="peak |x|, |y| under the pulse")
+    pulse_iae: float = spec(low=0, high=1e6, default=1.0, doc="IAE of x, y under the pulse")
+    step_peak: float = spec(low=0, high=1e6, default=0.0, doc="peak |x|, |y| under the step")
+    step_iae: float = spec(low=0, high=1e6, default=0.0,
+                           doc="IAE of x, y about their final value under the step")
+    settling: float = spec(low=0, high=1e6, default=0.0,
+                           doc="settling proxy: ITAE (integral of t |x|) under the pulse")
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """Robust design settings (``elevdesign design``)."""
+
+    loads: int = spec(low=1, high=50, default=3, doc="design loads spread over the envelope")
+    verification_loads: int = spec(low=2, high=1000, default=21,
+                                   doc="loads of the exact re-simulation of each optimum")
+    dt_s: float = spec("s", low=0, low_open=True, high=0.1, default=0.02,
+                       doc="sample time of the discretised trajectories in the optimiser")
+    pulse_scenario: str = spec(default="pulse_xy", doc="scenario of the pulse terms")
+    step_scenario: str = spec(default="step_xy", doc="scenario of the step terms")
+    ride_scenario: str = spec(default="ride_10", doc="scenario whose rail spectrum is used")
+    multistart: int = spec(low=1, high=20, default=2, doc="optimiser starts")
+    seed: int = spec(low=0, high=2**32 - 1, default=0, doc="seed of the extra starts")
+    max_iterations: int = spec(low=1, high=10000, default=300, doc="IPOPT iteration limit")
+    smooth_max_sharpness: float = spec(low=1, high=1e5, default=200.0,
+                                       doc="log-sum-exp sharpness on normalised signals")
+    grid_points: int = spec(low=2, high=20, default=4,
+                            doc="values per free variable of the brute-force check")
+    max_rms_force_N: float = spec("N", low=0, low_open=True, high=1e6, default=100.0,
+                                  doc="RMS motor force limit under the ride spectrum")
+    min_damping_ratio: float = spec(low=0, high=1, default=0.0,
+                                    doc="lowest damping ratio allowed for any mode (0: off)")
+    lowest_frequency_min_hz: float = spec("Hz", low=0, high=100, default=0.0,
+                                          doc="lowest natural frequency must be above this")
+    lowest_frequency_max_hz: float = spec("Hz", low=0, high=1000, default=1000.0,
+                                          doc="lowest natural frequency must be below this")
+    variables: DesignVariables = DesignVariables()
+    weights: DesignWeights = DesignWeights()
+
+
+@dataclass(frozen=True)
 class ControlSpec:
     """Controller settings."""
 
@@ -286,6 +362,7 @@ class Problem:
     actuator: ActuatorSpec = ActuatorSpec()
     sensors: SensorSpec = SensorSpec()
     control: ControlSpec = ControlSpec()
+    design: DesignSpec = DesignSpec()
     description: str = ""
     source: str = "<string>"
 
@@ -355,6 +432,21 @@ def _check_consistency(problem: Problem, source_of: Any) -> None:
         raise ProblemError(source_of("actuator.sample_time_s"), "actuator.sample_time_s",
                            f"value {act.sample_time_s!r} is not a whole multiple of "
                            f"simulation.dt_s = {sim.dt_s!r}")
+    des = problem.design
+    for field_name, kind in (("pulse_scenario", PulseScenario), ("step_scenario", StepScenario),
+                             ("ride_scenario", RideScenario)):
+        name = getattr(des, field_name)
+        if not isinstance(problem.scenarios.get(name), kind):
+            raise ProblemError(source_of(f"design.{field_name}"), f"design.{field_name}",
+                               f"value {name!r} is not a {kind.__name__.removesuffix('Scenario').lower()}"
+                               f" scenario of this file; choose one of "
+                               f"{', '.join(n for n, s in problem.scenarios.items() if isinstance(s, kind))}")
+    for fld in dataclasses.fields(DesignVariables):
+        var = getattr(des.variables, fld.name)
+        if var.upper < var.lower:
+            path = f"design.variables.{fld.name}.upper"
+            raise ProblemError(source_of(path), path, f"value {var.upper!r} is below lower = "
+                               f"{var.lower!r}; allowed >= {var.lower:g}")
     ratio = sim.duration_s / sim.dt_s
     if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
         raise ProblemError(source_of("simulation.dt_s"), "simulation.dt_s",
@@ -407,7 +499,7 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
         return source
 
     allowed_top = {"name", "description", "car", "shoes", "load", "simulation", "scenarios",
-                   "actuator", "sensors", "control"}
+                   "actuator", "sensors", "control", "design"}
     for key in doc:
         if key not in allowed_top:
             raise ProblemError(source_of(key), key,
@@ -428,7 +520,7 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
                                f"value {doc[key]!r} has the wrong type; expected a table [{key}]")
         sections[key] = parse_dataclass(cls, doc[key], key, source_of)
     for key, cls in (("actuator", ActuatorSpec), ("sensors", SensorSpec),
-                     ("control", ControlSpec)):
+                     ("control", ControlSpec), ("design", DesignSpec)):
         if key in doc:  # optional sections: defaults from docs/DEFAULTS.md
             if not isinstance(doc[key], Mapping):
                 raise ProblemError(source_of(key), key,

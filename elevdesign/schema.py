@@ -120,12 +120,12 @@ def _check_number(value: Any, path: str, meta: Mapping[str, Any], source: Source
 
 
 def _parse_value(tp: Any, value: Any, path: str, meta: Mapping[str, Any],
-                 source: SourceOf) -> Any:
+                 source: SourceOf, default: Any = None) -> Any:
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, Mapping):
             raise ProblemError(source(path), path,
                                f"value {value!r} has the wrong type; expected a table")
-        return parse_dataclass(tp, value, path, source)
+        return parse_dataclass(tp, value, path, source, defaults=default)
     if tp is float:
         return _check_number(value, path, meta, source, integer=False)
     if tp is int:
@@ -164,7 +164,8 @@ def _parse_value(tp: Any, value: Any, path: str, meta: Mapping[str, Any],
     raise TypeError(f"schema: unsupported field type {tp!r} at {path}")  # programming error
 
 
-def parse_dataclass(cls: type, table: Mapping[str, Any], path: str, source: SourceOf) -> Any:
+def parse_dataclass(cls: type, table: Mapping[str, Any], path: str, source: SourceOf,
+                    defaults: Any = None) -> Any:
     """Build the frozen dataclass ``cls`` from a TOML table, validating every field.
 
     Parameters
@@ -177,6 +178,9 @@ def parse_dataclass(cls: type, table: Mapping[str, Any], path: str, source: Sour
         Dotted path of the table (``""`` for the top level), for messages.
     source : callable
         Maps a dotted field path to the file or ``--set`` argument it came from.
+    defaults : object, optional
+        An instance of ``cls`` whose values fill fields the table leaves out (a partial
+        sub-table of a field that has a default).
 
     Returns
     -------
@@ -202,6 +206,9 @@ def parse_dataclass(cls: type, table: Mapping[str, Any], path: str, source: Sour
         full = prefix + name
         tp, optional = _unwrap_optional(hints[name])
         if name not in table:
+            if defaults is not None:
+                values[name] = getattr(defaults, name)
+                continue
             if fld.default is not dataclasses.MISSING or \
                     fld.default_factory is not dataclasses.MISSING:
                 continue
@@ -214,7 +221,8 @@ def parse_dataclass(cls: type, table: Mapping[str, Any], path: str, source: Sour
         if optional and value is None:
             values[name] = None
             continue
-        values[name] = _parse_value(tp, value, full, fld.metadata, source)
+        default = fld.default if dataclasses.is_dataclass(fld.default) else None
+        values[name] = _parse_value(tp, value, full, fld.metadata, source, default)
     return cls(**values)
 
 

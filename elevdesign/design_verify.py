@@ -1,0 +1,218 @@
+"""Exact verification of designs: the true objective at many loads, grid search, tolerances.
+
+A design is re-evaluated with **exact, non-smoothed** metrics on a dense load grid:
+- pulse (and step) terms from the exact simulator at the problem's time step (1 ms): true
+  max |.|, trapezoidal IAE and ITAE; an active design runs the real closed loop (1 kHz
+  sample-and-hold, force limit, current-loop lag);
+- the ride term as the exact H2 norm of the same stochastic rail model, by scipy's
+  ``solve_continuous_lyapunov`` (a second method for the optimiser's doubling iteration);
+  for an active design the continuous closed loop with the lag (no sampling) is used;
+- constraints: true peak stroke at every shoe, peak motor force, ride RMS force.
+The objective is the same weighted sum, normalised by the same baseline computed the same
+(exact) way, so the baseline design scores ``sum(weights)`` at the nominal load.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import scipy.linalg
+from scipy import signal as sps
+
+from .active import actuator_model, pd_controller
+from .actuator import ActuatorModel, actuated_plant
+from .car_model import AXES, SHOES
+from .closed_loop import simulate_closed_loop
+from .design_model import VARIABLES, ride_shaping
+from .excitation import excitation_for
+from .metrics import signal_metrics
+from .optimize import TERM_GROUPS, objective_weights
+from .plant import Plant, build_plants, car_parameters
+from .problem import Problem
+from .ride_quality import wd_zpk
+from .simulator import simulate
+
+__all__ = ["LoadEvaluation", "evaluate_design", "exact_terms", "worst_case"]
+
+_PULSE_OUTPUTS = ["x_m", "y_m"] + [f"delta_{ax}{i}_m" for ax in AXES for i in SHOES]
+
+
+@dataclass(frozen=True)
+class LoadEvaluation:
+    """Exact terms, objective and constraint values of one design at one load."""
+
+    load_kg: float
+    objective: float
+    terms: dict[str, float]
+    peak_stroke_m: float
+    peak_force_N: float
+    ride_rms_force_N: float
+    feasible: bool
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready dict."""
+        return asdict(self)
+
+
+def _replace(values: np.ndarray) -> dict[str, float]:
+    v = dict(zip(VARIABLES, values, strict=True))
+    out = {}
+    for ax in AXES:
+        for i in SHOES:
+            out[f"ke_{ax}{i}_N_m"] = v[f"ke_{ax}"]
+            out[f"ce_{ax}{i}_N_s_m"] = v[f"ce_{ax}"]
+    return out
+
+
+def _gains(problem: Problem, values: np.ndarray) -> Problem:
+    """``problem`` with the PD gains of ``values`` (for building its controller)."""
+    from dataclasses import replace
+
+    v = dict(zip(VARIABLES, values, strict=True))
+    pd = replace(problem.control.pd, kp_x_N_m=v["kp_x"], kp_y_N_m=v["kp_y"],
+                 kd_x_N_s_m=v["kd_x"], kd_y_N_s_m=v["kd_y"],
+                 compensation_gain=v["compensation_gain"])
+    shoes = replace(problem.shoes, ke_x=v["ke_x"], ke_y=v["ke_y"], ce_x=v["ce_x"], ce_y=v["ce_y"])
+    return replace(problem, control=replace(problem.control, pd=pd), shoes=shoes)
+
+
+def _ride_h2(plant: Plant, problem: Problem, gain: np.ndarray | None,
+             meas_idx: list[int], lag_s: float) -> tuple[dict[str, float], np.ndarray]:
+    """Exact H2 RMS of the Wd-weighted floor accelerations (and of the motor forces)."""
+    corner, q = ride_shaping(problem)
+    rail = plant.rail_input_indices
+    f_idx = plant.force_input_indices
+    A, B, C, D = plant.A, plant.B, plant.C, plant.D
+    n = A.shape[0]
+    if gain is None:
+        A_cl, B_w, C_out, C_f = A, B[:, rail], C, np.zeros((0, n))
+    else:
+        K = gain @ C[meas_idx]
+        nf = f_idx.size
+        if lag_s > 0:
+            A_cl = np.block([[A, B[:, f_idx]], [K / lag_s, -np.eye(nf) / lag_s]])
+            B_w = np.vstack([B[:, rail], np.zeros((nf, rail.size))])
+            C_out = np.hstack([C, D[:, f_idx]])
+            C_f = np.hstack([np.zeros((nf, n)), np.eye(nf)])
+        else:
+            A_cl = A + B[:, f_idx] @ K
+            B_w = B[:, rail]
+            C_out = C + D[:, f_idx] @ K
+            C_f = K
+    nz = A_cl.shape[0]
+    Aw, Bw, Cw, Dw = sps.zpk2ss(*wd_zpk())
+    nw = Aw.shape[0]
+    acc = [C_out[plant.output_index(f"acc_floor_{ax}_m_s2")] for ax in AXES]
+    N = nz + rail.size + 2 * nw
+    big = np.zeros((N, N))
+    big[:nz, :nz] = A_cl
+    big[:nz, nz:nz + rail.size] = B_w
+    big[nz:nz + rail.size, nz:nz + rail.size] = -corner * np.eye(rail.size)
+    for k in range(2):
+        s0 = nz + rail.size + k * nw
+        big[s0:s0 + nw, s0:s0 + nw] = Aw
+        big[s0:s0 + nw, :nz] = Bw @ acc[k][None, :]
+    G = np.zeros((N, N))
+    G[nz:nz + rail.size, nz:nz + rail.size] = q * np.eye(rail.size)
+    P = scipy.linalg.solve_continuous_lyapunov(big, -G)
+    out = {}
+    for k, ax in enumerate(AXES):
+        s0 = nz + rail.size + k * nw
+        c = np.zeros(N)
+        c[s0:s0 + nw] = Cw[0]
+        c[:nz] = Dw[0, 0] * acc[k]
+        out[f"ride_acc_{ax}"] = float(np.sqrt(c @ P @ c))
+    forces = np.array([np.sqrt(cf @ P[:nz, :nz] @ cf) for cf in C_f])
+    return out, forces
+
+
+def exact_terms(problem: Problem, values: np.ndarray, loads: Sequence[float], active: bool
+                ) -> list[dict[str, float]]:
+    """Exact terms and constraint values of one design at each load (batched simulation)."""
+    values = np.asarray(values, float)
+    params = [car_parameters(problem, m, **_replace(values)) for m in loads]
+    prob = _gains(problem, values)
+    kinds = [("pulse", problem.design.pulse_scenario)]
+    w = problem.design.weights
+    if w.step_peak > 0 or w.step_iae > 0:
+        kinds.append(("step", problem.design.step_scenario))
+    excs = [excitation_for(problem, name) for _, name in kinds]
+    rows: list[dict[str, float]] = [{} for _ in loads]
+    if active:
+        ctrl = pd_controller(prob)
+        outputs = sorted(set(_PULSE_OUTPUTS) | set(ctrl.measurement_names)
+                         | {f"acc_floor_{ax}_m_s2" for ax in AXES} | {"delta_rate_x1_m_s"})
+        plants = build_plants(params, actuators=problem.actuator.locations, outputs=outputs,
+                              load_kg=loads)
+        res = simulate_closed_loop(plants, excs, ctrl, actuator=actuator_model(problem),
+                                   outputs=_PULSE_OUTPUTS + [
+                                       f"motor_force_{ax}{s}_N"
+                                       for ax, s in problem.actuator.locations])
+        meas_idx = [plants[0].output_index(n) for n in ctrl.measurement_names]
+        gain = ctrl.gains()
+    else:
+        plants = build_plants(params, outputs=_PULSE_OUTPUTS + [
+            f"acc_floor_{ax}_m_s2" for ax in AXES], load_kg=loads)
+        res = simulate(plants, excs, store_states=False)
+        meas_idx, gain = [], None
+    t = res.time_s
+    for c in range(len(loads)):
+        row = rows[c]
+        strokes, forces = [], []
+        for s, (kind, _) in enumerate(kinds):
+            for ax in ("x", "y"):
+                y = res.signal(f"{ax}_m", c, s)
+                m = signal_metrics(t, y - (y[-1] if kind == "step" else 0.0), f"{ax}_m")
+                row[f"{kind}_peak_{ax}"] = m.max_abs
+                row[f"{kind}_iae_{ax}"] = m.iae
+                if kind == "pulse":
+                    row[f"settling_{ax}"] = float(np.trapezoid(t * np.abs(y), t))
+            strokes += [np.abs(res.signal(f"delta_{ax}{i}_m", c, s)).max()
+                        for ax in AXES for i in SHOES]
+            if active and kind == "pulse":
+                forces += [np.abs(res.signal(f"motor_force_{ax}{sh}_N", c, s)).max()
+                           for ax, sh in problem.actuator.locations]
+        ride, rms = _ride_h2(plants[c], problem, gain, meas_idx, problem.actuator.lag_s)
+        row.update(ride)
+        row["peak_stroke_m"] = float(max(strokes))
+        row["peak_force_N"] = float(max(forces)) if forces else 0.0
+        row["ride_rms_force_N"] = float(rms.max()) if rms.size else 0.0
+    return rows
+
+
+def _objective(row: dict[str, float], weights: dict[str, float], refs: dict[str, float]) -> float:
+    total = 0.0
+    for group, w in weights.items():
+        names = TERM_GROUPS[group]
+        total += w * sum(row[n] / refs[n] for n in names) / len(names)
+    return total
+
+
+def evaluate_design(problem: Problem, values: np.ndarray, loads: Sequence[float], active: bool,
+                    refs: dict[str, float]) -> list[LoadEvaluation]:
+    """Exact objective and constraints of a design at every load in ``loads``."""
+    weights = objective_weights(problem)
+    act, des = problem.actuator, problem.design
+    out = []
+    for load, row in zip(loads, exact_terms(problem, values, loads, active), strict=True):
+        feasible = (row["peak_stroke_m"] <= act.stroke_limit_m * (1 + 1e-9)
+                    and row["ride_rms_force_N"] <= des.max_rms_force_N * (1 + 1e-9))
+        out.append(LoadEvaluation(
+            load_kg=float(load), objective=_objective(row, weights, refs),
+            terms={k: v for k, v in row.items() if k in refs}, peak_stroke_m=row["peak_stroke_m"],
+            peak_force_N=row["peak_force_N"], ride_rms_force_N=row["ride_rms_force_N"],
+            feasible=feasible))
+    return out
+
+
+def worst_case(evals: Sequence[LoadEvaluation]) -> LoadEvaluation:
+    """The load with the largest objective."""
+    return max(evals, key=lambda e: e.objective)
+
+
+def actuated(plant: Plant, problem: Problem) -> Plant:  # pragma: no cover - convenience
+    """The plant with the problem's actuator lag (for python-control analysis)."""
+    return actuated_plant(plant, ActuatorModel(problem.actuator.locations,
+                                               lag_s=problem.actuator.lag_s))

@@ -1,0 +1,114 @@
+"""The design optimiser's pieces against independent references (fast tests)."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.linalg
+
+from elevdesign.casadi_linalg import expm, sampled_noise, squarings_for, stationary_covariance, zoh
+from elevdesign.design_model import design_function, parameter_vector, variable_values
+from elevdesign.design_verify import exact_terms
+from elevdesign.lagrange import EnergySystem, second_order_matrices, symbolic_state_space
+from elevdesign.optimize import solve_minmax
+
+from .conftest import short_problem
+
+
+def test_expm_and_covariance_match_scipy(paper_plant):
+    A = paper_plant.A
+    M = ca.MX.sym("M", *A.shape)
+    dt = 0.01
+    E = ca.Function("e", [M], [expm(M * dt, squarings_for(np.abs(A).sum(0).max() * dt))])(A)
+    np.testing.assert_allclose(np.asarray(E), scipy.linalg.expm(A * dt), atol=1e-11)
+    G = paper_plant.B[:, :8] @ paper_plant.B[:, :8].T
+    Ad, Qd = sampled_noise(M, ca.MX(G), 0.005, squarings_for(np.abs(A).sum(0).max() * 0.01))
+    P = np.asarray(ca.Function("p", [M], [stationary_covariance(Ad, Qd, 28)])(A))
+    ref = scipy.linalg.solve_continuous_lyapunov(A, -G)
+    np.testing.assert_allclose(P, ref, atol=1e-10 * np.abs(ref).max())
+    Bm = ca.MX.sym("B", A.shape[0], 1)
+    Ad2, Bd2 = zoh(M, Bm, dt, 8)
+    from elevdesign import discretize_zoh
+
+    d = discretize_zoh(A, paper_plant.B[:, :1], paper_plant.C, paper_plant.D[:, :1], dt)
+    out = ca.Function("z", [M, Bm], [Ad2, Bd2])(A, paper_plant.B[:, :1])
+    np.testing.assert_allclose(np.asarray(out[1]), d.Bd, atol=1e-12)
+
+
+def test_design_gradient_matches_finite_differences():
+    # Acceptance: CasADi's derivatives of the design terms equal central differences, for
+    # the passive and the active model, in every variable. Trajectory terms: step 1e-5 of
+    # each variable, 5e-5 relative. Ride terms: the Van Loan covariance carries ~1e-6
+    # relative round-off, which swamps small steps, so step 1e-3 and 2e-3 relative.
+    problem = short_problem(8.0)
+    x0 = variable_values(problem)
+    p0 = parameter_vector(problem, 800.0)
+    for active in (False, True):
+        F, names, _ = design_function(problem, active)
+        th = ca.MX.sym("th", 9)
+        terms = F(th, p0)[0]
+        scale = ca.DM(np.asarray(F(x0, p0)[0]).ravel())
+        for group, rel_step, tol in ((False, 1e-5, 5e-5), (True, 1e-3, 2e-3)):
+            rows = [k for k, n in enumerate(names) if n.startswith("ride") == group]
+            w = ca.DM(np.linspace(1.0, 2.0, len(rows)))
+            J = ca.dot(w, terms[rows] / scale[rows])
+            f = ca.Function("f", [th], [J, ca.gradient(J, th)])
+            grad = np.asarray(f(x0)[1]).ravel()
+            for k in range(9):
+                h = rel_step * max(abs(x0[k]), 1.0)
+                xp, xm = x0.copy(), x0.copy()
+                xp[k] += h
+                xm[k] -= h
+                fd = (float(f(xp)[0]) - float(f(xm)[0])) / (2 * h)
+                assert grad[k] == pytest.approx(fd, rel=tol, abs=1e-9), (active, group, k)
+
+
+def test_design_model_matches_exact_verification(paper):
+    # The optimiser's ride term (CasADi doubling) equals the verification's (scipy
+    # Lyapunov); its smoothed pulse peak lies above the exact 1 ms peak by at most the
+    # log-sum-exp bound, ref * ln(N) / sharpness (ref = 1 cm, N samples).
+    x0 = variable_values(paper)
+    F, names, _ = design_function(paper, False)
+    for load in (0.0, 1600.0):
+        smooth = dict(zip(names, np.asarray(F(x0, parameter_vector(paper, load))[0]).ravel(),
+                          strict=True))
+        exact = exact_terms(paper, x0, [load], False)[0]
+        for ax in "xy":
+            assert smooth[f"ride_acc_{ax}"] == pytest.approx(exact[f"ride_acc_{ax}"], rel=1e-5)
+            n_samples = int(round(paper.simulation.duration_s / paper.design.dt_s))
+            bound = 0.01 * np.log(n_samples) / paper.design.smooth_max_sharpness
+            assert 0.0 <= smooth[f"pulse_peak_{ax}"] - exact[f"pulse_peak_{ax}"] <= bound
+            assert smooth[f"pulse_iae_{ax}"] == pytest.approx(exact[f"pulse_iae_{ax}"], rel=0.01)
+
+
+def test_optimiser_recovers_h2_optimal_damping_of_one_dof():
+    # Acceptance: a mass on a spring and damper to a base with white-noise acceleration
+    # (intensity 1). The absolute acceleration's H2 norm squared is wn (zeta + 1/(4 zeta)),
+    # minimal at zeta = 1/2, i.e. c* = sqrt(k m). Built through the energy -> Lagrange
+    # path, H2 by the optimiser's covariance, solved by the optimiser's IPOPT core.
+    m, k = 50.0, 2.0e4
+    q, qd, qdd = ca.SX.sym("q", 1), ca.SX.sym("qd", 1), ca.SX.sym("qdd", 1)
+    a_base = ca.SX.sym("a", 1)      # base acceleration, entering as an inertial force
+    c = ca.SX.sym("c")
+    empty = ca.SX.sym("e", 0)
+    system = EnergySystem(q=q, qd=qd, w=empty, wd=empty, f=a_base, params=c,
+                          kinetic=0.5 * m * qd[0] ** 2, potential=0.5 * k * q[0] ** 2,
+                          dissipation=0.5 * c * qd[0] ** 2, virtual_work=-m * a_base[0] * q[0])
+    ss = symbolic_state_space(system, second_order_matrices(system), qdd,
+                              ca.vertcat(qdd[0] + a_base[0]))   # absolute acceleration
+    fss = ca.Function("ss", [c], [ss.A, ss.B, ss.C, ss.D])
+    assert float(ca.DM(fss(1.0)[3])[0]) == 0.0  # strictly proper: H2 finite
+    s = ca.MX.sym("s", 1)
+    c_lo, c_hi = 10.0, 5000.0
+    c_of_s = c_lo + s * (c_hi - c_lo)
+    A, B, C, _ = fss(c_of_s)
+    Ad, Qd = sampled_noise(A, B @ B.T, 0.005, 6)
+    P = stationary_covariance(Ad, Qd, 24)
+    h2sq = C @ P @ C.T
+    res = solve_minmax(s, [h2sq], ca.MX.zeros(0, 1), np.array([0.9]))
+    assert res.best.success
+    c_opt = c_lo + res.best.values[0] * (c_hi - c_lo)
+    assert c_opt == pytest.approx(np.sqrt(k * m), rel=0.01)
+    wn = np.sqrt(k / m)
+    assert res.best.objective == pytest.approx(wn * (0.5 + 1 / 2.0), rel=1e-4)
