@@ -12,6 +12,8 @@ import sys
 from collections.abc import Sequence
 
 from .bundled import bundled_problem_path
+from .design_job import run_design
+from .design_report import write_design
 from .errors import ElevdesignError, ModelError, ProblemError
 from .jobs import modes_report, reproduce, run_scenario, write_scenario_run
 from .problem import load_problem
@@ -53,6 +55,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override a field of the problem file (repeatable)")
     rep.add_argument("--out", default="results/reproduce", metavar="DIR",
                      help="output folder (default: results/reproduce)")
+
+    des = sub.add_parser("design", help="robust spring/damper and gain design, SPEC.md + spec.json")
+    _add_problem_args(des)
+    des.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    des.add_argument("--passive-only", action="store_true",
+                     help="skip the active-shoe designs (faster)")
     return parser
 
 
@@ -85,6 +93,23 @@ def _run(args: argparse.Namespace) -> int:
         agree = sum(t.agrees for t in report.trends)
         print(f"paper's sweep statements: {agree} of {len(report.trends)} agree (see REPORT.md)")
         print(f"wrote {len(paths)} files to {args.out} in {report.wall_time_s:.1f} s")
+        return 0
+    if args.command == "design":
+        report = run_design(problem, include_active=not args.passive_only)
+        paths = write_design(report, args.out)
+        rob = report.outcomes["robust_passive"]
+        print("robust passive shoe: " + ", ".join(f"{k} = {rob.values[k]:.4g}" for k in
+                                                  ("ke_x", "ke_y", "ce_x", "ce_y")))
+        for key, o in report.outcomes.items():
+            print(f"  {key}: verified worst objective {o.worst.objective:.4f} at "
+                  f"{o.worst.load_kg:.0f} kg")
+        for path in paths:
+            print(f"wrote {path}")
+        if not report.all_converged:
+            print("elevdesign: error: IPOPT did not converge for at least one design "
+                  "(see the Solver section of SPEC.md); the best verified points were written",
+                  file=sys.stderr)
+            return 1
         return 0
     raise AssertionError(args.command)  # pragma: no cover - argparse restricts commands
 

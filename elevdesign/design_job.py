@@ -212,10 +212,9 @@ def run_design(problem: Problem, *, include_active: bool = True,
     rec = robust.vector()
     tolerance = _tolerance(problem, rec, refs, vloads)
     modes = _modes(problem, rec)
-    sizing = _sizing(problem, outcomes["codesign_active"].values and
-                     np.array(list(outcomes["codesign_active"].values.values())),
-                     np.array([problem.load.min_kg, problem.load.rated_kg])) \
-        if include_active else {}
+    sizing = (_sizing(problem, np.array([outcomes["codesign_active"].values[v] for v in VARIABLES]),
+                      np.array([problem.load.min_kg, problem.load.rated_kg]))
+              if include_active else {})
     opts = [o.optimization for o in outcomes.values() if o.optimization is not None]
     notes = []
     base_stroke = max(e.peak_stroke_m for e in outcomes["baseline"].verification)

@@ -57,6 +57,7 @@ class DesignTerms:
 
     terms: dict[str, ca.MX]
     constraints: dict[str, ca.MX]
+    closed_loop: ca.MX
 
 
 def ride_shaping(problem: Problem) -> tuple[float, float]:
@@ -150,78 +151,94 @@ def design_terms(problem: Problem, p_base: ca.MX, theta: ca.MX, active: bool,
             C_force = K @ Cm
     else:
         A_cl, B_w, C_out, C_force = A, B[:, rail], C, None
-    nz = A_cl.shape[0]
-    # numeric norm estimate at the baseline for the squarings (fixed graph)
     theta0 = variable_values(problem)
     p0 = parameter_vector(problem, problem.load.nominal_kg)
-    A0 = np.asarray(ca.Function("a0", [theta, p_base], [A_cl])(theta0, p0))
-    norm0 = float(np.abs(A0).sum(axis=0).max())
+    blocks, rails_of = _decoupled_blocks(problem, theta, p_base, A_cl, B_w, theta0, p0)
+    f_num = ca.Function("num", [theta, p_base], [A_cl, C_out])
+    A0, C0 = (np.asarray(v) for v in f_num(theta0, p0))
 
     terms: dict[str, ca.MX] = {}
     cons: dict[str, ca.MX] = {}
 
-    # --- ride: rail shaping (8 leaky integrators) -> car -> Wd filters on floor acc x, y
+    # --- ride: rail shaping (leaky integrators) -> car -> Wd filters on floor acc x, y,
+    # block by block (independent rails, so the variances add)
     corner, q = ride_shaping(problem)
     Aw, Bw_, Cw, Dw = _wd_state_space()
     nw = Aw.shape[0]
-    acc = {ax: C_out[out[f"acc_floor_{ax}_m_s2"], :] for ax in AXES}
-    big_n = nz + 8 + 2 * nw
-    blocks = ca.MX.zeros(big_n, big_n)
-    blocks[:nz, :nz] = A_cl
-    blocks[:nz, nz:nz + 8] = B_w
-    blocks[nz:nz + 8, nz:nz + 8] = -corner * ca.MX.eye(8)
-    for k, ax in enumerate(AXES):
-        s0 = nz + 8 + k * nw
-        blocks[s0:s0 + nw, s0:s0 + nw] = Aw
-        blocks[s0:s0 + nw, :nz] = ca.MX(Bw_) @ acc[ax]
-    G = ca.MX.zeros(big_n, big_n)
-    G[nz:nz + 8, nz:nz + 8] = q * ca.MX.eye(8)
-    # Van Loan needs e^{-A dt} too: keep |lambda| dt small for the fastest mode (the lag,
-    # the Wd low-pass), judged at the baseline with a margin for the optimiser's moves.
-    big0 = np.asarray(ca.Function("b0", [theta, p_base], [blocks])(theta0, p0))
-    radius = float(np.abs(np.linalg.eigvals(big0)).max())
-    dt_ride = min(_RIDE_DT, 2.0 / radius)
-    sq = squarings_for(float(np.abs(big0).sum(axis=0).max()) * dt_ride * 2, margin=3)
-    Ad_r, Qd_r = sampled_noise(blocks, G, dt_ride, sq)
-    P = stationary_covariance(Ad_r, Qd_r, _DOUBLINGS)
-    for k, ax in enumerate(AXES):
-        s0 = nz + 8 + k * nw
-        c_row = ca.MX.zeros(1, big_n)
-        c_row[0, s0:s0 + nw] = Cw
-        c_row[0, :nz] = Dw[0, 0] * acc[ax]
-        terms[f"ride_acc_{ax}"] = ca.sqrt(c_row @ P @ c_row.T + 1e-12)
-    if active:
+    var = {ax: 0 for ax in AXES}
+    var_f = {ax: 0 for ax in axes}
+    for b, rails_b in zip(blocks, rails_of, strict=True):
+        bl, rl = b.tolist(), rails_b.tolist()
+        nb, nr = b.size, rails_b.size
+        acc_axes = [ax for ax in AXES if np.any(C0[out[f"acc_floor_{ax}_m_s2"], b] != 0)]
+        big_n = nb + nr + nw * len(acc_axes)
+        M = ca.MX.zeros(big_n, big_n)
+        M[:nb, :nb] = A_cl[bl, bl]
+        M[:nb, nb:nb + nr] = B_w[bl, rl]
+        M[nb:nb + nr, nb:nb + nr] = -corner * ca.MX.eye(nr)
+        rows = {}
+        for k, ax in enumerate(acc_axes):
+            s0 = nb + nr + k * nw
+            acc_row = C_out[out[f"acc_floor_{ax}_m_s2"], bl]
+            M[s0:s0 + nw, s0:s0 + nw] = Aw
+            M[s0:s0 + nw, :nb] = ca.MX(Bw_) @ acc_row
+            c_row = ca.MX.zeros(1, big_n)
+            c_row[0, s0:s0 + nw] = Cw
+            c_row[0, :nb] = Dw[0, 0] * acc_row
+            rows[ax] = c_row
+        G = ca.MX.zeros(big_n, big_n)
+        G[nb:nb + nr, nb:nb + nr] = q * ca.MX.eye(nr)
+        # Van Loan needs e^{-A dt} too: keep |lambda| dt small for the fastest mode (the lag,
+        # the Wd low-pass), judged at the baseline with a margin for the optimiser's moves.
+        M0 = np.asarray(ca.Function("m0", [theta, p_base], [M])(theta0, p0))
+        radius = float(np.abs(np.linalg.eigvals(M0)).max())
+        dt_ride = min(_RIDE_DT, 2.0 / radius)
+        sq = squarings_for(float(np.abs(M0).sum(axis=0).max()) * dt_ride * 2, margin=3)
+        Ad_r, Qd_r = sampled_noise(M, G, dt_ride, sq)
+        P = stationary_covariance(Ad_r, Qd_r, _DOUBLINGS)
+        for ax, c_row in rows.items():
+            var[ax] = var[ax] + c_row @ P @ c_row.T
         for k, ax in enumerate(axes):
             c_row = ca.MX.zeros(1, big_n)
-            c_row[0, :nz] = C_force[k, :]
-            cons[f"ride_rms_force_{ax}"] = ca.sqrt(c_row @ P @ c_row.T + 1e-6)  # +1 mN^2
+            c_row[0, :nb] = C_force[k, bl]
+            var_f[ax] = var_f[ax] + c_row @ P @ c_row.T
+    for ax in AXES:
+        terms[f"ride_acc_{ax}"] = ca.sqrt(var[ax] + 1e-12)
+    for ax in axes:
+        cons[f"ride_rms_force_{ax}"] = ca.sqrt(var_f[ax] + 1e-6)  # +1 mN^2
 
-    # --- pulse and step trajectories (exact ZOH at design.dt_s)
+    # --- pulse and step trajectories (exact ZOH at design.dt_s), block by block
     dt = problem.design.dt_s
-    sq_t = squarings_for(norm0 * dt, margin=3)
     sharp = problem.design.smooth_max_sharpness
     w = problem.design.weights
     kinds = [("pulse", problem.design.pulse_scenario)]
     if w.step_peak > 0 or w.step_iae > 0:
         kinds.append(("step", problem.design.step_scenario))
+    sel = [out["x_m"], out["y_m"]] + [out[f"delta_{ax}{i}_m"] for ax in AXES for i in SHOES]
+    C_sel = C_out[sel, :]
+    if active:
+        C_sel = ca.vertcat(C_sel, C_force)
     for kind, name in kinds:
         exc = excitation_for(problem, name)
         stride = max(1, int(round(dt / exc.dt_s)))
         u = exc.rail_m[::stride]                              # (N, 8), held dt
-        live = np.flatnonzero(np.any(u != 0, axis=0))
-        Ad, Bd = zoh(A_cl, B_w[:, live.tolist()], dt, sq_t)
-        sel = ([out["x_m"], out["y_m"]] + [out[f"delta_{ax}{i}_m"] for ax in AXES for i in SHOES])
-        C_sel = C_out[sel, :]
-        if active:
-            C_sel = ca.vertcat(C_sel, C_force)
-        x = ca.MX.sym("x", nz)
-        uk = ca.MX.sym("u", live.size)
-        Ads, Bds, Cs = ca.MX.sym("Ad", nz, nz), ca.MX.sym("Bd", nz, live.size), \
-            ca.MX.sym("C", C_sel.shape[0], nz)
-        step = ca.Function("step", [x, uk, Ads, Bds, Cs], [Ads @ x + Bds @ uk, Cs @ x])
         N = u.shape[0]
-        traj = step.mapaccum("traj", N, [0], [0])
-        _, Y = traj(ca.MX.zeros(nz), ca.DM(u[:, live].T), Ad, Bd, C_sel)   # Y: (rows, N)
+        Y = 0
+        for b, rails_b in zip(blocks, rails_of, strict=True):
+            live = np.intersect1d(np.flatnonzero(np.any(u != 0, axis=0)), rails_b)
+            if live.size == 0:
+                continue  # nothing excites this block: its states stay at zero
+            bl, nb = b.tolist(), b.size
+            norm_b = float(np.abs(A0[np.ix_(b, b)]).sum(axis=0).max())
+            Ad, Bd = zoh(A_cl[bl, bl], B_w[bl, live.tolist()], dt, squarings_for(norm_b * dt, 3))
+            x = ca.MX.sym("x", nb)
+            uk = ca.MX.sym("u", live.size)
+            Ads, Bds = ca.MX.sym("Ad", nb, nb), ca.MX.sym("Bd", nb, live.size)
+            Cs = ca.MX.sym("C", C_sel.shape[0], nb)
+            step = ca.Function("step", [x, uk, Ads, Bds, Cs], [Ads @ x + Bds @ uk, Cs @ x])
+            traj = step.mapaccum("traj", N, [0], [0])
+            _, Yb = traj(ca.MX.zeros(nb), ca.DM(u[:, live].T), Ad, Bd, C_sel[:, bl])
+            Y = Y + Yb                                        # (rows, N)
         t = np.arange(N) * dt
         for r, ax in enumerate(("x", "y")):
             y = Y[r, :]
@@ -239,11 +256,46 @@ def design_terms(problem: Problem, p_base: ca.MX, theta: ca.MX, active: bool,
             for k, ax in enumerate(axes):
                 f = _smooth_abs(Y[10 + k, :] / 100.0, 1e-3)
                 cons[f"pulse_peak_force_{ax}"] = _smooth_max(f, sharp) * 100.0
-    return DesignTerms(terms=terms, constraints=cons)
+    return DesignTerms(terms=terms, constraints=cons, closed_loop=A_cl)
+
+
+def _decoupled_blocks(problem: Problem, theta: ca.MX, p_base: ca.MX, A_cl: ca.MX, B_w: ca.MX,
+                      theta0: np.ndarray, p0: np.ndarray) -> tuple[list[np.ndarray],
+                                                                   list[np.ndarray]]:
+    """State blocks no entry of A couples (checked at the baseline and at a random design at
+    full load), and the rail inputs of each. One block if any rail drives two blocks."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = ca.Function("pattern", [theta, p_base], [A_cl, B_w])
+    v = problem.design.variables
+    lo = np.array([getattr(v, n).lower for n in VARIABLES])
+    hi = np.array([getattr(v, n).upper for n in VARIABLES])
+    rng = np.random.default_rng(1)
+    samples = [(theta0, p0), (lo + rng.uniform(0.2, 0.8, lo.size) * (hi - lo),
+                              parameter_vector(problem, problem.load.rated_kg))]
+    pat_a, pat_b = 0, 0
+    for th, pp in samples:
+        a, b = (np.asarray(m) for m in f(th, pp))
+        pat_a = pat_a + (a != 0)
+        pat_b = pat_b + (b != 0)
+    pat_a, pat_b = pat_a > 0, pat_b > 0
+    n_blocks, labels = connected_components(csr_matrix(pat_a | pat_a.T), directed=False)
+    blocks = [np.flatnonzero(labels == k) for k in range(n_blocks)]
+    rails = [np.flatnonzero(np.any(pat_b[blk], axis=0)) for blk in blocks]
+    owners = np.zeros(pat_b.shape[1], int)
+    for r in rails:
+        owners[r] += 1
+    if np.any(owners > 1):
+        all_states = np.arange(pat_a.shape[0])
+        return [all_states], [np.flatnonzero(np.any(pat_b, axis=0))]
+    keep = [k for k, r in enumerate(rails) if r.size]  # blocks no rail drives stay at zero
+    return [blocks[k] for k in keep], [rails[k] for k in keep]
 
 
 def design_function(problem: Problem, active: bool) -> tuple[ca.Function, list[str], list[str]]:
-    """``F(theta, p_base) -> (terms, constraints)`` built once, called per load.
+    """``F(theta, p_base) -> (terms, constraints, vec(A_closed_loop))`` built once, called
+    per load.
 
     Returns the function and the names of its term and constraint outputs (in order).
     """
@@ -251,6 +303,7 @@ def design_function(problem: Problem, active: bool) -> tuple[ca.Function, list[s
     p_base = ca.MX.sym("p", len(PARAMETER_NAMES))
     d = design_terms(problem, p_base, theta, active)
     F = ca.Function("design_terms", [theta, p_base],
-                    [ca.vertcat(*d.terms.values()), ca.vertcat(*d.constraints.values())],
-                    ["theta", "p"], ["terms", "constraints"])
+                    [ca.vertcat(*d.terms.values()), ca.vertcat(*d.constraints.values()),
+                     ca.vec(d.closed_loop)],
+                    ["theta", "p"], ["terms", "constraints", "closed_loop"])
     return F, list(d.terms), list(d.constraints)

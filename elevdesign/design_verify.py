@@ -22,10 +22,10 @@ import scipy.linalg
 from scipy import signal as sps
 
 from .active import actuator_model, pd_controller
-from .actuator import ActuatorModel, actuated_plant
 from .car_model import AXES, SHOES
 from .closed_loop import simulate_closed_loop
 from .design_model import VARIABLES, ride_shaping
+from .eigen_callback import modal_values
 from .excitation import excitation_for
 from .metrics import signal_metrics
 from .optimize import TERM_GROUPS, objective_weights
@@ -49,6 +49,8 @@ class LoadEvaluation:
     peak_stroke_m: float
     peak_force_N: float
     ride_rms_force_N: float
+    min_damping_ratio: float
+    lowest_frequency_hz: float
     feasible: bool
 
     def to_dict(self) -> dict[str, object]:
@@ -79,8 +81,10 @@ def _gains(problem: Problem, values: np.ndarray) -> Problem:
 
 
 def _ride_h2(plant: Plant, problem: Problem, gain: np.ndarray | None,
-             meas_idx: list[int], lag_s: float) -> tuple[dict[str, float], np.ndarray]:
-    """Exact H2 RMS of the Wd-weighted floor accelerations (and of the motor forces)."""
+             meas_idx: list[int], lag_s: float
+             ) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
+    """Exact H2 RMS of the Wd-weighted floor accelerations and of the motor forces, and the
+    closed-loop state matrix."""
     corner, q = ride_shaping(problem)
     rail = plant.rail_input_indices
     f_idx = plant.force_input_indices
@@ -125,7 +129,7 @@ def _ride_h2(plant: Plant, problem: Problem, gain: np.ndarray | None,
         c[:nz] = Dw[0, 0] * acc[k]
         out[f"ride_acc_{ax}"] = float(np.sqrt(c @ P @ c))
     forces = np.array([np.sqrt(cf @ P[:nz, :nz] @ cf) for cf in C_f])
-    return out, forces
+    return out, forces, A_cl
 
 
 def exact_terms(problem: Problem, values: np.ndarray, loads: Sequence[float], active: bool
@@ -174,8 +178,11 @@ def exact_terms(problem: Problem, values: np.ndarray, loads: Sequence[float], ac
             if active and kind == "pulse":
                 forces += [np.abs(res.signal(f"motor_force_{ax}{sh}_N", c, s)).max()
                            for ax, sh in problem.actuator.locations]
-        ride, rms = _ride_h2(plants[c], problem, gain, meas_idx, problem.actuator.lag_s)
+        ride, rms, a_cl = _ride_h2(plants[c], problem, gain, meas_idx, problem.actuator.lag_s)
         row.update(ride)
+        zeta, freq, _ = modal_values(a_cl)
+        row["min_damping_ratio"] = float(zeta.min())
+        row["lowest_frequency_hz"] = float(freq.min())
         row["peak_stroke_m"] = float(max(strokes))
         row["peak_force_N"] = float(max(forces)) if forces else 0.0
         row["ride_rms_force_N"] = float(rms.max()) if rms.size else 0.0
@@ -198,12 +205,16 @@ def evaluate_design(problem: Problem, values: np.ndarray, loads: Sequence[float]
     out = []
     for load, row in zip(loads, exact_terms(problem, values, loads, active), strict=True):
         feasible = (row["peak_stroke_m"] <= act.stroke_limit_m * (1 + 1e-9)
-                    and row["ride_rms_force_N"] <= des.max_rms_force_N * (1 + 1e-9))
+                    and row["ride_rms_force_N"] <= des.max_rms_force_N * (1 + 1e-9)
+                    and row["min_damping_ratio"] >= des.min_damping_ratio * (1 - 1e-9)
+                    and des.lowest_frequency_min_hz * (1 - 1e-9) <= row["lowest_frequency_hz"]
+                    <= des.lowest_frequency_max_hz * (1 + 1e-9))
         out.append(LoadEvaluation(
             load_kg=float(load), objective=_objective(row, weights, refs),
             terms={k: v for k, v in row.items() if k in refs}, peak_stroke_m=row["peak_stroke_m"],
             peak_force_N=row["peak_force_N"], ride_rms_force_N=row["ride_rms_force_N"],
-            feasible=feasible))
+            min_damping_ratio=row["min_damping_ratio"],
+            lowest_frequency_hz=row["lowest_frequency_hz"], feasible=feasible))
     return out
 
 
@@ -212,7 +223,3 @@ def worst_case(evals: Sequence[LoadEvaluation]) -> LoadEvaluation:
     return max(evals, key=lambda e: e.objective)
 
 
-def actuated(plant: Plant, problem: Problem) -> Plant:  # pragma: no cover - convenience
-    """The plant with the problem's actuator lag (for python-control analysis)."""
-    return actuated_plant(plant, ActuatorModel(problem.actuator.locations,
-                                               lag_s=problem.actuator.lag_s))

@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from .design_model import VARIABLES, design_function, parameter_vector, variable_values
+from .eigen_callback import ModalCallback
 from .errors import ModelError
 from .problem import Problem
 
@@ -163,6 +164,7 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
                          "(set [design.weights] in the problem file)")
     if refs is None:
         refs = np.asarray(F(base, parameter_vector(problem, problem.load.nominal_kg))[0]).ravel()
+    # lists kept so the CasADi callbacks outlive the solver construction
     limits = _constraint_limits(problem, cons_names)
 
     lo = np.array([bounds[v].lower for v in free])
@@ -174,10 +176,13 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
                              if v in free else ca.MX(base[k]))
     theta = ca.vertcat(*theta_entries)
     g_list, J_list = [], []
+    modal = _modal_constraints(problem, F)
     for load in loads:
-        terms, cons = F(theta, parameter_vector(problem, load))
+        terms, cons, a_cl = F(theta, parameter_vector(problem, load))
         J_list.append(_aggregate(terms, term_names, weights, refs))
         g_list.append(cons / ca.DM(limits) - 1.0)
+        if modal is not None:
+            g_list.append(modal(a_cl))
     s0 = np.clip((base[[VARIABLES.index(v) for v in free]] - lo) / np.where(hi > lo, hi - lo, 1),
                  0, 1)
     core = solve_minmax(s, J_list, g_list_constraints(g_list), s0,
@@ -257,6 +262,30 @@ def solve_minmax(s: ca.MX, objectives: Sequence[ca.MX], constraints: ca.MX, s0: 
     return MinmaxResult(best=min(ok, key=lambda r: r.objective), starts=results,
                         time_s=time.perf_counter() - t_all, n_evaluations=n_eval,
                         total_iterations=n_iter)
+
+
+def _modal_constraints(problem: Problem, F: ca.Function):
+    """``vec(A) -> g <= 0`` for the damping-ratio floor and the lowest-frequency band, or
+    None when neither is asked for."""
+    des = problem.design
+    if des.min_damping_ratio <= 0 and des.lowest_frequency_min_hz <= 0 and \
+            des.lowest_frequency_max_hz >= 1000.0:
+        return None
+    n = int(round(np.sqrt(F.size1_out(2))))
+    cb = ModalCallback("modal_values", n)
+    a = ca.MX.sym("a", n * n)
+    vals = cb(a)
+    zeta, freq = vals[:n], vals[n:]
+    g = []
+    if des.min_damping_ratio > 0:
+        g.append((des.min_damping_ratio - zeta) / des.min_damping_ratio)
+    if des.lowest_frequency_min_hz > 0:  # every mode above: the same set, and smooth
+        g.append((des.lowest_frequency_min_hz - freq) / des.lowest_frequency_min_hz)
+    if des.lowest_frequency_max_hz < 1000.0:
+        g.append((freq[0] - des.lowest_frequency_max_hz) / des.lowest_frequency_max_hz)
+    f = ca.Function("modal_constraints", [a], [ca.vertcat(*g)])
+    f._callback = cb  # keep the callback alive as long as the function
+    return f
 
 
 def _constraint_limits(problem: Problem, names: list[str]) -> np.ndarray:

@@ -25,6 +25,7 @@ from .sweeps import SweepResult
 from .units import MG_M_S2
 
 __all__ = ["Trace", "plot_six_panel", "plot_modes", "plot_sweep", "plot_floor_acceleration",
+           "plot_objective_vs_load",
            "save_figure"]
 
 _PANELS = (
@@ -165,4 +166,22 @@ def plot_floor_acceleration(traces: Sequence[Trace], path: str | os.PathLike[str
     if title:
         fig.suptitle(title)
     fig.tight_layout()
+    save_figure(fig, path)
+
+
+def plot_objective_vs_load(curves: dict[str, tuple[Sequence[float], Sequence[float]]],
+                           path: str | os.PathLike[str], title: str = "",
+                           design_loads: Sequence[float] = ()) -> None:
+    """Verified objective against passenger load, one line per design."""
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for label, (loads, values) in curves.items():
+        ax.plot(loads, values, "o-", ms=3, label=label)
+    for load in design_loads:
+        ax.axvline(load, color="0.8", lw=0.8, zorder=0)
+    ax.set_xlabel("passenger load [kg]  (grey: design loads)")
+    ax.set_ylabel("objective [-] (baseline at nominal load = sum of weights)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title)
     save_figure(fig, path)

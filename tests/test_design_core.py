@@ -38,9 +38,11 @@ def test_expm_and_covariance_match_scipy(paper_plant):
 
 def test_design_gradient_matches_finite_differences():
     # Acceptance: CasADi's derivatives of the design terms equal central differences, for
-    # the passive and the active model, in every variable. Trajectory terms: step 1e-5 of
-    # each variable, 5e-5 relative. Ride terms: the Van Loan covariance carries ~1e-6
-    # relative round-off, which swamps small steps, so step 1e-3 and 2e-3 relative.
+    # the passive and the active model, in every variable. Passive trajectory terms: step
+    # 1e-5 of each variable, 5e-5 relative. The ride terms (Van Loan covariance) and the
+    # active model (the lag's 1/tau makes the exponentials stiff) carry ~1e-6..1e-9
+    # relative round-off, which swamps small steps: steps 1e-3 (active) and 1e-2 (ride)
+    # with Richardson extrapolation, 1e-3..2e-3 relative.
     problem = short_problem(8.0)
     x0 = variable_values(problem)
     p0 = parameter_vector(problem, 800.0)
@@ -49,18 +51,24 @@ def test_design_gradient_matches_finite_differences():
         th = ca.MX.sym("th", 9)
         terms = F(th, p0)[0]
         scale = ca.DM(np.asarray(F(x0, p0)[0]).ravel())
-        for group, rel_step, tol in ((False, 1e-5, 5e-5), (True, 1e-3, 2e-3)):
+        traj = (1e-3, 1e-3) if active else (1e-5, 5e-5)
+        for group, rel_step, tol in ((False, *traj), (True, 1e-2, 2e-3)):
             rows = [k for k, n in enumerate(names) if n.startswith("ride") == group]
             w = ca.DM(np.linspace(1.0, 2.0, len(rows)))
             J = ca.dot(w, terms[rows] / scale[rows])
             f = ca.Function("f", [th], [J, ca.gradient(J, th)])
             grad = np.asarray(f(x0)[1]).ravel()
-            for k in range(9):
-                h = rel_step * max(abs(x0[k]), 1.0)
+            def central(k, h, f=f):
                 xp, xm = x0.copy(), x0.copy()
                 xp[k] += h
                 xm[k] -= h
-                fd = (float(f(xp)[0]) - float(f(xm)[0])) / (2 * h)
+                return (float(f(xp)[0]) - float(f(xm)[0])) / (2 * h)
+
+            for k in range(9):
+                h = rel_step * max(abs(x0[k]), 1.0)
+                # Richardson: removes the h^2 truncation term (the active response is
+                # strongly curved in the compensation gain near 1)
+                fd = (4 * central(k, h / 2) - central(k, h)) / 3
                 assert grad[k] == pytest.approx(fd, rel=tol, abs=1e-9), (active, group, k)
 
 
