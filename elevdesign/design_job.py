@@ -24,7 +24,7 @@ import numpy as np
 
 from .active import actuator_model, pd_controller
 from .closed_loop import simulate_closed_loop
-from .design_model import VARIABLES, variable_values
+from .design_model import VARIABLES, design_function, parameter_vector, variable_values
 from .design_verify import LoadEvaluation, evaluate_design, exact_terms, worst_case
 from .effort import effort_metrics
 from .excitation import excitation_for
@@ -88,6 +88,7 @@ class DesignReport:
     tolerance: dict[str, dict[str, float]]
     modes: dict[str, list[dict[str, object]]]
     sizing: dict[str, object]
+    limits: dict[str, float] = field(default_factory=dict)
     wall_time_s: float = 0.0
     all_converged: bool = True
     notes: list[str] = field(default_factory=list)
@@ -103,6 +104,7 @@ class DesignReport:
                                 "best_values": self.grid_best_values,
                                 "points_per_variable": self.grid_points},
                 "tolerance_band": self.tolerance, "modes": self.modes, "sizing": self.sizing,
+                "limits": self.limits,
                 "wall_time_s": self.wall_time_s, "all_converged": self.all_converged,
                 "notes": self.notes}
 
@@ -186,6 +188,12 @@ def run_design(problem: Problem, *, include_active: bool = True,
     ref_row = exact_terms(problem, base, [problem.load.nominal_kg], False)[0]
     refs = {k: v for k, v in ref_row.items() if k.startswith(("ride", "pulse", "step", "settl"))
             and v > 0}
+    # one normalisation for every optimisation: the baseline's smooth terms at the nominal
+    # load (so every design's smoothed objective is on the same scale as the verification)
+    F, names, _ = design_function(problem, False)
+    smooth_refs = np.asarray(F(base, parameter_vector(problem, problem.load.nominal_kg))[0]).ravel()
+    active_names = design_function(problem, True)[1]
+    active_refs = np.array([smooth_refs[names.index(n)] for n in active_names])
     outcomes: dict[str, DesignOutcome] = {}
 
     def verify(label: str, values: np.ndarray, active: bool,
@@ -196,17 +204,19 @@ def run_design(problem: Problem, *, include_active: bool = True,
                                                              refs))
 
     verify("baseline", base, False, None)
-    robust = optimize_design(problem, PASSIVE, False, loads=loads, label="robust passive")
+    robust = optimize_design(problem, PASSIVE, False, loads=loads, label="robust passive",
+                             refs=smooth_refs)
     verify("robust_passive", robust.vector(), False, robust)
     nominal = optimize_design(problem, PASSIVE, False, loads=[problem.load.min_kg],
-                              label="nominal passive (empty car)")
+                              label="nominal passive (empty car)", refs=smooth_refs)
     verify("nominal_passive", nominal.vector(), False, nominal)
     if include_active:
         seq = optimize_design(problem, GAINS, True, loads=loads, start=robust.vector(),
-                              label="sequential active (gains after the passive shoe)")
+                              label="sequential active (gains after the passive shoe)",
+                              refs=active_refs)
         verify("sequential_active", seq.vector(), True, seq)
         co = optimize_design(problem, PASSIVE + GAINS, True, loads=loads, start=seq.vector(),
-                             label="co-design (passive and gains together)")
+                             label="co-design (passive and gains together)", refs=active_refs)
         verify("codesign_active", co.vector(), True, co)
     grid_best, grid_vals = (_grid(problem, refs, loads) if include_grid else (np.nan, {}))
     rec = robust.vector()
@@ -231,5 +241,11 @@ def run_design(problem: Problem, *, include_active: bool = True,
                         outcomes=outcomes, grid_best_objective=grid_best,
                         grid_best_values=grid_vals, grid_points=spec.grid_points,
                         tolerance=tolerance, modes=modes, sizing=sizing,
+                        limits={"stroke_limit_m": problem.actuator.stroke_limit_m,
+                                "force_limit_N": problem.actuator.force_limit_N,
+                                "max_rms_force_N": spec.max_rms_force_N,
+                                "constraint_margin": spec.constraint_margin,
+                                "min_damping_ratio": spec.min_damping_ratio,
+                                "lowest_frequency_min_hz": spec.lowest_frequency_min_hz},
                         wall_time_s=time.perf_counter() - t0,
                         all_converged=all(o.success for o in opts), notes=notes)

@@ -81,16 +81,38 @@ def render_spec(r: DesignReport) -> str:
     lines.append(f"- Robust vs nominal: {verdict}")
     for note in r.notes:
         lines.append(f"- {note}")
+    lines.append(f"- Constraints: peak stroke <= {r.limits['stroke_limit_m'] * 1e3:g} mm at every "
+                 f"shoe; peak motor force <= {r.limits['force_limit_N']:g} N under the pulse; ride "
+                 f"RMS force <= {r.limits['max_rms_force_N']:g} N; the optimiser keeps "
+                 f"{r.limits['constraint_margin']:.0%} of each; "
+                 + (f"every damping ratio >= {r.limits['min_damping_ratio']:g}"
+                    if r.limits["min_damping_ratio"] > 0 else "no damping-ratio floor set")
+                 + "; " + (f"every natural frequency >= {r.limits['lowest_frequency_min_hz']:g} Hz"
+                           if r.limits["lowest_frequency_min_hz"] > 0
+                           else "no natural-frequency floor set")
+                 + " ([design] min_damping_ratio, lowest_frequency_min_hz in the problem file).")
+    infeasible = [(k, e.load_kg) for k, o in r.outcomes.items() for e in o.verification
+                  if not e.feasible and k != "baseline"]
+    if infeasible:
+        lines.append("- **Verification found constraint violations** (exact metrics): "
+                     + ", ".join(f"{_LABELS.get(k, k)} at {m:.0f} kg" for k, m in infeasible[:10])
+                     + ("..." if len(infeasible) > 10 else ""))
+    else:
+        lines.append("- Every optimised design meets every constraint at every verification load "
+                     "(exact metrics).")
     lines += ["", "## Per-load verification (exact metrics)", "",
               "| load [kg] | " + " | ".join(f"{_LABELS.get(k, k)}: objective" for k in r.outcomes)
-              + " | robust passive: peak stroke [mm] | robust passive: ride floor RMS x / y [mg] |",
-              "|---" * (len(r.outcomes) + 3) + "|"]
+              + " | robust passive: peak stroke [mm] | robust passive: ride floor RMS x / y [mg] "
+                "| feasible (each design) |",
+              "|---" * (len(r.outcomes) + 4) + "|"]
     for k in range(len(r.verification_loads_kg)):
         e = rob.verification[k]
         lines.append(f"| {e.load_kg:.0f} | " + " | ".join(
             f"{o.verification[k].objective:.4f}" for o in r.outcomes.values())
             + f" | {e.peak_stroke_m * 1e3:.2f} | {e.terms.get('ride_acc_x', 0) / MG_M_S2:.2f} / "
-              f"{e.terms.get('ride_acc_y', 0) / MG_M_S2:.2f} |")
+              f"{e.terms.get('ride_acc_y', 0) / MG_M_S2:.2f} | "
+            + " ".join("yes" if o.verification[k].feasible else "**no**"
+                       for o in r.outcomes.values()) + " |")
     lines += ["", "## Modes of the recommended passive shoe", "",
               "| empty: f [Hz] | zeta | dominant | full: f [Hz] | zeta | dominant |",
               "|---|---|---|---|---|---|"]

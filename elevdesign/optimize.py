@@ -180,7 +180,7 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
     for load in loads:
         terms, cons, a_cl = F(theta, parameter_vector(problem, load))
         J_list.append(_aggregate(terms, term_names, weights, refs))
-        g_list.append(cons / ca.DM(limits) - 1.0)
+        g_list.append(cons / ca.DM(limits * spec.constraint_margin) - 1.0)
         if modal is not None:
             g_list.append(modal(a_cl))
     s0 = np.clip((base[[VARIABLES.index(v) for v in free]] - lo) / np.where(hi > lo, hi - lo, 1),

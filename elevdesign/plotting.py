@@ -174,8 +174,9 @@ def plot_objective_vs_load(curves: dict[str, tuple[Sequence[float], Sequence[flo
                            design_loads: Sequence[float] = ()) -> None:
     """Verified objective against passenger load, one line per design."""
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    for label, (loads, values) in curves.items():
-        ax.plot(loads, values, "o-", ms=3, label=label)
+    styles = ["o-", "s--", "^:", "d-.", "x-"]  # distinct, so coinciding designs stay visible
+    for k, (label, (loads, values)) in enumerate(curves.items()):
+        ax.plot(loads, values, styles[k % len(styles)], ms=4, mfc="none", label=label)
     for load in design_loads:
         ax.axvline(load, color="0.8", lw=0.8, zorder=0)
     ax.set_xlabel("passenger load [kg]  (grey: design loads)")

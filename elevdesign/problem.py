@@ -197,8 +197,8 @@ class SkyhookSpec:
 class DesignVariable:
     """Bounds of one design variable; ``fixed`` keeps it at the problem's current value."""
 
-    lower: float = spec(low=0, high=1e9, doc="lower bound (SI unit of the variable)")
-    upper: float = spec(low=0, high=1e9, doc="upper bound (SI unit of the variable)")
+    lower: float = spec(low=0, high=1e9, doc="lower bound (unit of the variable)")
+    upper: float = spec(low=0, high=1e9, doc="upper bound (unit of the variable)")
     fixed: bool = spec(default=False, doc="keep at the problem's value")
 
 
@@ -258,6 +258,10 @@ class DesignSpec:
                             doc="values per free variable of the brute-force check")
     max_rms_force_N: float = spec("N", low=0, low_open=True, high=1e6, default=100.0,
                                   doc="RMS motor force limit under the ride spectrum")
+    constraint_margin: float = spec(low=0.5, high=1.0, default=0.95,
+                                    doc="the optimiser keeps strokes and forces below this "
+                                        "fraction of their limits (its 20 ms trajectories miss "
+                                        "peaks between samples); verification uses the full limit")
     min_damping_ratio: float = spec(low=0, high=1, default=0.0,
                                     doc="lowest damping ratio allowed for any mode (0: off)")
     lowest_frequency_min_hz: float = spec("Hz", low=0, high=100, default=0.0,

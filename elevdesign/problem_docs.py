@@ -10,6 +10,7 @@ from .problem import (
     ActuatorSpec,
     CarSpec,
     ControlSpec,
+    DesignSpec,
     LoadSpec,
     PulseScenario,
     RideScenario,
@@ -64,6 +65,10 @@ def problem_file_reference() -> str:
     lines += _table("`[actuator]`", ActuatorSpec, "actuator")
     lines += _table("`[sensors]`", SensorSpec, "sensors")
     lines += _table("`[control.pd]` and `[control.skyhook]`", ControlSpec, "control")
+    lines += ["`[design]` (optional) sets up `elevdesign design`; each variable's bounds are a "
+              "table `[design.variables.NAME]` with `lower`, `upper` and `fixed` "
+              "(the defaults below).", ""]
+    lines += _table("`[design]`", DesignSpec, "design")
     lines += ["## `[scenarios.NAME]`", "",
               "Each scenario is a table named by the user; `kind` selects its fields.", ""]
     lines += _table('scenario of `kind = "pulse"`', PulseScenario, "scenarios.NAME")

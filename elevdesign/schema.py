@@ -226,16 +226,21 @@ def parse_dataclass(cls: type, table: Mapping[str, Any], path: str, source: Sour
     return cls(**values)
 
 
-def describe_fields(cls: type, path: str = "") -> list[tuple[str, str, str, str, str]]:
+def describe_fields(cls: type, path: str = "", defaults: Any = None
+                    ) -> list[tuple[str, str, str, str, str]]:
     """Rows ``(dotted field, unit, allowed, default, doc)`` for documentation of a schema
-    (default ``"required"`` for a field the file must give)."""
+    (default ``"required"`` for a field the file must give). ``defaults`` is an instance
+    whose values are the defaults (for a sub-table whose parent field has a default)."""
     rows = []
     hints = typing.get_type_hints(cls)
     for fld in dataclasses.fields(cls):
         full = f"{path}.{fld.name}" if path else fld.name
         tp, optional = _unwrap_optional(hints[fld.name])
+        own_default = getattr(defaults, fld.name) if defaults is not None else fld.default
         if dataclasses.is_dataclass(tp):
-            if not optional:  # optional sub-tables are documented on their own
+            if dataclasses.is_dataclass(own_default):
+                rows.extend(describe_fields(tp, full, own_default))
+            elif not optional:  # optional sub-tables are documented on their own
                 rows.extend(describe_fields(tp, full))
             continue
         meta = fld.metadata
@@ -247,11 +252,11 @@ def describe_fields(cls: type, path: str = "") -> list[tuple[str, str, str, str,
             allowed = "list of " + ", ".join(str(c) for c in meta["item_choices"])
         else:
             allowed = meta["range"].describe("") + (" (integer)" if tp is int else "")
-        if fld.default is dataclasses.MISSING:
+        if own_default is dataclasses.MISSING:
             default = "required"
-        elif fld.default is None:
+        elif own_default is None:
             default = "common value"
         else:
-            default = repr(fld.default).lower() if tp is bool else f"{fld.default!r}"
+            default = repr(own_default).lower() if tp is bool else f"{own_default!r}"
         rows.append((full, meta.get("unit", ""), allowed, default, meta.get("doc", "")))
     return rows

@@ -1,0 +1,78 @@
+"""``elevdesign design`` end to end on the paper problem, and its acceptance checks.
+
+One run (reduced settings: 2 design loads, 1 start, a 3-point grid; still 21 verification
+loads over the full envelope and the full 30 s pulse) serves every check, to keep the
+suite fast. The full-settings run is ``benchmarks/bench_design.py``.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from elevdesign.cli import main
+
+from .conftest import PAPER
+
+REDUCED = ["--set", "design.loads=2", "--set", "design.multistart=1",
+           "--set", "design.grid_points=3", "--set", "design.verification_loads=21"]
+
+
+@pytest.fixture(scope="module")
+def design_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("design")
+    status = main(["design", str(PAPER), "--out", str(out), "--passive-only", *REDUCED])
+    return status, out, json.loads((out / "spec.json").read_text())
+
+
+def test_design_writes_spec_and_succeeds(design_run):
+    status, out, spec = design_run
+    assert status == 0 and spec["all_converged"]
+    assert (out / "objective_vs_load.png").read_bytes()[:4] == b"\x89PNG"
+    text = (out / "SPEC.md").read_text()
+    for heading in ("Recommended passive shoe", "Designs compared", "Per-load verification",
+                    "Modes of the recommended passive shoe", "Solver"):
+        assert heading in text
+    rob = spec["designs"]["robust_passive"]
+    assert rob["optimization"]["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert len(rob["verification"]) == 21
+    assert set(spec["tolerance_band"]) == {"ke_x", "ke_y", "ce_x", "ce_y"}
+    assert {"empty", "full"} == set(spec["modes"])
+
+
+def test_robust_passive_beats_paper_and_grid(design_run):
+    # Acceptance: the verified worst case (21 loads, exact metrics) of the optimised passive
+    # design is no worse than the paper's ke/ce and no worse than the grid search's best.
+    _, _, spec = design_run
+    rob = spec["designs"]["robust_passive"]["verified_worst_objective"]
+    base = spec["designs"]["baseline"]["verified_worst_objective"]
+    grid = spec["grid_search"]["best_worst_objective"]
+    assert rob <= base
+    assert rob <= grid * (1 + 1e-9)
+
+
+def test_robust_versus_nominal(design_run):
+    # Acceptance: the envelope design's worst case beats the empty-car design's, or the
+    # report explains why they coincide (same worst load; difference within smoothing).
+    _, out, spec = design_run
+    rob = spec["designs"]["robust_passive"]
+    nom = spec["designs"]["nominal_passive"]
+    text = (out / "SPEC.md").read_text()
+    if rob["verified_worst_objective"] < nom["verified_worst_objective"] * (1 - 1e-3):
+        assert "better than the empty-car design" in text
+    else:
+        assert "coincide" in text
+        assert rob["verified_worst_load_kg"] == nom["verified_worst_load_kg"]
+        assert rob["verified_worst_objective"] <= nom["verified_worst_objective"] * 1.02
+
+
+def test_design_solver_failure_exits_nonzero(tmp_path, capsys):
+    # IPOPT stopped after 2 iterations: reported, best verified point written, exit 1.
+    status = main(["design", str(PAPER), "--out", str(tmp_path), "--passive-only", *REDUCED,
+                   "--set", "design.max_iterations=2", "--set", "design.grid_points=2"])
+    assert status == 1
+    assert "did not converge" in capsys.readouterr().err
+    text = (tmp_path / "SPEC.md").read_text()
+    assert "NOT CONVERGED" in text and "Maximum_Iterations_Exceeded" in text
+    assert json.loads((tmp_path / "spec.json").read_text())["all_converged"] is False
