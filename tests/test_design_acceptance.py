@@ -76,3 +76,22 @@ def test_design_solver_failure_exits_nonzero(tmp_path, capsys):
     text = (tmp_path / "SPEC.md").read_text()
     assert "NOT CONVERGED" in text and "Maximum_Iterations_Exceeded" in text
     assert json.loads((tmp_path / "spec.json").read_text())["all_converged"] is False
+
+
+def test_natural_frequency_floor_holds_over_the_envelope():
+    # With `design.lowest_frequency_min_hz` the optimiser keeps every mode above the floor
+    # (eigenvalue constraints with exact derivatives); the exact verification at 21 loads
+    # confirms it, and the floor binds (the unconstrained optimum has a 0.46 Hz mode).
+    from elevdesign import load_problem
+    from elevdesign.design_job import PASSIVE
+    from elevdesign.design_verify import evaluate_design
+    from elevdesign.optimize import design_loads, optimize_design
+
+    problem = load_problem(PAPER, ["design.lowest_frequency_min_hz=0.8", "design.loads=2"])
+    res = optimize_design(problem, PASSIVE, False, multistart=1)
+    assert res.success
+    refs = {"ride_acc_x": 1.0, "ride_acc_y": 1.0, "pulse_peak_x": 1.0, "pulse_peak_y": 1.0,
+            "pulse_iae_x": 1.0, "pulse_iae_y": 1.0}
+    evals = evaluate_design(problem, res.vector(), design_loads(problem, 21), False, refs)
+    lowest = min(e.lowest_frequency_hz for e in evals)
+    assert 0.8 * (1 - 1e-6) <= lowest < 0.85
