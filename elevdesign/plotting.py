@@ -18,13 +18,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .atomic_io import write_bytes_atomic
-from .modal import Mode
 from .results import SimulationResult
 from .ride_quality import wd_filter
 from .sweeps import SweepResult
 from .units import MG_M_S2
 
-__all__ = ["Trace", "plot_six_panel", "plot_modes", "plot_sweep", "plot_floor_acceleration",
+__all__ = ["Trace", "plot_six_panel", "plot_sweep", "plot_floor_acceleration",
            "plot_objective_vs_load",
            "save_figure"]
 
@@ -92,22 +91,6 @@ def plot_six_panel(traces: Sequence[Trace], path: str | os.PathLike[str],
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    save_figure(fig, path)
-
-
-def plot_modes(modes: Sequence[Mode], path: str | os.PathLike[str], title: str = "") -> None:
-    """Natural frequency against damping ratio, one labelled marker per mode."""
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for m in modes:
-        ax.plot(m.frequency_hz, m.damping_ratio * 100, "o", color="C0")
-        ax.annotate(m.dominant, (m.frequency_hz, m.damping_ratio * 100), fontsize=7,
-                    textcoords="offset points", xytext=(4, 2))
-    ax.set_xscale("log")
-    ax.set_xlabel("natural frequency [Hz]")
-    ax.set_ylabel("damping ratio [%]")
-    ax.grid(True, which="both", alpha=0.3)
-    if title:
-        ax.set_title(title)
     save_figure(fig, path)
 
 
