@@ -91,7 +91,6 @@ def simulate_closed_loop(plants: Plant | Sequence[Plant],
     keep = list(aug[0].output_names if outputs is None else outputs)
     for name in keep:
         aug[0].output_index(name)
-    meas_idx = [aug[0].output_index(n) for n in controller.measurement_names]
     keep_idx = [aug[0].output_index(n) for n in keep]
 
     nc, ns = len(plants), len(excitations)
@@ -103,8 +102,9 @@ def simulate_closed_loop(plants: Plant | Sequence[Plant],
     disc = [discretize_zoh(p.A, p.B, p.C, p.D, dt) for p in aug]
     Ad = np.stack([d.Ad for d in disc])                           # (c, n, n)
     Bd = np.stack([d.Bd for d in disc])                           # (c, n, nu)
-    Cm = np.stack([p.C[meas_idx] for p in aug])
-    Dm = np.stack([p.D[meas_idx] for p in aug])
+    meas = [p.signal_matrices(controller.measurement_names) for p in aug]  # outputs or states
+    Cm = np.stack([c for c, _ in meas])
+    Dm = np.stack([d for _, d in meas])
     Ck = np.stack([p.C[keep_idx] for p in aug])
     Dk = np.stack([p.D[keep_idx] for p in aug])
     case_of = np.repeat(np.arange(nc), ns)                        # run -> case

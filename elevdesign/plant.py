@@ -146,6 +146,28 @@ class Plant:
             raise ModelError(f"unknown output {name!r}; outputs are: "
                              f"{', '.join(self.output_names)}") from None
 
+    def signal_matrices(self, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+        """``(C, D)`` rows of the named outputs, or of states (a state ``x_i`` is the row
+        ``e_i`` with no feed-through): what a controller that measures them reads."""
+        rows_c, rows_d = [], []
+        for n in names:
+            if n in self.output_names:
+                k = self.output_names.index(n)
+                rows_c.append(self.C[k])
+                rows_d.append(self.D[k])
+            elif n in self.state_names:
+                e = np.zeros(self.n_states)
+                e[self.state_names.index(n)] = 1.0
+                rows_c.append(e)
+                rows_d.append(np.zeros(len(self.input_names)))
+            else:
+                raise ModelError(f"unknown signal {name_hint(n)}; outputs are: "
+                                 f"{', '.join(self.output_names)}; states are: "
+                                 f"{', '.join(self.state_names)}")
+        nu = len(self.input_names)
+        return (np.array(rows_c).reshape(len(names), self.n_states),
+                np.array(rows_d).reshape(len(names), nu))
+
     def select_outputs(self, names: Sequence[str]) -> Plant:
         """The same plant with only the outputs ``names`` (in that order)."""
         idx = [self.output_index(n) for n in names]
@@ -227,6 +249,11 @@ def build_plants(parameter_sets: Sequence[Mapping[str, float]],
                             output_names=out_names, parameters=dict(parameter_sets[j]),
                             load_kg=loads[j]))
     return plants
+
+
+def name_hint(name: str) -> str:
+    """``'name'`` quoted for messages."""
+    return repr(name)
 
 
 def _known(name: str) -> str:

@@ -1,0 +1,85 @@
+"""MPC of the active shoe: the law it claims, its constraints, its solvers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from elevdesign import ActuatorModel, build_plant, excitation_for, simulate_closed_loop
+from elevdesign.mpc import QP_SOLVERS, MPCController, default_weights
+
+from .conftest import short_problem
+
+XY1 = (("x", 1), ("y", 1))
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return build_plant(short_problem(3.0), 0.0, actuators=XY1)
+
+
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_unconstrained_first_move_equals_lqr(plant, solver):
+    # Acceptance: constraints inactive, long horizon: the first move equals the
+    # infinite-horizon LQR (DARE) feedback to 1e-6 relative.
+    act = ActuatorModel(XY1, force_limit_N=1e9, lag_s=0.002)
+    mpc = MPCController(plant, act, default_weights(), horizon=40, stroke_limit_m=1.0,
+                        solver=solver)
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        x0 = rng.standard_normal(mpc._A.shape[0]) * 1e-4
+        plan, ok = mpc.solve(x0)
+        assert ok
+        lqr = -mpc.lqr_K @ x0
+        np.testing.assert_allclose(plan[0], lqr, rtol=1e-6, atol=1e-9 * np.abs(lqr).max())
+
+
+def _qp_reference(mpc: MPCController, x0: np.ndarray) -> np.ndarray:
+    """The same QP solved independently with cvxpy + Clarabel."""
+    import cvxpy as cp
+
+    n = mpc._H.shape[0]
+    z = cp.Variable(n)
+    dx = mpc._Ax @ x0
+    lim = mpc.stroke_limit_m
+    g = np.r_[mpc._Gu @ x0, mpc._g_slack]
+    prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(mpc._H)) + g @ z),
+                      [mpc._A_qp @ z <= np.r_[lim - dx, lim + dx], z >= mpc._lbx,
+                       z <= mpc._ubx])
+    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+    assert prob.status == "optimal"
+    N, nu = mpc._N, mpc._nu
+    return (z.value[:N * nu] * mpc._scale).reshape(N, nu)
+
+
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_every_solver_matches_a_reference_with_active_constraints(plant, solver):
+    act = ActuatorModel(XY1, force_limit_N=300.0, lag_s=0.002)
+    mpc = MPCController(plant, act, default_weights(), horizon=20, stroke_limit_m=0.002,
+                        solver=solver)
+    x0 = np.zeros(mpc._A.shape[0])
+    x0[:13] = 4 * np.r_[3e-3, -2e-3, 1e-3, 5e-4, -8e-4, 6e-3, 0, 0, 2e-3, -5e-3, 0, 0, 0]
+    plan, ok = mpc.solve(x0)
+    ref = _qp_reference(mpc, x0)
+    assert ok
+    assert np.abs(ref).max() >= 299.0          # the force limit is active
+    np.testing.assert_allclose(plan, ref, atol=1e-3 * 300.0)   # 0.3 N on 300 N
+
+
+def test_force_limit_holds_and_soft_stroke_limit_binds(plant):
+    # Acceptance: the motor force never exceeds the limit; with a stroke limit the pulse
+    # must violate (2 mm), the QP stays feasible (no failures) and the overshoot is known.
+    problem = short_problem(3.0)
+    exc = excitation_for(problem, "pulse_xy")
+    act = ActuatorModel(XY1, force_limit_N=300.0, lag_s=0.002)
+    mpc = MPCController(plant, act, default_weights(), horizon=20, stroke_limit_m=0.002)
+    res = simulate_closed_loop(plant, exc, mpc, actuator=act)
+    for ax in "xy":
+        assert np.abs(res.signal(f"motor_force_{ax}1_N")).max() <= 300.0 + 1e-9
+        assert np.abs(res.signal(f"command_{ax}1_N")).max() <= 300.0 + 1e-9
+    assert mpc.failures == 0
+    stroke = max(np.abs(res.signal(f"delta_{ax}{i}_m")).max() for ax in "xy" for i in (1, 2, 3, 4))
+    assert stroke > 0.002          # the limit binds: the rail alone pushes shoe 1 further
+    timing = mpc.timing()
+    assert timing["p99_s"] > 0 and timing["failures"] == 0
+    assert len(mpc.solve_times_s) == exc.time_s.size
