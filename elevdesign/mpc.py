@@ -75,7 +75,7 @@ class MPCController:
     plant: Plant
     actuator: ActuatorModel
     output_weights: Mapping[str, float]
-    force_weight: float = 1e-8
+    force_weight: float = 1e-4
     horizon: int = 20
     sample_time_s: float = 1e-3
     stroke_limit_m: float = 0.01
