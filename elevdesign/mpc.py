@@ -13,8 +13,10 @@ change (parameters: the state). Decision variables are forces scaled by the forc
 A solver failure never crashes the loop: the step falls back to the previous plan's next
 move (or zero force), and is counted.
 
-Measurements: the full state of the prediction model (``measurement_names`` are its state
-names; the closed-loop simulator supplies states by name).
+Measurements: either the full state of the prediction model (``measurement_names`` are
+its state names; the closed-loop simulator supplies states by name), or the car's sensors
+through a :class:`~elevdesign.estimator.DisturbanceKalmanFilter`, whose estimated rail
+offsets the prediction then holds over the horizon.
 """
 
 from __future__ import annotations
@@ -70,6 +72,12 @@ class MPCController:
         L1 penalty per metre of stroke excess (per step).
     solver : str
         One of :data:`QP_SOLVERS`.
+    estimator : DisturbanceKalmanFilter, optional
+        Estimate state and rail offsets from the car's sensors (default: read the full
+        state, no rail knowledge).
+    use_disturbance : bool
+        With an estimator: predict with the estimated rail offsets held over the horizon
+        (False: the no-disturbance-model variant, for comparison).
     """
 
     plant: Plant
@@ -81,6 +89,8 @@ class MPCController:
     stroke_limit_m: float = 0.01
     stroke_penalty: float = 1e4
     solver: str = "daqp"
+    estimator: object | None = None
+    use_disturbance: bool = True
     solve_times_s: list[float] = field(default_factory=list, init=False, repr=False)
     failures: int = field(default=0, init=False)
 
@@ -90,9 +100,11 @@ class MPCController:
         model = actuated_plant(self.plant, self.actuator)
         f_idx = model.force_input_indices
         self.force_names = tuple(model.input_names[k] for k in f_idx)
-        self.measurement_names = model.state_names
+        self.measurement_names = (model.state_names if self.estimator is None
+                                  else tuple(self.estimator.sensors))
         sysd = discretize_zoh(model.A, model.B, model.C, model.D, self.sample_time_s)
         A, B = sysd.Ad, sysd.Bd[:, f_idx]
+        Bw = sysd.Bd[:, model.rail_input_indices]
         self._A, self._B = A, B
         names = list(self.output_weights)
         Cy, Dy = model.signal_matrices(names)
@@ -115,6 +127,11 @@ class MPCController:
             for j in range(k):
                 Omega[k * n:(k + 1) * n, j * nu:(j + 1) * nu] = (
                     np.linalg.matrix_power(A, k - 1 - j) @ B)
+        Theta = np.zeros(((N + 1) * n, Bw.shape[1]))        # response to rails held at w
+        acc = np.zeros((n, Bw.shape[1]))
+        for k in range(1, N + 1):
+            acc = A @ acc + Bw
+            Theta[k * n:(k + 1) * n] = acc
         Qbar = scipy.linalg.block_diag(*([Q] * N + [P]))
         Sbar = np.zeros(((N + 1) * n, N * nu))
         for k in range(N):
@@ -124,15 +141,19 @@ class MPCController:
                                 if np.isfinite(self.actuator.force_limit_N) else 1e3), N)
         Hu = 2 * (Omega.T @ Qbar @ Omega + Omega.T @ Sbar + Sbar.T @ Omega + Rbar)
         Gu = 2 * (Omega.T @ Qbar @ Psi + Sbar.T @ Psi)            # g_u = Gu x0
+        Gw = 2 * (Omega.T @ Qbar @ Theta + Sbar.T @ Theta)        # + Gw w
         Hu = scale[:, None] * Hu * scale[None, :]
         Gu = scale[:, None] * Gu
+        Gw = scale[:, None] * Gw
         # soft stroke constraints |C_d x_k| <= limit + s_k, k = 1..N
         Cd, _ = model.signal_matrices([f"delta_{ax}{i}_m" for ax in "xy" for i in range(1, 5)])
         nd = Cd.shape[0]
-        rows_u, rows_x = [], []
+        rows_u, rows_x, rows_w = [], [], []
         for k in range(1, N + 1):
             rows_u.append(Cd @ Omega[k * n:(k + 1) * n] * scale[None, :])
             rows_x.append(Cd @ Psi[k * n:(k + 1) * n])
+            rows_w.append(Cd @ Theta[k * n:(k + 1) * n])
+        self._Aw = np.vstack(rows_w)
         Au = np.vstack(rows_u)                                   # (N nd, N nu)
         self._Ax = np.vstack(rows_x)                             # (N nd, n)
         slack_map = np.kron(np.eye(N), np.ones((nd, 1)))         # (N nd, N)
@@ -144,6 +165,7 @@ class MPCController:
         H[N * nu:, N * nu:] = 1e-6 * np.eye(N)
         self._H = 0.5 * (H + H.T)
         self._Gu = Gu
+        self._Gw = Gw
         self._g_slack = np.full(N, self.stroke_penalty * self.stroke_limit_m) * slack_scale
         self._A_qp = A_qp
         self._nu, self._N, self._nd = nu, N, nd
@@ -165,14 +187,23 @@ class MPCController:
     def reset(self) -> None:
         """Forget warm starts, the previous plan, timing and failure counts."""
         self._plans: dict[int, np.ndarray] = {}
+        self._applied: dict[int, np.ndarray] = {}
+        if self.estimator is not None:
+            self.estimator.reset()
         self.solve_times_s = []
         self.failures = 0
 
-    def solve(self, x0: np.ndarray, warm: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
-        """The QP at state ``x0``: (plan of forces (N, n_forces) in N, success)."""
+    def solve(self, x0: np.ndarray, warm: np.ndarray | None = None,
+              rail_m: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+        """The QP at state ``x0`` (rails held at ``rail_m`` over the horizon, default 0):
+        (plan of forces (N, n_forces) in N, success)."""
         N, nu, nd = self._N, self._nu, self._nd
-        g = np.r_[self._Gu @ x0, self._g_slack]
+        gu = self._Gu @ x0
         dx = self._Ax @ x0
+        if rail_m is not None:
+            gu = gu + self._Gw @ rail_m
+            dx = dx + self._Aw @ rail_m
+        g = np.r_[gu, self._g_slack]
         lim = self.stroke_limit_m
         uba = np.r_[lim - dx, lim + dx]
         args = {"h": self._H_dm, "a": self._A_dm, "g": g, "lba": -np.inf * np.ones(2 * N * nd),
@@ -189,6 +220,7 @@ class MPCController:
         m = np.atleast_2d(measurement)
         out = np.zeros((m.shape[0], self._nu))
         for r in range(m.shape[0]):
+            x0, rail = self._state_of(r, m[r])
             prev = self._plans.get(r)
             warm = None
             if prev is not None:
@@ -196,7 +228,7 @@ class MPCController:
                 warm = np.r_[shifted.ravel(), np.zeros(self._N)]
             t0 = time.perf_counter()
             try:
-                plan, ok = self.solve(m[r], warm)
+                plan, ok = self.solve(x0, warm, rail)
             except RuntimeError:
                 plan, ok = None, False
             self.solve_times_s.append(time.perf_counter() - t0)
@@ -206,7 +238,17 @@ class MPCController:
                     else np.zeros((self._N, self._nu))
             self._plans[r] = plan
             out[r] = np.clip(plan[0], -self.actuator.force_limit_N, self.actuator.force_limit_N)
+            self._applied[r] = out[r].copy()
         return out
+
+    def _state_of(self, run: int, measurement: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(state, rail offsets) from the measurement: the measurement itself (full state),
+        or the estimator's answer."""
+        if self.estimator is None:
+            return measurement, None
+        f_prev = self._applied.get(run, np.zeros(self._nu))
+        x, w = self.estimator.update(run, measurement, f_prev)
+        return x, (w if self.use_disturbance else None)
 
     def timing(self) -> dict[str, float]:
         """Per-step solve time statistics, s (median, p99, max) and the failure count."""

@@ -83,3 +83,29 @@ def test_force_limit_holds_and_soft_stroke_limit_binds(plant):
     timing = mpc.timing()
     assert timing["p99_s"] > 0 and timing["failures"] == 0
     assert len(mpc.solve_times_s) == exc.time_s.size
+
+
+def test_kalman_filter_estimates_a_rail_offset_at_the_far_shoe(plant):
+    # The car's sensors (accelerometers, gap sensors) through the steady-state filter: a
+    # 5 mm rail step at shoe 4 is estimated within 15 % half a second later, on the right
+    # rail; the leaky disturbance model then bleeds it slowly into the unobservable common
+    # offset of all rails (time constant 5 s), so the estimate decays, as designed.
+    from elevdesign import simulate, step, time_grid
+    from elevdesign.actuator import actuated_plant
+    from elevdesign.estimator import DisturbanceKalmanFilter
+
+    problem = short_problem(3.0)
+    act = ActuatorModel(XY1, lag_s=0.002)
+    kf = DisturbanceKalmanFilter(plant, act)
+    assert kf.error_spectral_radius < 1.0
+    t = time_grid(problem.simulation)
+    exc = step(t, [4], "x", 0.005, 0.5)
+    aug = actuated_plant(plant, act).select_outputs(list(kf.sensors))
+    y = simulate(aug, exc, store_states=False).outputs[0, 0]
+    kf.reset()
+    est = np.array([kf.update(0, y[k], np.zeros(2))[1] for k in range(t.size)])
+    i = list(plant.input_names).index("rail_x4_m")
+    at_1s = est[999]
+    assert at_1s[i] == pytest.approx(0.005, rel=0.15)
+    assert np.abs(np.delete(at_1s, i)).max() < 0.2 * 0.005
+    assert est[-1, i] < at_1s[i]        # the designed slow leak
