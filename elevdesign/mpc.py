@@ -78,6 +78,10 @@ class MPCController:
     use_disturbance : bool
         With an estimator: predict with the estimated rail offsets held over the horizon
         (False: the no-disturbance-model variant, for comparison).
+    prediction_step_s : float, optional
+        Step of the prediction model (default: ``sample_time_s``). A longer step (move
+        blocking: each planned force held for it) stretches the horizon in time at the same
+        QP size; the controller still re-plans every ``sample_time_s``.
     """
 
     plant: Plant
@@ -91,6 +95,7 @@ class MPCController:
     solver: str = "daqp"
     estimator: object | None = None
     use_disturbance: bool = True
+    prediction_step_s: float | None = None
     solve_times_s: list[float] = field(default_factory=list, init=False, repr=False)
     failures: int = field(default=0, init=False)
 
@@ -102,7 +107,10 @@ class MPCController:
         self.force_names = tuple(model.input_names[k] for k in f_idx)
         self.measurement_names = (model.state_names if self.estimator is None
                                   else tuple(self.estimator.sensors))
-        sysd = discretize_zoh(model.A, model.B, model.C, model.D, self.sample_time_s)
+        step = self.prediction_step_s or self.sample_time_s
+        if step < self.sample_time_s:
+            raise ModelError(f"prediction_step_s {step!r} is shorter than the sample time")
+        sysd = discretize_zoh(model.A, model.B, model.C, model.D, step)
         A, B = sysd.Ad, sysd.Bd[:, f_idx]
         Bw = sysd.Bd[:, model.rail_input_indices]
         self._A, self._B = A, B

@@ -109,3 +109,18 @@ def test_kalman_filter_estimates_a_rail_offset_at_the_far_shoe(plant):
     assert at_1s[i] == pytest.approx(0.005, rel=0.15)
     assert np.abs(np.delete(at_1s, i)).max() < 0.2 * 0.005
     assert est[-1, i] < at_1s[i]        # the designed slow leak
+
+
+def test_prediction_step_option(plant):
+    # Move blocking: the horizon in time grows with the prediction step; a step shorter
+    # than the controller's sample time is refused.
+    from elevdesign.errors import ModelError
+
+    act = ActuatorModel(XY1, force_limit_N=300.0, lag_s=0.002)
+    mpc = MPCController(plant, act, default_weights(), horizon=10, prediction_step_s=0.02)
+    x0 = np.zeros(mpc._A.shape[0])
+    x0[0] = 1e-3
+    plan, ok = mpc.solve(x0)
+    assert ok and plan.shape == (10, 2)
+    with pytest.raises(ModelError, match="shorter than the sample time"):
+        MPCController(plant, act, default_weights(), prediction_step_s=1e-4)
