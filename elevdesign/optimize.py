@@ -164,7 +164,6 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
                          "(set [design.weights] in the problem file)")
     if refs is None:
         refs = np.asarray(F(base, parameter_vector(problem, problem.load.nominal_kg))[0]).ravel()
-    # lists kept so the CasADi callbacks outlive the solver construction
     limits = _constraint_limits(problem, cons_names)
 
     lo = np.array([bounds[v].lower for v in free])
