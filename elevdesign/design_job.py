@@ -190,10 +190,12 @@ def run_design(problem: Problem, *, include_active: bool = True,
             and v > 0}
     # one normalisation for every optimisation: the baseline's smooth terms at the nominal
     # load (so every design's smoothed objective is on the same scale as the verification)
-    F, names, _ = design_function(problem, False)
+    passive_fn = design_function(problem, False)
+    active_fn = design_function(problem, True) if include_active else None
+    F, names, _ = passive_fn
     smooth_refs = np.asarray(F(base, parameter_vector(problem, problem.load.nominal_kg))[0]).ravel()
-    active_names = design_function(problem, True)[1]
-    active_refs = np.array([smooth_refs[names.index(n)] for n in active_names])
+    active_refs = (np.array([smooth_refs[names.index(n)] for n in active_fn[1]])
+                   if active_fn is not None else None)
     outcomes: dict[str, DesignOutcome] = {}
 
     def verify(label: str, values: np.ndarray, active: bool,
@@ -205,18 +207,20 @@ def run_design(problem: Problem, *, include_active: bool = True,
 
     verify("baseline", base, False, None)
     robust = optimize_design(problem, PASSIVE, False, loads=loads, label="robust passive",
-                             refs=smooth_refs)
+                             refs=smooth_refs, function=passive_fn)
     verify("robust_passive", robust.vector(), False, robust)
     nominal = optimize_design(problem, PASSIVE, False, loads=[problem.load.min_kg],
-                              label="nominal passive (empty car)", refs=smooth_refs)
+                              label="nominal passive (empty car)", refs=smooth_refs,
+                              function=passive_fn)
     verify("nominal_passive", nominal.vector(), False, nominal)
     if include_active:
         seq = optimize_design(problem, GAINS, True, loads=loads, start=robust.vector(),
                               label="sequential active (gains after the passive shoe)",
-                              refs=active_refs)
+                              refs=active_refs, function=active_fn)
         verify("sequential_active", seq.vector(), True, seq)
         co = optimize_design(problem, PASSIVE + GAINS, True, loads=loads, start=seq.vector(),
-                             label="co-design (passive and gains together)", refs=active_refs)
+                             label="co-design (passive and gains together)", refs=active_refs,
+                             function=active_fn)
         verify("codesign_active", co.vector(), True, co)
     grid_best, grid_vals = (_grid(problem, refs, loads) if include_grid else (np.nan, {}))
     rec = robust.vector()

@@ -125,7 +125,9 @@ def _aggregate(terms: ca.MX, names: list[str], weights: dict[str, float],
 def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
                     loads: Sequence[float] | None = None, start: np.ndarray | None = None,
                     label: str = "design", refs: np.ndarray | None = None,
-                    multistart: int | None = None) -> OptimizationResult:
+                    multistart: int | None = None,
+                    function: tuple[ca.Function, list[str], list[str]] | None = None
+                    ) -> OptimizationResult:
     """Minimise the worst case of the design objective over ``loads``.
 
     Parameters
@@ -148,6 +150,9 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
         Normalisation of each term (default: its value for ``start`` at the nominal load).
     multistart : int, optional
         Number of starts (default ``problem.design.multistart``).
+    function : tuple, optional
+        A prebuilt :func:`~elevdesign.design_model.design_function` result for this
+        ``problem`` and ``active`` (saves building it again).
     """
     spec = problem.design
     bounds = {v: getattr(spec.variables, v) for v in VARIABLES}
@@ -157,7 +162,7 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
         raise ModelError(f"unknown design variables {sorted(unknown)}; known: {VARIABLES}")
     base = variable_values(problem) if start is None else np.asarray(start, float)
     loads = design_loads(problem, spec.loads) if loads is None else np.asarray(loads, float)
-    F, term_names, cons_names = design_function(problem, active)
+    F, term_names, cons_names = function or design_function(problem, active)
     weights = objective_weights(problem)
     if not weights:
         raise ModelError("every design weight is zero: nothing to optimise "
