@@ -95,3 +95,22 @@ def test_natural_frequency_floor_holds_over_the_envelope():
     evals = evaluate_design(problem, res.vector(), design_loads(problem, 21), False, refs)
     lowest = min(e.lowest_frequency_hz for e in evals)
     assert 0.8 * (1 - 1e-6) <= lowest < 0.85
+
+
+def test_active_designs_and_sizing_run_end_to_end(tmp_path):
+    # The active path (sequential gains, co-design, actuator sizing) on reduced settings:
+    # one design load, one start, three verification loads. Co-design starts from the
+    # sequential optimum, so its verified worst case must not be worse (2 % smoothing slack).
+    status = main(["design", str(PAPER), "--out", str(tmp_path), "--set", "design.loads=1",
+                   "--set", "design.multistart=1", "--set", "design.grid_points=2",
+                   "--set", "design.verification_loads=3"])
+    spec = json.loads((tmp_path / "spec.json").read_text())
+    assert status == (0 if spec["all_converged"] else 1)
+    designs = spec["designs"]
+    assert {"sequential_active", "codesign_active"} <= set(designs)
+    co, seq = designs["codesign_active"], designs["sequential_active"]
+    assert co["verified_worst_objective"] <= seq["verified_worst_objective"] * 1.02
+    for run in spec["sizing"].values():
+        for motor in run["motors"].values():
+            assert motor["peak_force_N"] <= 300.0 + 1e-9
+    assert "Actuator sizing" in (tmp_path / "SPEC.md").read_text()
