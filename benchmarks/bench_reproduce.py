@@ -19,6 +19,7 @@ from elevdesign import build_plants, car_parameters, excitation_for, load_proble
 from elevdesign.active import actuator_model, pd_controller
 from elevdesign.bundled import bundled_problem_path
 from elevdesign.closed_loop import simulate_closed_loop
+from elevdesign.plant import uniform_shoe_parameters
 from elevdesign.reproduce import reproduce_study
 from elevdesign.reproduce_report import write_reproduction
 
@@ -39,7 +40,7 @@ def main() -> None:
           f"{t_total:.1f} s (target < 60 s) -> {out}")
 
     # batched vs one-at-a-time closed loop, 9 stiffnesses x 1 load, PD + compensation
-    params = [car_parameters(problem, 0.0, **{f"ke_{a}{i}_N_m": k for a in "xy" for i in range(1, 5)})
+    params = [car_parameters(problem, 0.0, **uniform_shoe_parameters({"ke_x": k, "ke_y": k}))
               for k in np.arange(1, 10) * 1e4]
     ctrl = pd_controller(problem, ke_N_m=np.array([[p["ke_x1_N_m"], p["ke_y1_N_m"]] for p in params]))
     plants = build_plants(params, actuators=problem.actuator.locations)

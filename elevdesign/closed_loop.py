@@ -21,7 +21,7 @@ from .controllers import Controller
 from .discretize import discretize_zoh
 from .errors import ModelError
 from .excitation import Excitation
-from .plant import Plant
+from .plant import Plant, case_labels
 from .results import SimulationResult
 from .sensors import SensorModel
 from .simulator import check_batch, input_array, starting_states
@@ -128,7 +128,7 @@ def simulate_closed_loop(plants: Plant | Sequence[Plant],
     CmT, DmT = Cm.transpose(0, 2, 1)[case_of], Dm.transpose(0, 2, 1)[case_of]
     limit = actuator.force_limit_N
     channel = (sensors or SensorModel()).channel(controller.measurement_names,
-                                                 controller.sample_time_s, R)
+                                                 controller.sample_time_s)
     out = np.empty((R, nt, len(keep)))
     states = np.empty((R, nt, n_aug)) if store_states else None
     applied = np.zeros((R, nt, f_idx.size))
@@ -178,6 +178,5 @@ def simulate_closed_loop(plants: Plant | Sequence[Plant],
         states=None if states is None else states.reshape(nc, ns, nt, n_aug),
         output_names=out_names, input_names=first.input_names,
         state_names=aug[0].state_names,
-        case_labels=tuple(f"load={p.load_kg:g}kg" if np.isfinite(p.load_kg) else str(c)
-                          for c, p in enumerate(plants)),
+        case_labels=case_labels(plants),
         scenario_names=tuple(e.name for e in excitations))

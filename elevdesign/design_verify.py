@@ -29,7 +29,7 @@ from .eigen_callback import modal_values
 from .excitation import excitation_for
 from .metrics import signal_metrics
 from .optimize import TERM_GROUPS, objective_weights
-from .plant import Plant, build_plants, car_parameters
+from .plant import Plant, build_plants, car_parameters, uniform_shoe_parameters
 from .problem import Problem
 from .ride_quality import wd_zpk
 from .simulator import simulate
@@ -59,13 +59,9 @@ class LoadEvaluation:
 
 
 def _replace(values: np.ndarray) -> dict[str, float]:
+    """Per-shoe ke/ce of a design vector (the same at every shoe of an axis)."""
     v = dict(zip(VARIABLES, values, strict=True))
-    out = {}
-    for ax in AXES:
-        for i in SHOES:
-            out[f"ke_{ax}{i}_N_m"] = v[f"ke_{ax}"]
-            out[f"ce_{ax}{i}_N_s_m"] = v[f"ce_{ax}"]
-    return out
+    return uniform_shoe_parameters({k: v[k] for k in ("ke_x", "ke_y", "ce_x", "ce_y")})
 
 
 def _gains(problem: Problem, values: np.ndarray) -> Problem:

@@ -169,12 +169,11 @@ class MPCController:
         nz = N * nu + N
         H = np.zeros((nz, nz))
         H[:N * nu, :N * nu] = Hu
-        slack_scale = 1.0 / self.stroke_limit_m
         H[N * nu:, N * nu:] = 1e-6 * np.eye(N)
         self._H = 0.5 * (H + H.T)
         self._Gu = Gu
         self._Gw = Gw
-        self._g_slack = np.full(N, self.stroke_penalty * self.stroke_limit_m) * slack_scale
+        self._g_slack = np.full(N, self.stroke_penalty)   # per metre of excess, per step
         self._A_qp = A_qp
         self._nu, self._N, self._nd = nu, N, nd
         self._scale = scale

@@ -32,7 +32,7 @@ from .load_model import mass_properties
 from .problem import Problem
 
 __all__ = ["Plant", "car_parameters", "build_plant", "build_plants", "actuator_inputs",
-           "Actuator"]
+           "Actuator", "uniform_shoe_parameters", "case_labels"]
 
 #: an actuator location: (axis, shoe), e.g. ("x", 1)
 Actuator = tuple[str, int]
@@ -49,6 +49,31 @@ def actuator_inputs(actuators: Sequence[Actuator]) -> tuple[str, ...]:
     if len(set(names)) != len(names):
         raise ModelError(f"actuator locations repeat: {list(actuators)!r}")
     return tuple(names)
+
+
+_UNIT_OF_KIND = {"ke": "N_m", "ce": "N_s_m", "kr": "N_m", "cr": "N_s_m"}
+
+
+def uniform_shoe_parameters(values: Mapping[str, float]) -> dict[str, float]:
+    """Per-shoe model parameters giving every shoe the same value per axis.
+
+    Examples
+    --------
+    >>> uniform_shoe_parameters({"ke_x": 5e4})["ke_x3_N_m"]
+    50000.0
+    """
+    out = {}
+    for key, value in values.items():
+        kind, axis = key.split("_")
+        for i in SHOES:
+            out[per_shoe_parameter(f"{kind}_{_UNIT_OF_KIND[kind]}", i, axis)] = float(value)
+    return out
+
+
+def case_labels(plants: Sequence[Plant]) -> tuple[str, ...]:
+    """``"load=<kg>kg"`` for plants made at a load, else the case index."""
+    return tuple(f"load={p.load_kg:g}kg" if np.isfinite(p.load_kg) else str(c)
+                 for c, p in enumerate(plants))
 
 
 def car_parameters(problem: Problem, load_kg: float | None = None, *,

@@ -71,17 +71,15 @@ def _table2(report: ReproduceReport) -> list[str]:
     for q in report.table2.quantities:
         tm, ti, am, ai, cm, ci = PAPER_TABLE2[q.quantity]
         if q.quantity in ("x", "y"):
-            unit, k = "m", 1.0
             ours_p = f"{q.passive_max:.4f} / {q.passive_iae:.4f}"
             ours_a = f"{q.active_max:.4f} / {q.active_iae:.4f}"
             label = f"{q.quantity} [m; IAE m s]"
         else:
-            unit, k = "deg", 180 / np.pi
+            k = 180 / np.pi
             ours_p = (f"{q.passive_max * k:.4f} / {q.passive_iae * k:.4f} "
                       f"({q.passive_max:.4f} rad)")
             ours_a = f"{q.active_max * k:.4f} / {q.active_iae * k:.4f} ({q.active_max:.4f} rad)"
             label = f"{q.quantity} [deg; IAE deg s]"
-        del unit
         lines.append(f"| {label} | {tm:.4f} / {ti:.4f} | {am:.4f} / {ai:.4f} | {cm:+.1f} % / "
                      f"{ci:+.1f} % | {ours_p} | {ours_a} | {_pct(q.max_change_pct)} / "
                      f"{_pct(q.iae_change_pct)} |")

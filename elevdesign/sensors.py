@@ -47,16 +47,15 @@ class SensorModel:
         return (self.displacement_noise_m == 0 and self.velocity_noise_m_s == 0
                 and self.acceleration_noise_m_s2 == 0 and self.delay_s == 0)
 
-    def channel(self, names: Sequence[str], sample_time_s: float, n_runs: int) -> SensorChannel:
-        """A stateful measurement channel for ``n_runs`` parallel runs."""
-        return SensorChannel(self, tuple(names), sample_time_s, n_runs)
+    def channel(self, names: Sequence[str], sample_time_s: float) -> SensorChannel:
+        """A stateful measurement channel (for any number of parallel runs)."""
+        return SensorChannel(self, tuple(names), sample_time_s)
 
 
 class SensorChannel:
     """Applies a :class:`SensorModel` to a stream of measurements (one per controller sample)."""
 
-    def __init__(self, model: SensorModel, names: tuple[str, ...], sample_time_s: float,
-                 n_runs: int) -> None:
+    def __init__(self, model: SensorModel, names: tuple[str, ...], sample_time_s: float) -> None:
         per_unit = {"m": model.displacement_noise_m, "m_s": model.velocity_noise_m_s,
                     "m_s2": model.acceleration_noise_m_s2}
         std = []
@@ -69,7 +68,6 @@ class SensorChannel:
         self._delay = int(round(model.delay_s / sample_time_s))
         self._rng = np.random.default_rng(model.seed)
         self._buffer: deque[np.ndarray] = deque()
-        self._n_runs = n_runs
 
     def measure(self, true_values: np.ndarray) -> np.ndarray:
         """Noisy, delayed measurement of ``true_values`` (n_runs, n_signals)."""

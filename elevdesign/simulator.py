@@ -24,6 +24,7 @@ from .discretize import discretize_zoh
 from .errors import ModelError
 from .excitation import Excitation
 from .plant import Plant
+from .plant import case_labels as default_case_labels
 from .results import SimulationResult
 
 __all__ = ["simulate", "decoupled_blocks", "MAX_EIGENVECTOR_CONDITION", "check_batch",
@@ -189,8 +190,7 @@ def simulate(plants: Plant | Sequence[Plant], excitations: Excitation | Sequence
         _run_direct(plants[c], dt, u, x0[c], outputs, states, c)
 
     if case_labels is None:
-        case_labels = [f"load={p.load_kg:g}kg" if np.isfinite(p.load_kg) else str(c)
-                       for c, p in enumerate(plants)]
+        case_labels = default_case_labels(plants)
     return SimulationResult(time_s=excitations[0].time_s.copy(), outputs=outputs,
                             inputs=u[None], states=states, output_names=first.output_names,
                             input_names=first.input_names, state_names=first.state_names,

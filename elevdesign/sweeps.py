@@ -14,12 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .active import active_axes, actuator_model, pd_controller, sensor_model
-from .car_model import AXES, SHOES
+from .car_model import AXES
 from .closed_loop import simulate_closed_loop
 from .errors import ModelError
 from .excitation import excitation_for
 from .metrics import signal_metrics
-from .plant import build_plants, car_parameters
+from .plant import build_plants, car_parameters, uniform_shoe_parameters
 from .problem import Problem
 from .simulator import simulate
 
@@ -99,7 +99,7 @@ def sweep(problem: Problem, parameter: str, values: Sequence[float], loads_kg: S
     params, loads_flat, value_flat = [], [], []
     for load in loads:
         for v in values:
-            replace = {f"{kind}_{ax}{i}_{parameter.split('_', 1)[1]}": v for ax in AXES for i in SHOES}
+            replace = uniform_shoe_parameters({f"{kind}_{ax}": v for ax in AXES})
             params.append(car_parameters(problem, load, **replace))
             loads_flat.append(load)
             value_flat.append(v)
