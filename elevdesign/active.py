@@ -7,13 +7,18 @@ from collections.abc import Sequence
 import numpy as np
 
 from .actuator import ActuatorModel
-from .control_laws import PDCompensationController, SkyhookController
+from .control_cost import ControlCost
+from .control_laws import PDCompensationController, SkyhookController, StateFeedbackController
 from .controllers import PassiveController
+from .estimator import DisturbanceKalmanFilter
+from .mpc import MPCController
+from .plant import Plant
 from .problem import Problem
 from .sensors import SensorModel
 
 __all__ = ["actuator_model", "sensor_model", "pd_controller", "skyhook_controller",
-           "passive_controller", "active_axes"]
+           "passive_controller", "active_axes", "control_cost", "mpc_controller",
+           "lqr_controller"]
 
 
 def active_axes(problem: Problem) -> tuple[str, ...]:
@@ -73,3 +78,58 @@ def passive_controller(problem: Problem, names: Sequence[str] | None = None) -> 
     force_names = ActuatorModel(problem.actuator.locations).force_names if names is None else names
     return PassiveController(force_names=tuple(force_names),
                              sample_time_s=problem.actuator.sample_time_s)
+
+
+def control_cost(problem: Problem) -> ControlCost:
+    """The MPC's cost (``[control.mpc]`` weights, the actuator's stroke limit) on floor
+    accelerations and car displacements in x and y: the cost every controller is judged by."""
+    m = problem.control.mpc
+    weights = {"acc_floor_x_m_s2": m.floor_acceleration_weight,
+               "acc_floor_y_m_s2": m.floor_acceleration_weight,
+               "x_m": m.displacement_weight, "y_m": m.displacement_weight}
+    return ControlCost(output_weights=weights, force_weight=m.force_weight,
+                       stroke_limit_m=problem.actuator.stroke_limit_m,
+                       stroke_penalty=m.stroke_penalty)
+
+
+def mpc_controller(problem: Problem, plant: Plant, *, estimator: str | None = None,
+                   disturbance_model: bool | None = None, preview_delay_s: float | None = None,
+                   solver: str | None = None) -> MPCController:
+    """The problem's MPC on prediction model ``plant`` (built with the actuator's forces).
+
+    Keyword arguments override ``[control.mpc]`` (``estimator``: ``"kalman"`` or
+    ``"full_state"``); ``preview_delay_s`` (the top-to-bottom-shoe delay ``(a + b) / v``)
+    turns preview on.
+    """
+    m = problem.control.mpc
+    act = actuator_model(problem)
+    kind = m.estimator if estimator is None else estimator
+    dist = m.disturbance_model if disturbance_model is None else disturbance_model
+    kf = None
+    if kind == "kalman":
+        kf = DisturbanceKalmanFilter(plant, act, sample_time_s=problem.actuator.sample_time_s,
+                                     rail_step_m=m.rail_step_m,
+                                     rail_time_constant_s=m.rail_time_constant_s)
+    cost = control_cost(problem)
+    return MPCController(
+        plant, act, cost.output_weights, force_weight=m.force_weight, horizon=m.horizon,
+        sample_time_s=problem.actuator.sample_time_s, stroke_limit_m=cost.stroke_limit_m,
+        stroke_penalty=m.stroke_penalty, stroke_check_steps=m.stroke_check_steps,
+        force_rate_limit_N_s=m.force_rate_limit_N_s or float("inf"),
+        solver=m.solver if solver is None else solver, estimator=kf,
+        use_disturbance=dist if kf is not None else False,
+        preview_delay_s=preview_delay_s, prediction_step_s=m.prediction_step_s or None)
+
+
+def lqr_controller(problem: Problem, plant: Plant) -> StateFeedbackController:
+    """Full-state LQR of the MPC's cost at the controller's sample time (infinite horizon,
+    no constraints; saturated by the actuator's limit in the loop)."""
+    m = problem.control.mpc
+    act = actuator_model(problem)
+    cost = control_cost(problem)
+    mpc = MPCController(plant, act, cost.output_weights, force_weight=m.force_weight,
+                        horizon=1, stroke_check_steps=1,
+                        sample_time_s=problem.actuator.sample_time_s)
+    return StateFeedbackController(gain=mpc.lqr_K, state_names=mpc.lqr_state_names,
+                                   force_names=mpc.force_names,
+                                   sample_time_s=problem.actuator.sample_time_s)

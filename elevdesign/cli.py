@@ -12,6 +12,8 @@ import sys
 from collections.abc import Sequence
 
 from .bundled import bundled_problem_path
+from .compare import CONTROLLERS, run_comparison
+from .compare_report import write_comparison
 from .design_job import run_design
 from .design_report import write_design
 from .errors import ElevdesignError, ModelError, ProblemError
@@ -61,6 +63,14 @@ def build_parser() -> argparse.ArgumentParser:
     des.add_argument("--out", required=True, metavar="DIR", help="output folder")
     des.add_argument("--passive-only", action="store_true",
                      help="skip the active-shoe designs (faster)")
+
+    cmp = sub.add_parser("compare", help="every controller vs the clairvoyant bound: REPORT.md, "
+                                         "comparison.csv/json, figures")
+    _add_problem_args(cmp)
+    cmp.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    cmp.add_argument("--controllers", default=None, metavar="LIST",
+                     help="comma-separated subset of: " + ", ".join(
+                         k for k in CONTROLLERS if k != "clairvoyant") + " (default: all)")
     return parser
 
 
@@ -110,6 +120,20 @@ def _run(args: argparse.Namespace) -> int:
                   "(see the Solver section of SPEC.md); the best verified points were written",
                   file=sys.stderr)
             return 1
+        return 0
+    if args.command == "compare":
+        keys = None if args.controllers is None else \
+            [k.strip() for k in args.controllers.split(",") if k.strip()]
+        bad = [k for k in keys or () if k not in CONTROLLERS]
+        if bad:
+            raise ModelError(f"--controllers: unknown {', '.join(bad)}; choose from "
+                             f"{', '.join(CONTROLLERS)}")
+        report = run_comparison(problem, keys, progress=lambda m: print(f"  {m}", flush=True))
+        paths = write_comparison(report, args.out)
+        for c in report.checks:
+            print(f"{'PASS' if c.passed else 'FAIL'}  {c.statement}: {c.detail}")
+        for path in paths:
+            print(f"wrote {path}")
         return 0
     raise AssertionError(args.command)  # pragma: no cover - argparse restricts commands
 

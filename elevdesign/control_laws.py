@@ -14,6 +14,8 @@ in which each run has its own car.
   ``g`` (1 = full compensation).
 - :class:`SkyhookController` -- sky-hook damping ``f = -c v`` with ``v`` the car's absolute
   velocity at the shoe (Su et al. 2023 use it for elevator cars).
+- :class:`StateFeedbackController` -- ``f = -K x`` on the full state (e.g. the LQR of the
+  MPC's cost, or a robust gain); the simulator's force limit saturates it.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import numpy as np
 
 from .errors import ModelError
 
-__all__ = ["PDCompensationController", "SkyhookController"]
+__all__ = ["PDCompensationController", "SkyhookController", "StateFeedbackController"]
 
 
 def _per_axis(value: float | Sequence[float] | np.ndarray, axes: tuple[str, ...],
@@ -179,3 +181,46 @@ class SkyhookController:
     def step(self, measurement: np.ndarray) -> np.ndarray:
         """Motor force (n_runs, n_axes), N."""
         return -self.c_N_s_m * np.atleast_2d(measurement)
+
+
+@dataclass
+class StateFeedbackController:
+    """Full-state feedback ``f = -K x`` (saturated by the actuator's limit in the loop).
+
+    Parameters
+    ----------
+    gain : numpy.ndarray
+        ``K`` (n_forces, n_states), N per state unit.
+    state_names : sequence of str
+        The states ``K`` multiplies (states of the actuated plant, by name).
+    force_names : sequence of str
+        Forces driven.
+    sample_time_s : float
+        Controller period, s.
+    """
+
+    gain: np.ndarray
+    state_names: Sequence[str]
+    force_names: Sequence[str]
+    sample_time_s: float = 1e-3
+
+    def __post_init__(self) -> None:
+        self.gain = np.atleast_2d(np.asarray(self.gain, float))
+        self.state_names, self.force_names = tuple(self.state_names), tuple(self.force_names)
+        if self.gain.shape != (len(self.force_names), len(self.state_names)):
+            raise ModelError(f"gain has shape {self.gain.shape}; expected "
+                             f"({len(self.force_names)}, {len(self.state_names)})")
+        if not np.all(np.isfinite(self.gain)):
+            raise ModelError("gain must be finite")
+
+    @property
+    def measurement_names(self) -> tuple[str, ...]:
+        """The full state."""
+        return self.state_names
+
+    def reset(self) -> None:
+        """Stateless."""
+
+    def step(self, measurement: np.ndarray) -> np.ndarray:
+        """Force (n_runs, n_forces), N."""
+        return -np.atleast_2d(measurement) @ self.gain.T

@@ -16,7 +16,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Controller", "PassiveController"]
+__all__ = ["Controller", "PassiveController", "ForcePlayback"]
 
 
 @runtime_checkable
@@ -58,3 +58,38 @@ class PassiveController:
     def step(self, measurement: np.ndarray) -> np.ndarray:
         """Zero force on every actuator of every run."""
         return np.zeros((np.atleast_2d(measurement).shape[0], len(self.force_names)))
+
+
+@dataclass
+class ForcePlayback:
+    """Replays a precomputed force trajectory (the same for every run), e.g. an optimum.
+
+    Attributes
+    ----------
+    force_names : tuple of str
+        Forces driven, in the columns' order.
+    sample_time_s : float
+        Period each row is held for, s.
+    forces_N : numpy.ndarray
+        (n_samples, n_forces), N; zero after the last row.
+    """
+
+    force_names: tuple[str, ...]
+    sample_time_s: float
+    forces_N: np.ndarray
+    measurement_names: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        self._k = 0
+
+    def reset(self) -> None:
+        """Start again from the first row."""
+        self._k = 0
+
+    def step(self, measurement: np.ndarray) -> np.ndarray:
+        """This sample's row, for every run."""
+        n_runs = np.atleast_2d(measurement).shape[0]
+        row = self.forces_N[self._k] if self._k < len(self.forces_N) else \
+            np.zeros(len(self.force_names))
+        self._k += 1
+        return np.tile(row, (n_runs, 1))

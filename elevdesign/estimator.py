@@ -9,7 +9,7 @@ Augmented discrete model at the controller's sample time (ZOH; the rail held ove
 ``a = exp(-T / tau)`` makes each rail offset a *leaky* random walk: a uniform shift of all
 rails moves car and rollers together and no relative sensor or accelerometer can see it, so a
 pure random walk would not be detectable (no steady-state filter exists); with ``tau`` of a
-few seconds the filter tracks rail features while forgetting the unobservable common offset.
+second or so the filter tracks rail features while forgetting the unobservable common offset.
 The gain comes from the discrete Riccati equation of the dual problem.
 """
 
@@ -61,7 +61,7 @@ class DisturbanceKalmanFilter:
     sample_time_s: float = 1e-3
     sensors: Sequence[str] = DEFAULT_SENSORS
     rail_step_m: float = 2e-4
-    rail_time_constant_s: float = 5.0
+    rail_time_constant_s: float = 1.0
     acceleration_noise_m_s2: float = 0.01
     displacement_noise_m: float = 1e-5
     state_noise: float = 1e-9

@@ -24,6 +24,7 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
@@ -55,7 +56,8 @@ class MPCController:
     Parameters
     ----------
     plant : Plant
-        Passive plant whose force inputs are the actuator's locations.
+        Passive plant whose force inputs are the actuator's locations (the prediction
+        model: usually the car at the nominal load).
     actuator : ActuatorModel
         Force limit (hard constraint) and lag (part of the prediction model).
     output_weights : mapping of str to float
@@ -69,7 +71,15 @@ class MPCController:
     stroke_limit_m : float
         Soft limit on every shoe's ``|delta|``, m.
     stroke_penalty : float
-        L1 penalty per metre of stroke excess (per step).
+        L1 penalty per metre of stroke excess per prediction step (the same ``p`` as in
+        :class:`~elevdesign.control_cost.ControlCost`).
+    stroke_check_steps : int
+        Number of evenly spaced prediction steps (the last included) at which the soft
+        stroke limit is imposed; each carries the penalty of ``horizon / stroke_check_steps``
+        steps. The stroke moves with the car's ~1 Hz modes, so a few checks over a short
+        horizon lose little and keep the QP small.
+    force_rate_limit_N_s : float
+        Optional hard limit on the force's rate of change, N/s (``inf``: none).
     solver : str
         One of :data:`QP_SOLVERS`.
     estimator : DisturbanceKalmanFilter, optional
@@ -78,6 +88,11 @@ class MPCController:
     use_disturbance : bool
         With an estimator: predict with the estimated rail offsets held over the horizon
         (False: the no-disturbance-model variant, for comparison).
+    preview_delay_s : float, optional
+        With an estimator: the bottom shoes (2, 4) meet what the top shoes (1, 3) on the same
+        rail met this long ago (``(a + b) / v`` on a run at speed ``v``): their rail over the
+        horizon is their own estimate now plus the change the top shoes' estimate went through
+        over the matching stretch (preview). None: hold every estimate.
     prediction_step_s : float, optional
         Step of the prediction model (default: ``sample_time_s``). A longer step (move
         blocking: each planned force held for it) stretches the horizon in time at the same
@@ -91,55 +106,70 @@ class MPCController:
     horizon: int = 20
     sample_time_s: float = 1e-3
     stroke_limit_m: float = 0.01
-    stroke_penalty: float = 1e4
+    stroke_penalty: float = 1e6
+    stroke_check_steps: int = 4
+    force_rate_limit_N_s: float = float("inf")
     solver: str = "daqp"
     estimator: object | None = None
     use_disturbance: bool = True
+    preview_delay_s: float | None = None
     prediction_step_s: float | None = None
     solve_times_s: list[float] = field(default_factory=list, init=False, repr=False)
     failures: int = field(default=0, init=False)
+    setup_time_s: float = field(default=0.0, init=False)
+    #: QP conditioning: stroke rows in mm, stroke slack in units of 10 um
+    _STROKE_ROW_SCALE: ClassVar[float] = 1e3
+    _SLACK_UNIT_M: ClassVar[float] = 1e-5
 
     def __post_init__(self) -> None:
+        t_setup = time.perf_counter()
         if self.solver not in QP_SOLVERS:
             raise ModelError(f"QP solver {self.solver!r}: choose one of {QP_SOLVERS}")
+        if self.horizon < 1 or not 1 <= self.stroke_check_steps <= self.horizon:
+            raise ModelError(f"horizon {self.horizon!r} and stroke_check_steps "
+                             f"{self.stroke_check_steps!r}: need 1 <= checks <= horizon")
+        if self.preview_delay_s is not None and (self.estimator is None
+                                                 or not self.use_disturbance):
+            raise ModelError("preview needs the estimator with its disturbance model")
         model = actuated_plant(self.plant, self.actuator)
-        f_idx = model.force_input_indices
+        f_idx, r_idx = model.force_input_indices, model.rail_input_indices
         self.force_names = tuple(model.input_names[k] for k in f_idx)
+        self._rail_names = tuple(model.input_names[k] for k in r_idx)
         self.measurement_names = (model.state_names if self.estimator is None
                                   else tuple(self.estimator.sensors))
         step = self.prediction_step_s or self.sample_time_s
-        if step < self.sample_time_s:
+        if step < self.sample_time_s * (1 - 1e-9):
             raise ModelError(f"prediction_step_s {step!r} is shorter than the sample time")
+        self._step = step
         sysd = discretize_zoh(model.A, model.B, model.C, model.D, step)
-        A, B = sysd.Ad, sysd.Bd[:, f_idx]
-        Bw = sysd.Bd[:, model.rail_input_indices]
+        A, B, Bw = sysd.Ad, sysd.Bd[:, f_idx], sysd.Bd[:, r_idx]
         self._A, self._B = A, B
         names = list(self.output_weights)
         Cy, Dy = model.signal_matrices(names)
+        if np.any(Dy[:, r_idx]):
+            raise ModelError("a weighted output depends directly on the rail; not supported")
         Dy = Dy[:, f_idx]
         W = np.diag([self.output_weights[n] for n in names])
-        nu, n, N = f_idx.size, A.shape[0], self.horizon
-        Q = Cy.T @ W @ Cy
-        S = Cy.T @ W @ Dy
+        nu, nw, n, N = f_idx.size, r_idx.size, A.shape[0], self.horizon
+        Q, S = Cy.T @ W @ Cy, Cy.T @ W @ Dy
         R = Dy.T @ W @ Dy + self.force_weight * np.eye(nu)
         K, P = lqr_gain(A, B, Q, R, S)
         self.lqr_K = K
-        # condensed prediction X = Psi x0 + Omega U, X = [x_0; ...; x_N]
+        self.lqr_state_names = model.state_names
+        # condensed prediction X = Psi x0 + Omega U + OmegaW Wseq, X = [x_0; ...; x_N]
         Psi = np.zeros(((N + 1) * n, n))
         Omega = np.zeros(((N + 1) * n, N * nu))
+        OmegaW = np.zeros(((N + 1) * n, N * nw))
         Ak = np.eye(n)
+        powers = []
         for k in range(N + 1):
             Psi[k * n:(k + 1) * n] = Ak
+            powers.append(Ak)
             Ak = A @ Ak
         for k in range(1, N + 1):
             for j in range(k):
-                Omega[k * n:(k + 1) * n, j * nu:(j + 1) * nu] = (
-                    np.linalg.matrix_power(A, k - 1 - j) @ B)
-        Theta = np.zeros(((N + 1) * n, Bw.shape[1]))        # response to rails held at w
-        acc = np.zeros((n, Bw.shape[1]))
-        for k in range(1, N + 1):
-            acc = A @ acc + Bw
-            Theta[k * n:(k + 1) * n] = acc
+                Omega[k * n:(k + 1) * n, j * nu:(j + 1) * nu] = powers[k - 1 - j] @ B
+                OmegaW[k * n:(k + 1) * n, j * nw:(j + 1) * nw] = powers[k - 1 - j] @ Bw
         Qbar = scipy.linalg.block_diag(*([Q] * N + [P]))
         Sbar = np.zeros(((N + 1) * n, N * nu))
         for k in range(N):
@@ -149,78 +179,126 @@ class MPCController:
                                 if np.isfinite(self.actuator.force_limit_N) else 1e3), N)
         Hu = 2 * (Omega.T @ Qbar @ Omega + Omega.T @ Sbar + Sbar.T @ Omega + Rbar)
         Gu = 2 * (Omega.T @ Qbar @ Psi + Sbar.T @ Psi)            # g_u = Gu x0
-        Gw = 2 * (Omega.T @ Qbar @ Theta + Sbar.T @ Theta)        # + Gw w
+        Gw = 2 * (Omega.T @ Qbar @ OmegaW + Sbar.T @ OmegaW)      # + Gw Wseq
         Hu = scale[:, None] * Hu * scale[None, :]
-        Gu = scale[:, None] * Gu
-        Gw = scale[:, None] * Gw
-        # soft stroke constraints |C_d x_k| <= limit + s_k, k = 1..N
+        self._Gu, self._Gw = scale[:, None] * Gu, scale[:, None] * Gw
+        self._hold = np.kron(np.ones((N, 1)), np.eye(nw))        # rail held: Wseq = hold w
+        # soft stroke constraints |C_d x_k| <= limit + s_c at the check steps (slack in 10 um)
+        checks = np.unique(np.round(np.linspace(N / self.stroke_check_steps, N,
+                                                self.stroke_check_steps)).astype(int))
         Cd, _ = model.signal_matrices([f"delta_{ax}{i}_m" for ax in "xy" for i in range(1, 5)])
-        nd = Cd.shape[0]
-        rows_u, rows_x, rows_w = [], [], []
-        for k in range(1, N + 1):
-            rows_u.append(Cd @ Omega[k * n:(k + 1) * n] * scale[None, :])
-            rows_x.append(Cd @ Psi[k * n:(k + 1) * n])
-            rows_w.append(Cd @ Theta[k * n:(k + 1) * n])
-        self._Aw = np.vstack(rows_w)
-        Au = np.vstack(rows_u)                                   # (N nd, N nu)
-        self._Ax = np.vstack(rows_x)                             # (N nd, n)
-        slack_map = np.kron(np.eye(N), np.ones((nd, 1)))         # (N nd, N)
-        A_qp = np.vstack([np.hstack([Au, -slack_map]), np.hstack([-Au, -slack_map])])
-        nz = N * nu + N
+        nd, nc = Cd.shape[0], checks.size
+        self._Au = np.vstack([Cd @ Omega[k * n:(k + 1) * n] * scale[None, :] for k in checks])
+        self._Ax = np.vstack([Cd @ Psi[k * n:(k + 1) * n] for k in checks])
+        self._Aw = np.vstack([Cd @ OmegaW[k * n:(k + 1) * n] for k in checks])
+        row = self._STROKE_ROW_SCALE
+        slack_map = np.kron(np.eye(nc), np.ones((nd, 1))) * self._SLACK_UNIT_M * row
+        zeros_s = np.zeros((0, nc))
+        blocks = [np.hstack([self._Au * row, -slack_map]), np.hstack([-self._Au * row, -slack_map])]
+        rate = self.force_rate_limit_N_s
+        if np.isfinite(rate):          # |u_j - u_{j-1}| <= rate * step, u_{-1}: last applied
+            Dd = np.eye(N * nu) - np.eye(N * nu, k=-nu)
+            Dd = Dd * scale[None, :]
+            blocks += [np.hstack([Dd, np.zeros((N * nu, nc))]),
+                       np.hstack([-Dd, np.zeros((N * nu, nc))])]
+        A_qp = np.vstack(blocks) if blocks else zeros_s
+        nz = N * nu + nc
         H = np.zeros((nz, nz))
         H[:N * nu, :N * nu] = Hu
-        H[N * nu:, N * nu:] = 1e-6 * np.eye(N)
+        H[N * nu:, N * nu:] = 1e-6 * np.abs(Hu).max() * np.eye(nc)
         self._H = 0.5 * (H + H.T)
-        self._Gu = Gu
-        self._Gw = Gw
-        self._g_slack = np.full(N, self.stroke_penalty)   # per metre of excess, per step
+        self._g_slack = np.full(nc, self.stroke_penalty * N / nc * self._SLACK_UNIT_M)
         self._A_qp = A_qp
-        self._nu, self._N, self._nd = nu, N, nd
+        self._nu, self._nw, self._N, self._nd, self._nc = nu, nw, N, nd, nc
         self._scale = scale
-        self._lbx = np.r_[-np.ones(N * nu), np.zeros(N)]
-        self._ubx = np.r_[np.ones(N * nu), np.full(N, np.inf)]
+        self._lbx = np.r_[-np.ones(N * nu), np.zeros(nc)]
+        self._ubx = np.r_[np.ones(N * nu), np.full(nc, np.inf)]
         opts: dict = {"error_on_fail": False}
         if self.solver == "qpoases":
             opts["printLevel"] = "none"
         elif self.solver == "osqp":
             opts["osqp"] = {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9,
-                            "max_iter": 20000, "polish": True}
+                            "max_iter": 20000, "polish": True,
+                            "eps_prim_inf": 1e-15, "eps_dual_inf": 1e-15}
             opts["warm_start_primal"] = True
         self._qp = ca.conic("mpc", self.solver, {"h": ca.DM(self._H).sparsity(),
                                                   "a": ca.DM(A_qp).sparsity()}, opts)
-        self._H_dm, self._A_dm = ca.DM(self._H), ca.DM(A_qp)
+        self._lba = -np.inf * np.ones(A_qp.shape[0])
+        # H, A and the simple bounds are constants of one CasADi function: only the vectors
+        # that change (g, uba, warm start) cross from numpy at each step
+        g_sym, uba_sym, warm_sym = (ca.MX.sym(k, m) for k, m in
+                                    (("g", nz), ("uba", A_qp.shape[0]), ("warm", nz)))
+        sol = self._qp(h=ca.DM(self._H), a=ca.DM(A_qp), g=g_sym, lba=ca.DM(self._lba),
+                       uba=uba_sym, lbx=ca.DM(self._lbx), ubx=ca.DM(self._ubx), x0=warm_sym)
+        self._qp_fn = ca.Function("mpc_step", [g_sym, uba_sym, warm_sym], [sol["x"]])
+        self._zero_warm = np.zeros(nz)
+        self._preview_map = self._bottom_from_top() if self.preview_delay_s is not None else None
         self.reset()
+        self.setup_time_s = time.perf_counter() - t_setup
+
+    def _bottom_from_top(self) -> np.ndarray:
+        """Index of the top-shoe rail each rail input copies under preview (-1: none)."""
+        top_of = {"2": "1", "4": "3"}
+        index = []
+        for name in self._rail_names:               # rail_x2_m
+            shoe = name[6]
+            src = f"{name[:6]}{top_of[shoe]}{name[7:]}" if shoe in top_of else None
+            index.append(self._rail_names.index(src) if src in self._rail_names else -1)
+        return np.array(index)
 
     def reset(self) -> None:
         """Forget warm starts, the previous plan, timing and failure counts."""
         self._plans: dict[int, np.ndarray] = {}
         self._applied: dict[int, np.ndarray] = {}
+        self._rail_history: dict[int, list[np.ndarray]] = {}
         if self.estimator is not None:
             self.estimator.reset()
         self.solve_times_s = []
         self.failures = 0
 
-    def solve(self, x0: np.ndarray, warm: np.ndarray | None = None,
-              rail_m: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
-        """The QP at state ``x0`` (rails held at ``rail_m`` over the horizon, default 0):
-        (plan of forces (N, n_forces) in N, success)."""
-        N, nu, nd = self._N, self._nu, self._nd
+    def qp_data(self, x0: np.ndarray, rail_m: np.ndarray | None = None,
+                last_force_N: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The QP at state ``x0``: ``min 1/2 z'Hz + g'z, lba <= A z <= uba, lbx <= z <= ubx``
+        (``z``: forces / limit, then stroke slacks), as arrays (see :meth:`solve`)."""
+        N, nu = self._N, self._nu
         gu = self._Gu @ x0
         dx = self._Ax @ x0
         if rail_m is not None:
-            gu = gu + self._Gw @ rail_m
-            dx = dx + self._Aw @ rail_m
-        g = np.r_[gu, self._g_slack]
-        lim = self.stroke_limit_m
-        uba = np.r_[lim - dx, lim + dx]
-        args = {"h": self._H_dm, "a": self._A_dm, "g": g, "lba": -np.inf * np.ones(2 * N * nd),
-                "uba": uba, "lbx": self._lbx, "ubx": self._ubx}
-        if warm is not None:
-            args["x0"] = warm
-        sol = self._qp(**args)
-        ok = bool(self._qp.stats().get("success", False))
-        z = np.asarray(sol["x"]).ravel()
-        return (z[:N * nu] * self._scale).reshape(N, nu), ok
+            rail_m = np.asarray(rail_m, float)
+            seq = self._hold @ rail_m if rail_m.ndim == 1 else rail_m.ravel()
+            gu = gu + self._Gw @ seq
+            dx = dx + self._Aw @ seq
+        lim, row = self.stroke_limit_m, self._STROKE_ROW_SCALE
+        uba = [row * (lim - dx), row * (lim + dx)]
+        if np.isfinite(self.force_rate_limit_N_s):
+            step_max = self.force_rate_limit_N_s * np.r_[self.sample_time_s,
+                                                         np.full(N - 1, self._step)]
+            room = np.repeat(step_max, nu) / self._scale
+            first = np.zeros(N * nu)
+            if last_force_N is not None:
+                first[:nu] = np.asarray(last_force_N) / self._scale[:nu]
+            uba += [room + first, room - first]
+        return {"h": self._H, "g": np.r_[gu, self._g_slack], "a": self._A_qp,
+                "lba": self._lba, "uba": np.concatenate(uba), "lbx": self._lbx,
+                "ubx": self._ubx}
+
+    def forces_of(self, z: np.ndarray) -> np.ndarray:
+        """The force plan (N, n_forces), N, in a QP solution ``z``."""
+        return (np.asarray(z).ravel()[:self._N * self._nu] * self._scale).reshape(self._N, -1)
+
+    def solve(self, x0: np.ndarray, warm: np.ndarray | None = None,
+              rail_m: np.ndarray | None = None, last_force_N: np.ndarray | None = None
+              ) -> tuple[np.ndarray, bool]:
+        """The QP at state ``x0``: (plan of forces (N, n_forces) in N, success).
+
+        ``rail_m``: rail inputs over the horizon, (n_rails,) held or (N, n_rails) per
+        prediction step (default 0). ``last_force_N``: the force applied before (for the
+        rate limit; default 0).
+        """
+        d = self.qp_data(x0, rail_m, last_force_N)
+        z = self._qp_fn(d["g"], d["uba"], self._zero_warm if warm is None else warm)
+        ok = bool(self._qp_fn.stats().get("success", False))
+        return self.forces_of(z), ok
 
     def step(self, measurement: np.ndarray) -> np.ndarray:
         """First move of the plan for each run (n_runs, n_forces), N."""
@@ -232,10 +310,10 @@ class MPCController:
             warm = None
             if prev is not None:
                 shifted = np.vstack([prev[1:], prev[-1:]]) / self._scale.reshape(self._N, -1)
-                warm = np.r_[shifted.ravel(), np.zeros(self._N)]
+                warm = np.r_[shifted.ravel(), np.zeros(self._nc)]
             t0 = time.perf_counter()
             try:
-                plan, ok = self.solve(x0, warm, rail)
+                plan, ok = self.solve(x0, warm, rail, self._applied.get(r))
             except RuntimeError:
                 plan, ok = None, False
             self.solve_times_s.append(time.perf_counter() - t0)
@@ -249,25 +327,50 @@ class MPCController:
         return out
 
     def _state_of(self, run: int, measurement: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """(state, rail offsets) from the measurement: the measurement itself (full state),
-        or the estimator's answer."""
+        """(state, rail over the horizon) from the measurement: the measurement itself (full
+        state, no rail knowledge), or the estimator's answer (held, or with preview)."""
         if self.estimator is None:
             return measurement, None
         f_prev = self._applied.get(run, np.zeros(self._nu))
         x, w = self.estimator.update(run, measurement, f_prev)
-        return x, (w if self.use_disturbance else None)
+        if not self.use_disturbance:
+            return x, None
+        if self._preview_map is None:
+            return x, w
+        history = self._rail_history.setdefault(run, [])
+        history.append(w.copy())
+        now = len(history) - 1
+        seq = np.tile(w, (self._N, 1))
+        take = self._preview_map >= 0
+        src = self._preview_map[take]
+        lag = int(round(self.preview_delay_s / self.sample_time_s))
+        base = history[max(now - lag, 0)][src]       # what the top shoe met as the bottom's now
+        for j in range(1, self._N):
+            back = int(round((self.preview_delay_s - j * self._step) / self.sample_time_s))
+            if back < 0:
+                back = 0                   # beyond what the top shoes have met: hold the latest
+            # the bottom shoe's own estimate now, plus the change the top shoe has met since
+            seq[j, take] = w[take] + history[max(now - back, 0)][src] - base
+        return x, seq
 
     def timing(self) -> dict[str, float]:
-        """Per-step solve time statistics, s (median, p99, max) and the failure count."""
+        """Per-step solve time statistics, s (median, p99, max), setup time and failures."""
         t = np.asarray(self.solve_times_s)
+        stats = {"setup_s": self.setup_time_s, "steps": int(t.size), "failures": self.failures}
         if t.size == 0:
-            return {"median_s": float("nan"), "p99_s": float("nan"), "max_s": float("nan"),
-                    "failures": self.failures}
-        return {"median_s": float(np.median(t)), "p99_s": float(np.percentile(t, 99)),
-                "max_s": float(t.max()), "failures": self.failures}
+            return stats | {"median_s": float("nan"), "p99_s": float("nan"),
+                            "max_s": float("nan")}
+        return stats | {"median_s": float(np.median(t)), "p99_s": float(np.percentile(t, 99)),
+                        "max_s": float(t.max())}
 
 
 def default_weights(outputs: Sequence[str] = ("acc_floor_x_m_s2", "acc_floor_y_m_s2", "x_m",
                                               "y_m")) -> dict[str, float]:
-    """Weights that make 0.01 m/s^2 of floor acceleration cost as much as 1 mm of displacement."""
-    return {n: (1e4 if n.startswith("acc") else 1e6) for n in outputs}
+    """This project's default weights (docs/ACTIVE_SHOE.md): 1 mm of car displacement costs
+    as much as 0.32 m/s^2 of floor acceleration (``w_acc = 1e3 s^4/m^2``, ``w_x = 1e8 /m^2``).
+
+    The guide clearance is what a large pulse threatens; an acceleration-heavy cost lets the
+    displacement grow (on the far-shoe pulse even the clairvoyant optimum of the 1e4/1e6
+    weighting cuts the peak by only 6 %, against 67 % with these).
+    """
+    return {n: (1e3 if n.startswith("acc") else 1e8) for n in outputs}

@@ -24,7 +24,7 @@ from .sweeps import SweepResult
 from .units import MG_M_S2
 
 __all__ = ["Trace", "plot_six_panel", "plot_sweep", "plot_floor_acceleration",
-           "plot_objective_vs_load",
+           "plot_objective_vs_load", "plot_controller_traces", "plot_cost_ratios",
            "save_figure"]
 
 _PANELS = (
@@ -168,4 +168,60 @@ def plot_objective_vs_load(curves: dict[str, tuple[Sequence[float], Sequence[flo
     ax.legend(fontsize=8)
     if title:
         ax.set_title(title)
+    save_figure(fig, path)
+
+
+def plot_controller_traces(traces: Sequence[Trace], path: str | os.PathLike[str],
+                           title: str = "", force_names: Sequence[str] = ("force_x1_N",
+                                                                          "force_y1_N")) -> None:
+    """Car displacement x, y (mm) and the applied motor force commands (N) against time,
+    one line per controller."""
+    fig, axes = plt.subplots(2, 2, figsize=(12, 6.5), sharex=True)
+    panels = [("x_m", "car displacement x [mm]", 1e3), ("y_m", "car displacement y [mm]", 1e3)]
+    panels += [(n, f"motor force command {n[6:8]} [N]", 1.0) for n in force_names[:2]]
+    for ax, (name, label, scale) in zip(axes.ravel(), panels, strict=False):
+        for k, tr in enumerate(traces):
+            if name.startswith("force_") and name not in tr.result.input_names:
+                continue
+            y = tr.result.signal(name, tr.case, tr.scenario)
+            ax.plot(tr.result.time_s, y * scale, lw=1.6 if k == 0 else 0.9,
+                    ls="--" if tr.label.startswith("clairvoyant") else "-", label=tr.label)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="upper right")
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def plot_cost_ratios(ratios: dict[str, dict[str, dict[float, float]]],
+                     path: str | os.PathLike[str], title: str = "") -> None:
+    """Cost / clairvoyant bound per controller (bars: loads), one panel per scenario.
+
+    ``ratios[scenario][controller label][load_kg]`` is the ratio (>= 1).
+    """
+    n = len(ratios)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 5), sharey=True, squeeze=False)
+    for ax, (scenario, by_ctrl) in zip(axes[0], ratios.items(), strict=True):
+        labels = list(by_ctrl)
+        loads = sorted({load for v in by_ctrl.values() for load in v})
+        width = 0.8 / max(len(loads), 1)
+        for j, load in enumerate(loads):
+            vals = [by_ctrl[c].get(load, np.nan) for c in labels]
+            ax.bar(np.arange(len(labels)) + (j - (len(loads) - 1) / 2) * width, vals, width,
+                   label=f"{load:g} kg")
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.set_yscale("log")
+        ax.set_xticks(np.arange(len(labels)))
+        ax.set_xticklabels(labels, rotation=60, ha="right", fontsize=7)
+        ax.set_title(scenario, fontsize=9)
+        ax.grid(True, axis="y", which="both", alpha=0.3)
+    axes[0, 0].set_ylabel("cost / clairvoyant bound [-] (log; 1 = physically best)")
+    axes[0, 0].legend(fontsize=7, title="load")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
     save_figure(fig, path)

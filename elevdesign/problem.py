@@ -273,11 +273,63 @@ class DesignSpec:
 
 
 @dataclass(frozen=True)
+class MPCSpec:
+    """Linear MPC of the active shoe (docs/ACTIVE_SHOE.md); the same weights define the
+    comparison's cost and the clairvoyant bound."""
+
+    horizon: int = spec(low=1, high=200, default=20, doc="prediction steps")
+    prediction_step_s: float = spec("s", low=0, high=1.0, default=0.0,
+                                    doc="prediction step (0: the controller sample time); "
+                                        "longer = move blocking, a longer horizon in time")
+    floor_acceleration_weight: float = spec("s^4/m^2", low=0, high=1e12, default=1e3,
+                                            doc="weight of each floor acceleration (x, y) squared")
+    displacement_weight: float = spec("1/m^2", low=0, high=1e14, default=1e8,
+                                      doc="weight of each car displacement (x, y) squared")
+    force_weight: float = spec("1/N^2", low=0, high=1e6, default=1e-4,
+                               doc="weight of each motor force squared")
+    stroke_penalty: float = spec("1/m", low=0, high=1e12, default=1e6,
+                                 doc="exact (L1) penalty on stroke beyond actuator.stroke_limit_m")
+    stroke_check_steps: int = spec(low=1, high=200, default=4,
+                                   doc="prediction steps at which the soft stroke limit is imposed")
+    force_rate_limit_N_s: float = spec("N/s", low=0, high=1e9, default=0.0,
+                                       doc="hard limit on the force rate (0: none)")
+    solver: str = spec(choices=("daqp", "qpoases", "osqp"), default="daqp",
+                       doc="QP solver (through CasADi's conic interface)")
+    estimator: str = spec(choices=("kalman", "full_state"), default="kalman",
+                          doc="state from the car's sensors (Kalman filter) or the full state")
+    disturbance_model: bool = spec(default=True,
+                                   doc="the filter estimates the rail offsets and the MPC "
+                                       "predicts with them")
+    preview: bool = spec(default=False,
+                         doc="bottom shoes' rail over the horizon from the top shoes' history "
+                             "(a running ride)")
+    rail_time_constant_s: float = spec("s", low=0, low_open=True, high=1e4, default=1.0,
+                                       doc="leak of the filter's rail states")
+    rail_step_m: float = spec("m", low=0, low_open=True, high=0.1, default=2e-4,
+                              doc="filter's rail process noise per sample")
+
+
+@dataclass(frozen=True)
 class ControlSpec:
     """Controller settings."""
 
     pd: PDSpec = PDSpec()
     skyhook: SkyhookSpec = SkyhookSpec()
+    mpc: MPCSpec = MPCSpec()
+
+
+@dataclass(frozen=True)
+class CompareSpec:
+    """Controller comparison settings (``elevdesign compare``)."""
+
+    scenarios: tuple[str, ...] = spec(default=("pulse_xy", "pulse_xy_shoe4", "step_xy",
+                                               "ride_10"),
+                                      doc="scenarios compared (names in this file)")
+    load_fractions: tuple[float, ...] = spec(low=0, high=1, default=(0.0, 0.5, 1.0),
+                                             doc="loads, as fractions of the envelope "
+                                                 "(0: load.min_kg, 1: load.rated_kg)")
+    duration_s: float = spec("s", low=0, low_open=True, high=600, default=4.0,
+                             doc="length of each compared run (the clairvoyant QP grows with it)")
 
 
 @dataclass(frozen=True)
@@ -367,6 +419,7 @@ class Problem:
     sensors: SensorSpec = SensorSpec()
     control: ControlSpec = ControlSpec()
     design: DesignSpec = DesignSpec()
+    compare: CompareSpec = CompareSpec()
     description: str = ""
     source: str = "<string>"
 
@@ -451,6 +504,37 @@ def _check_consistency(problem: Problem, source_of: Any) -> None:
             path = f"design.variables.{fld.name}.upper"
             raise ProblemError(source_of(path), path, f"value {var.upper!r} is below lower = "
                                f"{var.lower!r}; allowed >= {var.lower:g}")
+    for k, name in enumerate(problem.compare.scenarios):
+        if name not in problem.scenarios:
+            field = f"compare.scenarios[{k}]"
+            raise ProblemError(source_of("compare.scenarios"), field,
+                               f"value {name!r} is not a scenario of this file; choose from "
+                               f"{', '.join(problem.scenarios)}")
+        sc = problem.scenarios[name]
+        end = sc.start_s + getattr(sc, "duration_s", 0.0) if not isinstance(sc, RideScenario) \
+            else 0.0
+        if end > problem.compare.duration_s:
+            raise ProblemError(source_of("compare.duration_s"), "compare.duration_s",
+                               f"value {problem.compare.duration_s!r} ends the comparison "
+                               f"before scenario {name!r} is over ({end:g} s); allowed "
+                               f">= {end:g} s")
+    steps = problem.compare.duration_s / sim.dt_s
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        raise ProblemError(source_of("compare.duration_s"), "compare.duration_s",
+                           f"value {problem.compare.duration_s!r} is not a whole number of "
+                           f"simulation.dt_s = {sim.dt_s!r} steps")
+    mpc = problem.control.mpc
+    if mpc.stroke_check_steps > mpc.horizon:
+        raise ProblemError(source_of("control.mpc.stroke_check_steps"),
+                           "control.mpc.stroke_check_steps",
+                           f"value {mpc.stroke_check_steps!r} exceeds control.mpc.horizon = "
+                           f"{mpc.horizon!r}; allowed 1 <= value <= {mpc.horizon}")
+    if 0 < mpc.prediction_step_s < act.sample_time_s:
+        raise ProblemError(source_of("control.mpc.prediction_step_s"),
+                           "control.mpc.prediction_step_s",
+                           f"value {mpc.prediction_step_s!r} is shorter than "
+                           f"actuator.sample_time_s = {act.sample_time_s!r}; allowed 0 or "
+                           f">= {act.sample_time_s:g} s")
     ratio = sim.duration_s / sim.dt_s
     if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
         raise ProblemError(source_of("simulation.dt_s"), "simulation.dt_s",
@@ -503,7 +587,7 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
         return source
 
     allowed_top = {"name", "description", "car", "shoes", "load", "simulation", "scenarios",
-                   "actuator", "sensors", "control", "design"}
+                   "actuator", "sensors", "control", "design", "compare"}
     for key in doc:
         if key not in allowed_top:
             raise ProblemError(source_of(key), key,
@@ -524,7 +608,8 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
                                f"value {doc[key]!r} has the wrong type; expected a table [{key}]")
         sections[key] = parse_dataclass(cls, doc[key], key, source_of)
     for key, cls in (("actuator", ActuatorSpec), ("sensors", SensorSpec),
-                     ("control", ControlSpec), ("design", DesignSpec)):
+                     ("control", ControlSpec), ("design", DesignSpec),
+                     ("compare", CompareSpec)):
         if key in doc:  # optional sections: defaults from docs/DEFAULTS.md
             if not isinstance(doc[key], Mapping):
                 raise ProblemError(source_of(key), key,

@@ -34,22 +34,17 @@ def test_unconstrained_first_move_equals_lqr(plant, solver):
         np.testing.assert_allclose(plan[0], lqr, rtol=1e-6, atol=1e-9 * np.abs(lqr).max())
 
 
-def _qp_reference(mpc: MPCController, x0: np.ndarray) -> np.ndarray:
+def _qp_reference(mpc: MPCController, x0: np.ndarray, **kw) -> np.ndarray:
     """The same QP solved independently with cvxpy + Clarabel."""
     import cvxpy as cp
 
-    n = mpc._H.shape[0]
-    z = cp.Variable(n)
-    dx = mpc._Ax @ x0
-    lim = mpc.stroke_limit_m
-    g = np.r_[mpc._Gu @ x0, mpc._g_slack]
-    prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(mpc._H)) + g @ z),
-                      [mpc._A_qp @ z <= np.r_[lim - dx, lim + dx], z >= mpc._lbx,
-                       z <= mpc._ubx])
+    d = mpc.qp_data(x0, **kw)
+    z = cp.Variable(d["h"].shape[0])
+    prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(z, cp.psd_wrap(d["h"])) + d["g"] @ z),
+                      [d["a"] @ z <= d["uba"], z >= d["lbx"], z <= d["ubx"]])
     prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
     assert prob.status == "optimal"
-    N, nu = mpc._N, mpc._nu
-    return (z.value[:N * nu] * mpc._scale).reshape(N, nu)
+    return mpc.forces_of(z.value)
 
 
 @pytest.mark.parametrize("solver", QP_SOLVERS)
@@ -89,7 +84,7 @@ def test_kalman_filter_estimates_a_rail_offset_at_the_far_shoe(plant):
     # The car's sensors (accelerometers, gap sensors) through the steady-state filter: a
     # 5 mm rail step at shoe 4 is estimated within 15 % half a second later, on the right
     # rail; the leaky disturbance model then bleeds it slowly into the unobservable common
-    # offset of all rails (time constant 5 s), so the estimate decays, as designed.
+    # offset of all rails (time constant 1 s), so the estimate decays, as designed.
     from elevdesign import simulate, step, time_grid
     from elevdesign.actuator import actuated_plant
     from elevdesign.estimator import DisturbanceKalmanFilter

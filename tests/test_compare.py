@@ -1,0 +1,230 @@
+"""The clairvoyant bound, the saturated LQR, preview, failure handling and the comparison."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from elevdesign import ActuatorModel, build_plant, excitation_for, load_problem
+from elevdesign.active import control_cost, lqr_controller, mpc_controller
+from elevdesign.actuator import actuated_plant
+from elevdesign.clairvoyant import clairvoyant_bound
+from elevdesign.closed_loop import simulate_closed_loop
+from elevdesign.compare import CONTROLLERS, run_comparison
+from elevdesign.control_cost import STROKE_SIGNALS, ControlCost
+from elevdesign.discretize import discretize_zoh
+from elevdesign.errors import ProblemError
+from elevdesign.mpc import MPCController, default_weights
+from elevdesign.simulator import input_array
+
+from .conftest import PAPER
+
+XY1 = (("x", 1), ("y", 1))
+
+
+def _lq_tracking_cost(plant, act, exc, cost: ControlCost) -> float:
+    """Optimal cost of the unconstrained problem by the backward Riccati recursion with the
+    known disturbance as an affine term: an independent method for the clairvoyant QP."""
+    model = actuated_plant(plant, act)
+    dt = float(exc.time_s[1] - exc.time_s[0])
+    d = discretize_zoh(model.A, model.B, model.C, model.D, dt)
+    f, r = model.force_input_indices, model.rail_input_indices
+    A, B = d.Ad, d.Bd[:, f]
+    w = input_array(plant, [exc], None)[0][:, r]
+    dist = w @ d.Bd[:, r].T                                     # d_k = Bw w_k
+    Cy, Dy = model.signal_matrices(list(cost.output_names))
+    assert not np.any(Dy)                                      # the lag removes feedthrough
+    W = np.diag([cost.output_weights[n] for n in cost.output_names])
+    Q = dt * Cy.T @ W @ Cy
+    R = dt * cost.force_weight * np.eye(f.size)
+    K = exc.time_s.size
+    P, p, c = Q.copy(), np.zeros(A.shape[0]), 0.0              # stage K-1: no move helps
+    for k in range(K - 2, -1, -1):
+        G = R + B.T @ P @ B
+        h = P @ dist[k] + p
+        BtP = B.T @ P
+        c = c + dist[k] @ P @ dist[k] + 2 * p @ dist[k] - (B.T @ h) @ np.linalg.solve(G, B.T @ h)
+        p = (A - B @ np.linalg.solve(G, BtP @ A)).T @ h
+        P = Q + A.T @ P @ A - A.T @ P @ B @ np.linalg.solve(G, BtP @ A)
+    return float(c)            # the car starts at rest: x0 = 0
+
+
+def test_clairvoyant_qp_equals_the_riccati_recursion_without_constraints():
+    # No force limit and an unreachable stroke limit: the QP is an LQ problem with a known
+    # disturbance, whose optimum the backward recursion gives independently.
+    problem = load_problem(PAPER, ["simulation.duration_s=1.5", "scenarios.pulse_xy_shoe4.start_s=0.3"])
+    plant = build_plant(problem, 0.0, actuators=XY1)
+    act = ActuatorModel(XY1, force_limit_N=float("inf"), lag_s=0.002)
+    exc = excitation_for(problem, "pulse_xy_shoe4")
+    cost = ControlCost(default_weights(), force_weight=1e-4, stroke_limit_m=1.0,
+                       stroke_penalty=1e6)
+    bound = clairvoyant_bound(plant, act, exc, cost, 1e-3)
+    reference = _lq_tracking_cost(plant, act, exc, cost)
+    assert bound.cost == pytest.approx(reference, rel=1e-6)
+    # replaying the forces through the closed-loop simulator gives the same cost
+    res = simulate_closed_loop(plant, exc, bound.controller(), actuator=act,
+                               outputs=list(cost.output_names) + list(STROKE_SIGNALS))
+    assert cost.evaluate(res).total == pytest.approx(bound.cost, rel=1e-8)
+
+
+@pytest.fixture(scope="module")
+def short_comparison():
+    problem = load_problem(PAPER, [
+        "scenarios.pulse_xy_shoe4.start_s=0.2", "scenarios.pulse_xy.start_s=0.2",
+        "compare.duration_s=1.0", "compare.load_fractions=[0.5]",
+        "compare.scenarios=['pulse_xy', 'pulse_xy_shoe4', 'ride_10']"])
+    return run_comparison(problem)
+
+
+def test_no_controller_beats_the_clairvoyant_bound(short_comparison):
+    # Acceptance: the bound is no larger than any controller's cost in any scenario.
+    cmp = short_comparison
+    assert cmp.replay_mismatch < 1e-7
+    ran = {r.controller for r in cmp.rows}
+    assert ran == set(CONTROLLERS)                       # preview ran on the ride
+    for r in cmp.rows:
+        bound = cmp.bounds[(r.scenario, r.load_kg)].cost
+        assert r.cost >= bound * (1 - 1e-7), (r.controller, r.scenario)
+    assert all(c.passed for c in cmp.checks if "clairvoyant bound" in c.statement
+               and "beats" in c.statement)
+
+
+def test_comparison_reports_timing_force_and_files(short_comparison, tmp_path):
+    from elevdesign.compare_report import write_comparison
+
+    cmp = short_comparison
+    for key in ("mpc_full_state", "mpc_kf", "mpc_kf_no_disturbance", "mpc_kf_preview:ride_10"):
+        t = cmp.timing[key]
+        assert t["failures"] == 0 and 0 < t["median_s"] <= t["p99_s"] <= t["max_s"]
+        assert t["steps"] > 0 and t["setup_s"] > 0
+    assert max(r.peak_force_N for r in cmp.rows) <= cmp.force_limit_N + 1e-9
+    paths = write_comparison(cmp, tmp_path)
+    names = {p.name for p in paths}
+    assert {"REPORT.md", "comparison.csv", "comparison.json", "cost_ratio.png",
+            "traces_pulse_xy_shoe4.png", "floor_acc_ride_10.png"} <= names
+    text = (tmp_path / "REPORT.md").read_text()
+    assert "Per-step solve time" in text and "clairvoyant" in text
+    header = (tmp_path / "comparison.csv").read_text().splitlines()[0]
+    assert "cost_ratio_to_bound" in header and "peak_force_N" in header
+
+
+def test_saturated_lqr_is_the_mpc_feedback(paper):
+    # The LQR controller is the MPC's own unconstrained law (DARE of the same cost).
+    plant = build_plant(paper, 0.0, actuators=XY1)
+    lqr = lqr_controller(paper, plant)
+    mpc = mpc_controller(paper, plant, estimator="full_state")
+    np.testing.assert_allclose(lqr.gain, mpc.lqr_K, rtol=1e-10)
+    x = np.zeros((1, len(lqr.state_names)))
+    x[0, 0] = 1e-4
+    np.testing.assert_allclose(lqr.step(x), -x @ mpc.lqr_K.T)
+
+
+class _KnownRails:
+    """A stand-in estimator: the state is zero and the rails are known ramps."""
+
+    sensors = ("acc_x1_m_s2",)
+
+    def __init__(self, n_states, rail_names):
+        self.n, self.rails, self.k = n_states, rail_names, 0
+
+    def reset(self):
+        self.k = 0
+
+    def rail(self, k):
+        w = np.zeros(len(self.rails))
+        for i, name in enumerate(self.rails):
+            shoe = int(name[6])
+            w[i] = 1e-4 * k * (1 if shoe in (1, 3) else 0.5) + shoe * 1e-3
+        return w
+
+    def update(self, run, y, f):
+        w = self.rail(self.k)
+        self.k += 1
+        return np.zeros(self.n), w
+
+
+def test_preview_takes_the_bottom_shoes_rail_from_the_top_shoes_history(paper):
+    plant = build_plant(paper, 0.0, actuators=XY1)
+    act = ActuatorModel(XY1, 300.0, 0.002)
+    n = actuated_plant(plant, act).n_states
+    rails = tuple(plant.input_names[k] for k in plant.rail_input_indices)
+    est = _KnownRails(n, rails)
+    mpc = MPCController(plant, act, default_weights(), horizon=10, estimator=est,
+                        preview_delay_s=0.005, prediction_step_s=0.001)
+    mpc.reset()
+    for _ in range(20):
+        _state, seq = mpc._state_of(0, np.zeros(1))
+    now = 19
+    for j in range(10):
+        for i, name in enumerate(rails):
+            shoe = int(name[6])
+            if shoe in (1, 3):
+                expected = est.rail(now)[i]                      # top shoes: held
+            else:
+                top = rails.index(name[:6] + str(shoe - 1) + name[7:])
+                back = max(5 - j, 0)                             # 5 ms delay, 1 ms steps
+                expected = est.rail(now)[i] + est.rail(now - back)[top] - est.rail(now - 5)[top]
+            assert seq[j, i] == pytest.approx(expected, abs=1e-15)
+
+
+def test_solver_failure_falls_back_to_the_previous_plan(paper):
+    # A failed QP never crashes the loop: the step uses the previous plan's next move
+    # (zero without a plan) and is counted.
+    plant = build_plant(paper, 0.0, actuators=XY1)
+    act = ActuatorModel(XY1, 300.0, 0.002)
+    mpc = MPCController(plant, act, default_weights(), horizon=5)
+    calls = {"n": 0}
+    real = mpc.solve
+
+    def flaky(*args, **kw):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise RuntimeError("solver crashed")
+        plan, ok = real(*args, **kw)
+        return plan, ok and calls["n"] != 4
+
+    mpc.solve = flaky
+    mpc.reset()
+    x = np.zeros((1, len(mpc.measurement_names)))
+    x[0, 0] = 2e-3
+    f1 = mpc.step(x)
+    f2 = mpc.step(x)
+    plan2 = mpc._plans[0].copy()
+    f3 = mpc.step(x)                       # raised: previous plan's next move
+    np.testing.assert_allclose(f3[0], plan2[1])
+    plan3 = mpc._plans[0].copy()
+    f4 = mpc.step(x)                       # reported failure: again the next move
+    np.testing.assert_allclose(f4[0], plan3[1])
+    assert mpc.failures == 2 and mpc.timing()["failures"] == 2
+    assert np.all(np.isfinite(np.r_[f1, f2]))
+
+
+def test_compare_and_mpc_settings_are_validated():
+    with pytest.raises(ProblemError, match=r"compare\.scenarios\[1\].*not a scenario"):
+        load_problem(PAPER, ["compare.scenarios=['pulse_xy', 'nope']"])
+    with pytest.raises(ProblemError, match=r"compare\.duration_s.*before scenario"):
+        load_problem(PAPER, ["compare.duration_s=1.0"])
+    with pytest.raises(ProblemError, match=r"stroke_check_steps.*exceeds control\.mpc\.horizon"):
+        load_problem(PAPER, ["control.mpc.horizon=3"])
+    with pytest.raises(ProblemError, match=r"load_fractions\[0\].*out of range"):
+        load_problem(PAPER, ["compare.load_fractions=[1.5]"])
+    with pytest.raises(ProblemError, match=r"prediction_step_s.*shorter"):
+        load_problem(PAPER, ["control.mpc.prediction_step_s=0.0005"])
+
+
+def test_control_cost_matches_a_hand_sum(paper):
+    plant = build_plant(paper, 0.0, actuators=XY1)
+    act = ActuatorModel(XY1, 300.0, 0.002)
+    problem = load_problem(PAPER, ["simulation.duration_s=2"])
+    exc = excitation_for(problem, "pulse_xy")
+    cost = control_cost(paper)
+    res = simulate_closed_loop(plant, exc, lqr_controller(paper, plant), actuator=act,
+                               outputs=list(cost.output_names) + list(STROKE_SIGNALS))
+    dt = 1e-3
+    total = 0.0
+    for k in range(exc.time_s.size):
+        y = sum(w * res.signal(n)[k] ** 2 for n, w in cost.output_weights.items())
+        f = res.signal("force_x1_N")[k] ** 2 + res.signal("force_y1_N")[k] ** 2
+        s = max(max(abs(res.signal(n)[k]) for n in STROKE_SIGNALS) - cost.stroke_limit_m, 0)
+        total += dt * (y + cost.force_weight * f + cost.stroke_penalty * s)
+    assert cost.evaluate(res).total == pytest.approx(total, rel=1e-12)
