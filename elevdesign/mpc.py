@@ -154,6 +154,7 @@ class MPCController:
         Q, S = Cy.T @ W @ Cy, Cy.T @ W @ Dy
         R = Dy.T @ W @ Dy + self.force_weight * np.eye(nu)
         K, P = lqr_gain(A, B, Q, R, S)
+        self._Q, self._S, self._R, self._P = Q, S, R, P
         self.lqr_K = K
         self.lqr_state_names = model.state_names
         # condensed prediction X = Psi x0 + Omega U + OmegaW Wseq, X = [x_0; ...; x_N]
@@ -188,6 +189,7 @@ class MPCController:
                                                 self.stroke_check_steps)).astype(int))
         Cd, _ = model.signal_matrices([f"delta_{ax}{i}_m" for ax in "xy" for i in range(1, 5)])
         nd, nc = Cd.shape[0], checks.size
+        self._Cd = Cd
         self._Au = np.vstack([Cd @ Omega[k * n:(k + 1) * n] * scale[None, :] for k in checks])
         self._Ax = np.vstack([Cd @ Psi[k * n:(k + 1) * n] for k in checks])
         self._Aw = np.vstack([Cd @ OmegaW[k * n:(k + 1) * n] for k in checks])

@@ -296,13 +296,11 @@ class MPCSpec:
     solver: str = spec(choices=("daqp", "qpoases", "osqp"), default="daqp",
                        doc="QP solver (through CasADi's conic interface)")
     estimator: str = spec(choices=("kalman", "full_state"), default="kalman",
-                          doc="state from the car's sensors (Kalman filter) or the full state")
+                          doc="state from the car's sensors (Kalman filter) or the full state "
+                              "(for mpc_controller; compare runs both)")
     disturbance_model: bool = spec(default=True,
                                    doc="the filter estimates the rail offsets and the MPC "
                                        "predicts with them")
-    preview: bool = spec(default=False,
-                         doc="bottom shoes' rail over the horizon from the top shoes' history "
-                             "(a running ride)")
     rail_time_constant_s: float = spec("s", low=0, low_open=True, high=1e4, default=1.0,
                                        doc="leak of the filter's rail states")
     rail_step_m: float = spec("m", low=0, low_open=True, high=0.1, default=2e-4,

@@ -9,6 +9,7 @@ from __future__ import annotations
 from .problem import (
     ActuatorSpec,
     CarSpec,
+    CompareSpec,
     ControlSpec,
     DesignSpec,
     LoadSpec,
@@ -64,11 +65,14 @@ def problem_file_reference() -> str:
               "(docs/DEFAULTS.md).", ""]
     lines += _table("`[actuator]`", ActuatorSpec, "actuator")
     lines += _table("`[sensors]`", SensorSpec, "sensors")
-    lines += _table("`[control.pd]` and `[control.skyhook]`", ControlSpec, "control")
+    lines += _table("`[control.pd]`, `[control.skyhook]` and `[control.mpc]`", ControlSpec,
+                    "control")
     lines += ["`[design]` (optional) sets up `elevdesign design`; each variable's bounds are a "
               "table `[design.variables.NAME]` with `lower`, `upper` and `fixed` "
               "(the defaults below).", ""]
     lines += _table("`[design]`", DesignSpec, "design")
+    lines += ["`[compare]` (optional) sets up `elevdesign compare`.", ""]
+    lines += _table("`[compare]`", CompareSpec, "compare")
     lines += ["## `[scenarios.NAME]`", "",
               "Each scenario is a table named by the user; `kind` selects its fields.", ""]
     lines += _table('scenario of `kind = "pulse"`', PulseScenario, "scenarios.NAME")

@@ -250,6 +250,10 @@ def describe_fields(cls: type, path: str = "", defaults: Any = None
             allowed = ", ".join(meta["choices"])
         elif meta.get("item_choices"):
             allowed = "list of " + ", ".join(str(c) for c in meta["item_choices"])
+        elif typing.get_origin(tp) is tuple and typing.get_args(tp)[0] is str:
+            allowed = "non-empty list of names"
+        elif typing.get_origin(tp) is tuple:
+            allowed = "non-empty list, each " + meta["range"].describe("")
         else:
             allowed = meta["range"].describe("") + (" (integer)" if tp is int else "")
         if own_default is dataclasses.MISSING:
@@ -257,6 +261,7 @@ def describe_fields(cls: type, path: str = "", defaults: Any = None
         elif own_default is None:
             default = "common value"
         else:
-            default = repr(own_default).lower() if tp is bool else f"{own_default!r}"
+            default = repr(own_default).lower() if tp is bool else \
+                repr(list(own_default)) if isinstance(own_default, tuple) else f"{own_default!r}"
         rows.append((full, meta.get("unit", ""), allowed, default, meta.get("doc", "")))
     return rows

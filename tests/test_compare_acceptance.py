@@ -37,7 +37,7 @@ def test_far_shoe_peaks_cut_by_half(comparison):
         assert c.passed, (c.statement, c.detail)
 
 
-@pytest.mark.xfail(strict=True, reason="measured: the MPC + filter's far-shoe cost is 2.02-2.13x "
+@pytest.mark.xfail(strict=True, reason="measured: the MPC + filter's far-shoe cost is 2.02-2.09x "
                                        "the clairvoyant bound (target 2x); see docs/ACTIVE_SHOE.md")
 def test_far_shoe_cost_within_twice_the_bound(comparison):
     for c in _check(comparison, "within 2x of the clairvoyant bound"):
