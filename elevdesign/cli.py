@@ -12,6 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from .bundled import bundled_problem_path
+from .certify import run_certify, write_certificate
 from .compare import CONTROLLERS, run_comparison
 from .compare_report import write_comparison
 from .design_job import run_design
@@ -71,6 +72,20 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--controllers", default=None, metavar="LIST",
                      help="comma-separated subset of: " + ", ".join(
                          k for k in CONTROLLERS if k != "clairvoyant") + " (default: all)")
+
+    cer = sub.add_parser("certify", help="LMI certificates over the load envelope, checked "
+                                         "against python-control: certificate.json + "
+                                         "CERTIFICATE.md")
+    _add_problem_args(cer)
+    cer.add_argument("--controller", required=True,
+                     choices=("passive", "pd", "skyhook", "lqr", "robust"),
+                     help="linear controller to certify (robust: synthesise the robust gain)")
+    cer.add_argument("--output", default="displacement", choices=("displacement", "acceleration"),
+                     help="performance channel from the rails (default displacement)")
+    cer.add_argument("--solver", default="clarabel", choices=("clarabel", "scs"))
+    cer.add_argument("--lyapunov", default="affine", choices=("affine", "common"),
+                     help="Lyapunov matrix affine in the load (default) or common")
+    cer.add_argument("--out", default=None, metavar="DIR", help="output folder (default: print only)")
     return parser
 
 
@@ -135,6 +150,26 @@ def _run(args: argparse.Namespace) -> int:
         for path in paths:
             print(f"wrote {path}")
         return 0
+    if args.command == "certify":
+        report = run_certify(problem, args.controller, args.output, args.solver, args.lyapunov)
+        for key, c in report.certificates.items():
+            bound = f", bound {c.bound:.5g}" if c.certified and c.kind != "stability" else ""
+            print(f"{key}: {c.outcome.upper().replace('_', ' ')}{bound} ({c.status})")
+        for key in ("hinf", "h2"):
+            t = report.truth(key)
+            if t["holds"] is not None:
+                print(f"  truth check {key}: worst true {t['worst_true']:.5g} at "
+                      f"{t['at_load_kg']:.0f} kg, bound holds: {t['holds']}, tightness "
+                      f"{t['tightness']:.4f}")
+        if report.synthesis:
+            s = report.synthesis
+            print(f"robust gain: true worst H-infinity {s['robust_true_worst_hinf']:.5g} vs "
+                  f"PD {s['pd_true_worst_hinf']:.5g} ({s['change_vs_pd_pct']:+.2f} %)")
+        if args.out:
+            for path in write_certificate(report, args.out):
+                print(f"wrote {path}")
+        failed = any(c.outcome == "solver_failure" for c in report.certificates.values())
+        return 1 if failed and not report.certificates["hinf"].certified else 0
     raise AssertionError(args.command)  # pragma: no cover - argparse restricts commands
 
 

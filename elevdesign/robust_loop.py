@@ -1,0 +1,169 @@
+"""Closed loops of the active shoe over the load envelope, as certificate-ready systems.
+
+Joins :mod:`elevdesign.descriptor` (the car affine in the load) and :mod:`elevdesign.lmi`
+(the certificates): a linear controller -- none (passive), the paper's PD + compensation or
+sky-hook (static feedback of body-fixed signals), or full-state feedback on the body-fixed
+state -- closes the loop in the descriptor; the result is scaled ("energy coordinates":
+displacements by ``1/sqrt(K_ii)``, rates by ``1/sqrt(M_ii)``, motor forces by 100 N, rails
+in mm) into an :class:`~elevdesign.lmi.AffineSystem`. The controllers are linear: no force
+limit, and the 1 kHz sample-and-hold is treated as continuous (the certificates are for that
+model; the truth check of :func:`true_norms` uses the same model, built independently from
+the centre-of-mass plant with python-control).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from .active import actuator_model, lqr_controller, pd_controller, skyhook_controller
+from .actuator import ActuatorModel, actuated_plant
+from .descriptor import LoadDescriptor
+from .errors import ModelError
+from .lmi import AffineSystem
+from .plant import build_plant
+from .problem import Problem
+
+__all__ = ["LinearController", "controller_for", "affine_system", "true_norms", "OUTPUT_CHANNELS",
+           "CONTROLLER_KINDS"]
+
+#: performance channels: rail displacements (mm) to ...
+OUTPUT_CHANNELS = {
+    "displacement": "car displacement at the four shoes, x and y (mm per mm of rail)",
+    "acceleration": "floor acceleration x and y (m/s^2 per mm of rail)",
+}
+CONTROLLER_KINDS = ("passive", "pd", "skyhook", "lqr", "robust")
+_NQ = 13
+_RAIL_MM = 1e-3
+_FORCE_SCALE_N = 100.0
+
+
+@dataclass(frozen=True)
+class LinearController:
+    """``u = K y`` with ``y`` body-fixed signals (``signals``), or ``u = -K_state x`` on the
+    descriptor's state (``state_gain``; N per SI state unit)."""
+
+    name: str
+    signals: tuple[str, ...] = ()
+    gain: np.ndarray | None = None
+    state_gain: np.ndarray | None = None
+
+    def closed_loop_A(self, desc: LoadDescriptor) -> np.ndarray:
+        """Closed-loop ``A`` of the descriptor (``E`` is unchanged by feedback)."""
+        if self.state_gain is not None:
+            return desc.A - desc.B_u @ self.state_gain
+        if self.gain is None:
+            return desc.A.copy()
+        return desc.A + desc.B_u @ self.gain @ desc.signal_rows(list(self.signals))
+
+    def state_feedback(self, desc: LoadDescriptor) -> np.ndarray:
+        """The same law as ``u = -K x`` on the descriptor's state."""
+        if self.state_gain is not None:
+            return self.state_gain
+        if self.gain is None:
+            return np.zeros((desc.B_u.shape[1], desc.n_states))
+        return -self.gain @ desc.signal_rows(list(self.signals))
+
+
+def controller_for(problem: Problem, kind: str, desc: LoadDescriptor) -> LinearController:
+    """The problem's linear controller ``kind`` (one of passive, pd, skyhook, lqr)."""
+    if kind == "passive":
+        return LinearController("passive")
+    if kind == "pd":
+        c = pd_controller(problem)
+        if problem.sensors.derive_velocity:
+            raise ModelError("certificates need measured velocities (sensors.derive_velocity "
+                             "= false): the differencing filter is not modelled")
+        return LinearController("pd", tuple(c.measurement_names), c.gains())
+    if kind == "skyhook":
+        c = skyhook_controller(problem)
+        return LinearController("skyhook", tuple(c.measurement_names), c.gains())
+    if kind == "lqr":
+        plant = build_plant(problem, problem.load.nominal_kg,
+                            actuators=actuator_model(problem).locations)
+        lqr = lqr_controller(problem, plant)
+        T = desc.transform(plant, actuator_model(problem))
+        return LinearController("lqr", state_gain=lqr.gain @ np.linalg.inv(T))
+    raise ModelError(f"controller {kind!r}: choose one of {', '.join(CONTROLLER_KINDS)}")
+
+
+def _scales(desc: LoadDescriptor) -> tuple[np.ndarray, np.ndarray]:
+    """Column scaling ``S`` (x = S x~) and row scaling ``R`` of the descriptor."""
+    K = -desc.A[_NQ:2 * _NQ, :_NQ]
+    M_mid = desc.E(0.5 * (desc.load_min_kg + desc.load_max_kg))[_NQ:2 * _NQ, _NQ:2 * _NQ]
+    kq = np.diag(K).copy()
+    if np.any(kq <= 0) or np.any(np.diag(M_mid) <= 0):
+        raise ModelError("energy scaling needs positive stiffness and mass on every coordinate")
+    sq, sv = 1.0 / np.sqrt(kq), 1.0 / np.sqrt(np.diag(M_mid))
+    n_m = desc.n_states - 2 * _NQ
+    S = np.r_[sq, sv, np.full(n_m, _FORCE_SCALE_N)]
+    R = np.r_[1.0 / sq, sv, np.full(n_m, 1.0 / _FORCE_SCALE_N)]
+    return S, R
+
+
+def affine_system(desc: LoadDescriptor, A_cl: np.ndarray, output: str) -> AffineSystem:
+    """The scaled certificate system of a closed loop for an output channel."""
+    if output not in OUTPUT_CHANNELS:
+        raise ModelError(f"output {output!r}: choose one of {', '.join(OUTPUT_CHANNELS)}")
+    S, R = _scales(desc)
+    Sd, Rd = np.diag(S), np.diag(R)
+    E0, E1 = Rd @ desc.E0 @ Sd, Rd @ desc.E1 @ Sd
+    A = Rd @ A_cl @ Sd
+    B = Rd @ desc.B_w * _RAIL_MM
+    if output == "displacement":
+        names = [f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4)]
+        C = 1e3 * desc.signal_rows(names) @ Sd
+        return AffineSystem(E0, E1, A, B, C)
+    rows = np.arange(_NQ, 2 * _NQ)
+    Sacc = desc.floor_acceleration @ np.diag(S[rows])
+    return AffineSystem(E0, E1, A, B, np.zeros((2, desc.n_states)), Sacc, rows)
+
+
+def true_norms(problem: Problem, controller: LinearController, desc: LoadDescriptor,
+               output: str, loads_kg: np.ndarray, actuator: ActuatorModel | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """H-infinity and H2 norms (python-control, ``method="scipy"``) of the closed loop built
+    from the centre-of-mass plant at each load: the truth a certificate must bound."""
+    act = actuator or actuator_model(problem)
+    out_names = ([f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4)]
+                 if output == "displacement" else ["acc_floor_x_m_s2", "acc_floor_y_m_s2"])
+    scale = 1e3 if output == "displacement" else 1.0
+    hinf, h2 = [], []
+    for load in loads_kg:
+        plant = build_plant(problem, float(load), actuators=act.locations)
+        model = actuated_plant(plant, act)
+        f, r = model.force_input_indices, model.rail_input_indices
+        if controller.state_gain is not None:
+            Kx = -controller.state_gain @ desc.transform(plant, act)      # u = Kx x
+        elif controller.gain is not None:
+            Cm, Dm = model.signal_matrices(list(controller.signals))
+            if np.any(Dm):
+                raise ModelError("a measured signal has direct feedthrough")
+            Kx = controller.gain @ Cm
+        else:
+            Kx = np.zeros((f.size, model.n_states))
+        A = model.A + model.B[:, f] @ Kx
+        Cz, Dz = model.signal_matrices(out_names)
+        C = scale * (Cz + Dz[:, f] @ Kx)
+        D = scale * Dz[:, r]
+        Bw = model.B[:, r] * _RAIL_MM
+        D = D * _RAIL_MM
+        # python-control 0.10's scipy H-infinity routine needs as many outputs as inputs:
+        # pad with zero rows or columns (norms unchanged)
+        p_out, m_in = C.shape[0], Bw.shape[1]
+        if p_out < m_in:
+            C = np.vstack([C, np.zeros((m_in - p_out, C.shape[1]))])
+            D = np.vstack([D, np.zeros((m_in - p_out, m_in))])
+        elif p_out > m_in:
+            Bw = np.hstack([Bw, np.zeros((Bw.shape[0], p_out - m_in))])
+            D = np.hstack([D, np.zeros((p_out, p_out - m_in))])
+        sys = control.ss(A, Bw, C, D)
+        if np.linalg.eigvals(A).real.max() >= 0:
+            hinf.append(np.inf)
+            h2.append(np.inf)
+            continue
+        hinf.append(float(control.norm(sys, "inf", tol=1e-8, method="scipy")))
+        h2.append(float(control.norm(sys, 2, method="scipy")) if not np.any(D) else np.inf)
+    return np.asarray(hinf), np.asarray(h2)

@@ -1,0 +1,118 @@
+"""LMI certificates over the load envelope: enclosure, known cases, truth checks, synthesis."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from elevdesign import build_plant
+from elevdesign.active import actuator_model
+from elevdesign.certify import run_certify
+from elevdesign.cli import main
+from elevdesign.descriptor import check_against_plant, load_descriptor
+from elevdesign.lmi import AffineSystem, h2_certificate, hinf_certificate, stability_certificate
+from elevdesign.robust_loop import LinearController, affine_system, controller_for, true_norms
+
+
+@pytest.fixture(scope="module")
+def descriptor(paper):
+    return load_descriptor(paper, actuator_model(paper))
+
+
+def test_load_enters_affinely_in_body_fixed_coordinates(paper, descriptor):
+    # The enclosure is exact: checked at 41 loads, and the descriptor's state space equals the
+    # centre-of-mass plant (mapped into body-fixed coordinates) at loads off that grid.
+    assert descriptor.enclosure_error < 1e-10
+    act = actuator_model(paper)
+    for load in (0.0, 333.3, 1234.5, 1600.0):
+        plant = build_plant(paper, load, actuators=act.locations)
+        assert check_against_plant(descriptor, plant, act) < 1e-12
+
+
+def _one_mass(k: float, c: float, m0: float, m1: float) -> AffineSystem:
+    """m x'' + c x' + k x = k w (base excitation through the spring), z = x."""
+    E0, E1 = np.diag([1.0, m0]), np.diag([0.0, m1 - m0])
+    A = np.array([[0.0, 1.0], [-k, -c]])
+    return AffineSystem(E0, E1, A, np.array([[0.0], [k]]), np.array([[1.0, 0.0]]))
+
+
+def test_one_mass_with_a_load_interval_matches_the_analytic_worst_case():
+    # |G| peaks at 1 / (2 zeta sqrt(1 - zeta^2)), zeta = c / (2 sqrt(k m)): worst at the
+    # heaviest mass. H2 = sqrt(k / (2 c)) whatever the mass.
+    k, c, m0, m1 = 1.0, 0.4, 1.0, 4.0
+    sys = _one_mass(k, c, m0, m1)
+    zeta = c / (2 * np.sqrt(k * m1))
+    analytic = 1 / (2 * zeta * np.sqrt(1 - zeta ** 2))
+    hinf = hinf_certificate(sys)
+    assert hinf.certified
+    assert hinf.bound == pytest.approx(analytic, rel=1e-4)
+    h2 = h2_certificate(sys)
+    assert h2.certified
+    assert h2.bound == pytest.approx(np.sqrt(k / (2 * c)), rel=1e-4)
+    assert stability_certificate(sys).certified
+    # a common (load-independent) Lyapunov matrix is at best as good
+    common = hinf_certificate(sys, lyapunov="common")
+    assert not common.certified or common.bound >= hinf.bound * (1 - 1e-6)
+
+
+def test_an_unstable_closed_loop_is_never_given_a_bound(paper, descriptor):
+    # positive feedback of the car's displacement at shoe 1, far stronger than the springs
+    bad = LinearController("destabilising", ("car_x1_m", "car_y1_m"), np.diag([4e5, 4e5]))
+    sys = affine_system(descriptor, bad.closed_loop_A(descriptor), "displacement")
+    for cert in (stability_certificate(sys), hinf_certificate(sys), h2_certificate(sys)):
+        assert cert.outcome == "not_certified" and cert.bound is None
+        assert "unstable" in cert.status
+
+
+def test_inaccurate_solver_status_is_a_failure_not_a_certificate(monkeypatch):
+    import elevdesign.lmi as lmi
+
+    real = lmi._solve
+
+    def inaccurate(prob, solver):
+        _status, t, info = real(prob, solver)
+        return "optimal_inaccurate", t, info
+
+    monkeypatch.setattr(lmi, "_solve", inaccurate)
+    cert = lmi.hinf_certificate(_one_mass(1.0, 0.4, 1.0, 4.0))
+    assert cert.outcome == "solver_failure" and cert.bound is None
+
+
+@pytest.mark.parametrize("kind", ["passive", "pd", "skyhook"])
+def test_certified_hinf_bound_holds_at_21_loads(paper, descriptor, kind):
+    # Acceptance: the certified bound is at least the true norm python-control computes at
+    # 21 loads (vertices and between), and it is tight.
+    law = controller_for(paper, kind, descriptor)
+    sys = affine_system(descriptor, law.closed_loop_A(descriptor), "displacement")
+    cert = hinf_certificate(sys)
+    assert cert.certified
+    true_inf, true_2 = true_norms(paper, law, descriptor, "displacement",
+                                  np.linspace(0.0, 1600.0, 21))
+    assert cert.bound >= true_inf.max() * (1 - 1e-9)
+    assert cert.bound <= 1.1 * true_inf.max()
+    h2 = h2_certificate(sys)
+    if h2.certified:                    # Clarabel ends inaccurate on some loops (documented)
+        assert h2.bound >= true_2.max() * (1 - 1e-9)
+    else:
+        assert h2.bound is None and h2.outcome == "solver_failure"
+
+
+def test_robust_gain_no_worse_than_pd_and_cli(paper, tmp_path, capsys):
+    report = run_certify(paper, "robust")
+    s = report.synthesis
+    assert report.certificates["hinf"].certified
+    assert s["robust_true_worst_hinf"] <= s["pd_true_worst_hinf"] * (1 + 1e-9)
+    assert s["bound_history"][-1] <= s["bound_history"][0]
+    assert report.truth("hinf")["holds"]
+    # the command: PD certificate written, JSON names the worst vertex and the truth check
+    assert main(["certify", "problems/paper.toml", "--controller", "pd", "--out",
+                 str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "certificate.json").read_text())
+    assert data["certificates"]["hinf"]["outcome"] == "certified"
+    assert data["truth_check"]["hinf"]["holds"] is True
+    assert len(data["truth_check"]["loads_kg"]) >= 21
+    text = (tmp_path / "CERTIFICATE.md").read_text()
+    assert "Worst vertex" in text and "tightness" in text
+    assert "CERTIFIED" in capsys.readouterr().out
