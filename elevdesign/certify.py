@@ -154,6 +154,7 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
                      "bound_history": res.history, "iterations": res.iterations,
                      "stopped_because": res.stopped_because, "time_s": res.time_s,
                      "force_bound_N": res.force_bound_N, "disturbance_energy_mm2_s": energy,
+                     "force_bound_imposed": res.force_bound_imposed,
                      "force_bound_note": "Lyapunov-level bound on |u| for any rail input of "
                                          "that energy, at load fractions 0, .25, .5, .75, 1",
                      "pd_true_worst_hinf": float(pd_true.max())}
@@ -213,8 +214,12 @@ def render_certificate(r: CertifyReport) -> str:
         tight = "--" if t["tightness"] is None else f"{t['tightness']:.4f}"
         lines.append(f"| {names[key]} [{unit}] | {b} | {t['worst_true']:.5g} | "
                      f"{t['at_load_kg']:.0f} | {holds} | {tight} |")
+    worst_load = r.truth_loads_kg[int(np.argmax(r.true_hinf))]
     lines += ["", f"Worst vertex: the {r.worst_vertex} car (true H-infinity "
-              f"{r.true_hinf[0]:.4g} empty, {r.true_hinf[-1]:.4g} full).", "",
+              f"{r.true_hinf[0]:.4g} empty, {r.true_hinf[-1]:.4g} full); worst load overall "
+              f"{worst_load:.0f} kg"
+              + (" -- between the vertices, which the certificate covers too." if
+                 r.load_min_kg < worst_load < r.load_max_kg else "."), "",
               "## Enclosure of the load", "",
               "In body-fixed coordinates the model is affine in the load (only the mass matrix "
               "changes), so the envelope is exactly the segment between its two ends: "
@@ -243,7 +248,11 @@ def render_certificate(r: CertifyReport) -> str:
                   f"{s['pd_true_worst_hinf']:.5g} ({s['change_vs_pd_pct']:+.2f} %).",
                   f"Force bound: {s['force_bound_N']:.4g} N for any rail input of energy "
                   f"{s['disturbance_energy_mm2_s']:.3g} mm^2 s (the design pulse's) -- "
-                  f"{s['force_bound_note']}. The gain is in certificate.json "
+                  f"{s['force_bound_note']}; "
+                  + ("imposed during the synthesis" if s["force_bound_imposed"] else
+                     "NOT imposed: the starting gain's own bound already exceeds the "
+                     "force limit (the Lyapunov-level bound is very conservative)")
+                  + ". The gain is in certificate.json "
                   "(`gain_N_per_state`, on the body-fixed state).", ""]
     return "\n".join(lines) + "\n"
 

@@ -200,6 +200,23 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
         raise ModelError(f"the car is not affine in the load in body-fixed coordinates "
                          f"(deviation {err:.2e} relative > {ENCLOSURE_TOLERANCE:g}); the load "
                          "model must keep the car's geometry fixed")
+    # round-off dust (e.g. 1e-17 of a y-coordinate in an x-signal) would hide that the x
+    # and y families decouple; entries below 1e-13 of their row's largest are exact zeros,
+    # and the fit is checked again after cleaning
+    acc_clean = first["acc"].copy()
+    acc_clean[np.abs(acc_clean) < 1e-13 * np.abs(acc_clean).max(axis=1, keepdims=True)] = 0.0
+    for plant in plants:
+        Cacc = plant.signal_matrices(["acc_floor_x_m_s2", "acc_floor_y_m_s2"])[0]
+        T = np.eye(_NQ)
+        T[:5] = plant.signal_matrices(list(points))[0][:, :_NQ]
+        fit = np.abs(acc_clean @ T @ plant.A[_NQ:] - Cacc).max() / np.abs(Cacc).max()
+        err = max(err, float(fit))
+    if err > ENCLOSURE_TOLERANCE:
+        raise ModelError(f"floor acceleration is not a fixed combination of body-point "
+                         f"accelerations (deviation {err:.2e})")
+    rows_clean = first["rows"].copy()
+    rows_clean[np.abs(rows_clean) < 1e-13 * np.abs(rows_clean).max(axis=1, keepdims=True)] = 0.0
+    first = dict(first, acc=acc_clean, rows=rows_clean)
     nf = first["Bf"].shape[1]
     lag = 0.0 if actuator is None else actuator.lag_s
     n_motor = nf if (nf and lag > 0) else 0

@@ -31,6 +31,7 @@ even posed), ``solver_failure`` (inaccurate or failed solve, or the check fails)
 
 from __future__ import annotations
 
+import itertools
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -40,7 +41,8 @@ import cvxpy as cp
 import numpy as np
 
 __all__ = ["AffineSystem", "Certificate", "hinf_certificate", "h2_certificate",
-           "stability_certificate", "SOLVERS", "OUTCOMES", "gain_step", "central_certificate"]
+           "stability_certificate", "SOLVERS", "OUTCOMES", "gain_step", "central_certificate",
+           "split_blocks"]
 
 SOLVERS = ("clarabel", "scs")
 OUTCOMES = ("certified", "not_certified", "solver_failure")
@@ -439,14 +441,87 @@ def _a_posteriori(sys: AffineSystem, pieces: _Pieces, kind: str,
     return 0.0, worst, cond
 
 
+def split_blocks(sys: AffineSystem) -> list[AffineSystem]:
+    """The system as independent subsystems (states no matrix couples, with their inputs and
+    outputs), found from exact zeros only; one block if nothing decouples. A symmetric car
+    splits into its x family and its y family."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    link = (sys.E0 != 0) | (sys.E1 != 0) | (sys.A != 0)
+    link = link | link.T
+    extra = [np.flatnonzero(col) for col in (sys.B != 0).T]
+    rows = sys.C != 0
+    if sys.S is not None:
+        rows = rows.copy()
+        rows[:, sys.acc_rows] |= sys.S != 0
+    extra += [np.flatnonzero(r) for r in rows]
+    for idx in extra:                       # an input or output touching states joins them
+        for a, b in itertools.pairwise(idx):
+            link[a, b] = link[b, a] = True
+    n_blocks, labels = connected_components(csr_matrix(link), directed=False)
+    if n_blocks == 1:
+        return [sys]
+    blocks = []
+    for b in range(n_blocks):
+        st = np.flatnonzero(labels == b)
+        ins = [k for k in range(sys.B.shape[1]) if np.any(sys.B[st, k] != 0)]
+        outs = [k for k in range(rows.shape[0]) if np.any(rows[k, st])]
+        if not outs and not ins and sys.C.shape[0]:
+            continue                        # states neither driven nor seen: stability only
+        S = acc = None
+        if sys.S is not None:
+            acc_local = [i for i, r in enumerate(st) if r in set(sys.acc_rows)]
+            acc = np.array(acc_local, int)
+            cols = [list(sys.acc_rows).index(st[i]) for i in acc_local]
+            S = sys.S[np.ix_(outs, cols)]
+        blocks.append(AffineSystem(sys.E0[np.ix_(st, st)], sys.E1[np.ix_(st, st)],
+                                   sys.A[np.ix_(st, st)], sys.B[np.ix_(st, ins)],
+                                   sys.C[np.ix_(outs, st)], S, acc))
+    return blocks
+
+
+def _combined(kind: str, parts: list[Certificate]) -> Certificate:
+    """One certificate from the blocks': H-inf = max, H2 = root of the sum of squares."""
+    for outcome in ("not_certified", "solver_failure"):
+        bad = [p for p in parts if p.outcome == outcome]
+        if bad:
+            first = bad[0]
+            first.details = dict(first.details, blocks=len(parts))
+            first.solve_time_s = sum(p.solve_time_s for p in parts)
+            return first
+    if kind == "hinf":
+        bound = max(p.bound for p in parts)
+    elif kind == "h2":
+        bound = float(np.sqrt(sum(p.bound ** 2 for p in parts)))
+    else:
+        bound = 0.0
+    return Certificate(kind, "certified", bound, parts[0].solver, parts[0].status,
+                       sum(p.solve_time_s for p in parts), parts[0].margin,
+                       max(p.check_max_eigenvalue for p in parts),
+                       max(p.lmi_condition_number for p in parts),
+                       max(p.data_condition_number for p in parts),
+                       details=dict(parts[0].details, blocks=len(parts),
+                                    block_bounds=[p.bound for p in parts]))
+
+
+def _by_blocks(sys: AffineSystem, kind: str, lyapunov: str, solver: str, margin: float,
+               split: bool) -> Certificate:
+    blocks = split_blocks(sys) if split else [sys]
+    if len(blocks) == 1:
+        return _certify(blocks[0], kind, lyapunov, solver, margin)
+    return _combined(kind, [_certify(b, kind, lyapunov, solver, margin) for b in blocks])
+
+
 def hinf_certificate(sys: AffineSystem, lyapunov: str = "affine", solver: str = "clarabel",
-                     margin: float = 1e-6) -> Certificate:
-    """Guaranteed H-infinity bound from ``w`` to ``z`` for every ``s`` in [0, 1]."""
-    return _certify(sys, "hinf", lyapunov, solver, margin)
+                     margin: float = 1e-6, split: bool = True) -> Certificate:
+    """Guaranteed H-infinity bound from ``w`` to ``z`` for every ``s`` in [0, 1]
+    (``split``: certify decoupled subsystems apart and take the largest bound)."""
+    return _by_blocks(sys, "hinf", lyapunov, solver, margin, split)
 
 
 def h2_certificate(sys: AffineSystem, lyapunov: str = "affine", solver: str = "clarabel",
-                   margin: float = 1e-6) -> Certificate:
+                   margin: float = 1e-6, split: bool = True) -> Certificate:
     """Guaranteed H2 bound from ``w`` to ``z`` for every ``s`` in [0, 1] (``z`` must not
     depend directly on ``w``)."""
     D = [sys.state_space(s)[3] for s in (0.0, 1.0)]
@@ -454,14 +529,15 @@ def h2_certificate(sys: AffineSystem, lyapunov: str = "affine", solver: str = "c
         return Certificate("h2", "not_certified", None, solver,
                            "the output depends directly on the input: the H2 norm is infinite",
                            0.0, margin, what_to_try="use an output without feedthrough")
-    return _certify(sys, "h2", lyapunov, solver, margin)
+    return _by_blocks(sys, "h2", lyapunov, solver, margin, split)
 
 
 def stability_certificate(sys: AffineSystem, lyapunov: str = "affine",
-                          solver: str = "clarabel", margin: float = 1e-6) -> Certificate:
+                          solver: str = "clarabel", margin: float = 1e-6,
+                          split: bool = True) -> Certificate:
     """Robust stability for every ``s`` in [0, 1]."""
-    bare = AffineSystem(sys.E0, sys.E1, sys.A, sys.B, np.zeros((0, sys.n)))
-    return _certify(bare, "stability", lyapunov, solver, margin)
+    bare = AffineSystem(sys.E0, sys.E1, sys.A, sys.B * 0, np.zeros((0, sys.n)))
+    return _by_blocks(bare, "stability", lyapunov, solver, margin, split)
 
 
 def gain_step(sys: AffineSystem, B_u: np.ndarray, cert: Certificate, solver: str = "clarabel",

@@ -12,7 +12,10 @@ than ``tolerance`` or after ``iterations`` rounds.
 Force bound: for every rail input of energy ``|w|_2^2 <= disturbance_mm2_s`` the Lyapunov
 level stays below ``mu |w|^2``, so ``|u_i| <= sqrt(mu |w|^2 K_i X(s)^-1 K_i')`` with
 ``X(s) = E(s)' P(s) E(s)``; both steps keep this below the force limit at the load
-fractions ``FORCE_CHECK_S`` (a bound at those loads, not a certificate between them).
+fractions ``FORCE_CHECK_S`` (a bound at those loads, not a certificate between them). The
+bound is imposed only once the current gain meets it (a starting gain far above it, like the
+PD's ~40 kN bound on the paper car, would make the first step infeasible); the result says
+whether it was.
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ class RobustGain:
     iterations: int = 0
     time_s: float = 0.0
     stopped_because: str = ""
+    force_bound_imposed: bool = False
 
 
 def _force_bound(sys, K_scaled: np.ndarray, cert: Certificate, energy: float) -> float:
@@ -75,7 +79,7 @@ def synthesize_robust_gain(desc: LoadDescriptor, start: LinearController, output
     B_u = np.diag(R) @ desc.B_u                          # u in N, x scaled
     K = start.state_feedback(desc) @ np.diag(S)          # scaled gain
     cert = hinf_certificate(affine_system(desc, desc.A - desc.B_u @ K @ np.diag(1 / S), output),
-                            solver=solver)
+                            solver=solver, split=False)
     if not cert.certified:
         raise SolverError(solver, cert.status, "the starting gain has no certificate; start "
                                                "from a stabilising, certifiable gain")
@@ -83,6 +87,7 @@ def synthesize_robust_gain(desc: LoadDescriptor, start: LinearController, output
     best = (K, cert)
     reason = f"{iterations} rounds"
     rounds = 0
+    imposed = False
     for _round in range(1, iterations + 1):
         rounds = _round
         mu_prev = best[1].bound ** 2
@@ -90,6 +95,7 @@ def synthesize_robust_gain(desc: LoadDescriptor, start: LinearController, output
         Xs = [open_sys.E(s).T @ (best[1].matrices["P0"] + s * best[1].matrices["P1"])
               @ open_sys.E(s) for s in FORCE_CHECK_S]
         X_ok = _force_bound(open_sys, best[0], best[1], disturbance_mm2_s) <= force_limit_N
+        imposed = imposed or X_ok
         center = central_certificate(
             affine_system(desc, desc.A - desc.B_u @ best[0] @ np.diag(1 / S), output),
             mu_prev * centering ** 2, solver=solver)
@@ -103,7 +109,8 @@ def synthesize_robust_gain(desc: LoadDescriptor, start: LinearController, output
             reason = f"gain step: {status}"
             break
         cert_new = hinf_certificate(
-            affine_system(desc, desc.A - desc.B_u @ K_new @ np.diag(1 / S), output), solver=solver)
+            affine_system(desc, desc.A - desc.B_u @ K_new @ np.diag(1 / S), output), solver=solver,
+            split=False)
         if not cert_new.certified or cert_new.bound >= best[1].bound * (1 - tolerance):
             if cert_new.certified and cert_new.bound < best[1].bound:
                 best = (K_new, cert_new)
@@ -116,4 +123,5 @@ def synthesize_robust_gain(desc: LoadDescriptor, start: LinearController, output
     controller = LinearController("robust", state_gain=K_best @ np.diag(1 / S))
     return RobustGain(controller=controller, certificate=cert_best, history=history,
                       force_bound_N=_force_bound(open_sys, K_best, cert_best, disturbance_mm2_s),
-                      iterations=rounds, time_s=time.perf_counter() - t0, stopped_because=reason)
+                      iterations=rounds, time_s=time.perf_counter() - t0, stopped_because=reason,
+                      force_bound_imposed=imposed)

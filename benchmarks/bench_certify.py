@@ -1,0 +1,68 @@
+"""Benchmark: LMI certificates on the paper problem, Clarabel against SCS in the same run.
+
+Run: ``python benchmarks/bench_certify.py``
+
+Analysis: stability, H-infinity and H2 certificates of the paper's PD + compensation over the
+whole load envelope (28 states, parameter-dependent Lyapunov matrix), displacement and
+acceleration channels; synthesis: the robust state feedback (P-K iteration) from the PD.
+For each: wall time, outcome and bound per solver, and the time ratio SCS / Clarabel.
+Target: each certificate under 10 s on 2 cores.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from elevdesign import load_problem
+from elevdesign.active import actuator_model
+from elevdesign.bundled import bundled_problem_path
+from elevdesign.certify import pulse_energy_mm2_s
+from elevdesign.descriptor import load_descriptor
+from elevdesign.lmi import h2_certificate, hinf_certificate, stability_certificate
+from elevdesign.robust_gain import synthesize_robust_gain
+from elevdesign.robust_loop import affine_system, controller_for, true_norms
+
+
+def main() -> None:
+    problem = load_problem(bundled_problem_path())
+    act = actuator_model(problem)
+    t0 = time.perf_counter()
+    desc = load_descriptor(problem, act)
+    print(f"descriptor (41-load enclosure check): {time.perf_counter() - t0:.2f} s, "
+          f"deviation {desc.enclosure_error:.1e}")
+    pd = controller_for(problem, "pd", desc)
+    loads = np.linspace(desc.load_min_kg, desc.load_max_kg, 21)
+    for output in ("displacement", "acceleration"):
+        sys = affine_system(desc, pd.closed_loop_A(desc), output)
+        t1 = time.perf_counter()
+        truth = true_norms(problem, pd, desc, output, loads, act)[0].max()
+        t_truth = time.perf_counter() - t1
+        print(f"{output}: truth check (python-control, 21 loads) {t_truth:.2f} s, worst "
+              f"true H-infinity {truth:.5g}")
+        for name, fn in (("stability", stability_certificate), ("hinf", hinf_certificate),
+                         ("h2", h2_certificate)):
+            times = {}
+            for solver in ("clarabel", "scs"):
+                c = fn(sys, solver=solver)
+                times[solver] = c.solve_time_s
+                bound = "" if c.bound is None or name == "stability" else f", bound {c.bound:.5g}"
+                print(f"  {name:9s} {solver:8s}: {c.solve_time_s:6.2f} s, {c.outcome} "
+                      f"({c.status}){bound}")
+            print(f"  {name:9s} ratio SCS / Clarabel time: "
+                  f"{times['scs'] / max(times['clarabel'], 1e-9):.1f}x")
+    energy = pulse_energy_mm2_s(problem)
+    for solver in ("clarabel", "scs"):
+        try:
+            r = synthesize_robust_gain(desc, pd, "displacement", act.force_limit_N, energy,
+                                       solver=solver)
+            print(f"synthesis {solver:8s}: {r.time_s:6.1f} s, bound "
+                  + " -> ".join(f"{v:.5g}" for v in r.history) + f" ({r.stopped_because})")
+        except Exception as exc:  # report and go on: the peer may fail
+            print(f"synthesis {solver:8s}: failed: {exc}")
+    print("target: each certificate under 10 s on 2 cores")
+
+
+if __name__ == "__main__":
+    main()
