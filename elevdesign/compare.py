@@ -52,6 +52,7 @@ CONTROLLERS: dict[str, str] = {
     "pd": "PD + compensation (paper)",
     "skyhook": "sky-hook",
     "lqr": "LQR, full state, saturated",
+    "robust_lmi": "robust LMI gain (state feedback, saturated)",
     "mpc_full_state": "MPC, full state",
     "mpc_kf_no_disturbance": "MPC + Kalman filter, no rail model",
     "mpc_kf": "MPC + Kalman filter + rail estimate",
@@ -218,6 +219,23 @@ def _row(controller: str, result: SimulationResult, case: int, scen: int, load_k
         solver_failures=int(timing.get("failures", 0)))
 
 
+def _robust_lmi(problem: Problem, act: Any, plants: list[Plant], n_scenarios: int,
+                say: Callable[[str], None]) -> Any:
+    """The robust state feedback of ``elevdesign certify --controller robust`` (synthesised
+    over the envelope from the PD, displacement channel), in each run's coordinates."""
+    from .certify import pulse_energy_mm2_s
+    from .descriptor import load_descriptor
+    from .robust_gain import synthesize_robust_gain
+    from .robust_loop import controller_for, simulator_controller
+
+    say("synthesising the robust LMI gain")
+    desc = load_descriptor(problem, act)
+    res = synthesize_robust_gain(desc, controller_for(problem, "pd", desc), "displacement",
+                                 act.force_limit_N, pulse_energy_mm2_s(problem))
+    return simulator_controller(res.controller, desc, plants, act, n_scenarios,
+                                problem.actuator.sample_time_s)
+
+
 def _bound_job(args: tuple) -> ClairvoyantBound:
     return clairvoyant_bound(*args)
 
@@ -302,6 +320,10 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     }
     for key in keys:
         if key == "mpc_kf_preview":
+            continue
+        if key == "robust_lmi":
+            run(key, _robust_lmi(problem, act, plants, len(excitations), say), plants,
+                excitations)
             continue
         run(key, builders[key](), plants, excitations)
     if "mpc_kf_preview" in keys:

@@ -190,7 +190,8 @@ class StateFeedbackController:
     Parameters
     ----------
     gain : numpy.ndarray
-        ``K`` (n_forces, n_states), N per state unit.
+        ``K`` (n_forces, n_states), N per state unit, or (n_runs, n_forces, n_states): one
+        gain per run (e.g. the same physical gain seen in each run's coordinates).
     state_names : sequence of str
         The states ``K`` multiplies (states of the actuated plant, by name).
     force_names : sequence of str
@@ -205,11 +206,14 @@ class StateFeedbackController:
     sample_time_s: float = 1e-3
 
     def __post_init__(self) -> None:
-        self.gain = np.atleast_2d(np.asarray(self.gain, float))
+        self.gain = np.asarray(self.gain, float)
+        if self.gain.ndim == 1:
+            self.gain = self.gain[None]
         self.state_names, self.force_names = tuple(self.state_names), tuple(self.force_names)
-        if self.gain.shape != (len(self.force_names), len(self.state_names)):
+        if self.gain.shape[-2:] != (len(self.force_names), len(self.state_names)) or \
+                self.gain.ndim > 3:
             raise ModelError(f"gain has shape {self.gain.shape}; expected "
-                             f"({len(self.force_names)}, {len(self.state_names)})")
+                             f"([n_runs,] {len(self.force_names)}, {len(self.state_names)})")
         if not np.all(np.isfinite(self.gain)):
             raise ModelError("gain must be finite")
 
@@ -223,4 +227,9 @@ class StateFeedbackController:
 
     def step(self, measurement: np.ndarray) -> np.ndarray:
         """Force (n_runs, n_forces), N."""
-        return -np.atleast_2d(measurement) @ self.gain.T
+        x = np.atleast_2d(measurement)
+        if self.gain.ndim == 3:
+            if self.gain.shape[0] != x.shape[0]:
+                raise ModelError(f"{self.gain.shape[0]} per-run gains for {x.shape[0]} runs")
+            return -np.einsum("rfn,rn->rf", self.gain, x)
+        return -x @ self.gain.T

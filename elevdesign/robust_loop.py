@@ -20,6 +20,7 @@ import numpy as np
 
 from .active import actuator_model, lqr_controller, pd_controller, skyhook_controller
 from .actuator import ActuatorModel, actuated_plant
+from .control_laws import StateFeedbackController
 from .descriptor import LoadDescriptor
 from .errors import ModelError
 from .lmi import AffineSystem
@@ -27,7 +28,7 @@ from .plant import build_plant
 from .problem import Problem
 
 __all__ = ["LinearController", "controller_for", "affine_system", "true_norms", "OUTPUT_CHANNELS",
-           "CONTROLLER_KINDS"]
+           "CONTROLLER_KINDS", "simulator_controller"]
 
 #: performance channels: rail displacements (mm) to ...
 OUTPUT_CHANNELS = {
@@ -87,6 +88,19 @@ def controller_for(problem: Problem, kind: str, desc: LoadDescriptor) -> LinearC
         T = desc.transform(plant, actuator_model(problem))
         return LinearController("lqr", state_gain=lqr.gain @ np.linalg.inv(T))
     raise ModelError(f"controller {kind!r}: choose one of {', '.join(CONTROLLER_KINDS)}")
+
+
+def simulator_controller(law: LinearController, desc: LoadDescriptor, plants: list,
+                         actuator: ActuatorModel, n_scenarios: int,
+                         sample_time_s: float) -> StateFeedbackController:
+    """The law as a (saturated in the loop) state feedback on the simulator's centre-of-mass
+    states: the same physical gain, written in each run's coordinates (runs ordered case-major,
+    as :func:`~elevdesign.closed_loop.simulate_closed_loop` orders them)."""
+    K_fixed = law.state_feedback(desc)
+    gains = [K_fixed @ desc.transform(p, actuator) for p in plants for _ in range(n_scenarios)]
+    model = actuated_plant(plants[0], actuator)
+    return StateFeedbackController(gain=np.stack(gains), state_names=model.state_names,
+                                   force_names=actuator.force_names, sample_time_s=sample_time_s)
 
 
 def _scales(desc: LoadDescriptor) -> tuple[np.ndarray, np.ndarray]:

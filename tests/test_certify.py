@@ -116,3 +116,26 @@ def test_robust_gain_no_worse_than_pd_and_cli(paper, tmp_path, capsys):
     text = (tmp_path / "CERTIFICATE.md").read_text()
     assert "Worst vertex" in text and "tightness" in text
     assert "CERTIFIED" in capsys.readouterr().out
+
+
+def test_body_fixed_state_feedback_reproduces_the_pd_in_the_simulator(paper, descriptor):
+    # The PD law written as a body-fixed state feedback and mapped into each run's
+    # centre-of-mass coordinates (per-run gains) drives the simulator exactly like the PD
+    # controller itself, at two loads: the coordinate maps and per-run gains are right.
+    from elevdesign import excitation_for, load_problem, simulate_closed_loop
+    from elevdesign.active import pd_controller
+    from elevdesign.robust_loop import simulator_controller
+
+    from .conftest import PAPER
+
+    problem = load_problem(PAPER, ["simulation.duration_s=1.5", "scenarios.pulse_xy.start_s=0.2"])
+    act = actuator_model(problem)
+    plants = [build_plant(problem, load, actuators=act.locations) for load in (0.0, 1200.0)]
+    exc = excitation_for(problem, "pulse_xy")
+    law = controller_for(problem, "pd", descriptor)
+    sf = simulator_controller(law, descriptor, plants, act, 1, problem.actuator.sample_time_s)
+    a = simulate_closed_loop(plants, exc, sf, actuator=act, outputs=["x_m", "y_m"])
+    b = simulate_closed_loop(plants, exc, pd_controller(problem), actuator=act,
+                             outputs=["x_m", "y_m"])
+    scale = np.abs(b.outputs).max()
+    assert np.abs(a.outputs - b.outputs).max() < 1e-9 * scale
