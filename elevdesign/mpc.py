@@ -33,12 +33,13 @@ import scipy.linalg
 from .actuator import ActuatorModel, actuated_plant
 from .discretize import discretize_zoh
 from .errors import ModelError
+from .mpc_sparse import SparseMPCQP
 from .plant import Plant
 
 __all__ = ["MPCController", "lqr_gain", "QP_SOLVERS"]
 
 #: conic solvers offered (each tested against a reference solution)
-QP_SOLVERS = ("qpoases", "osqp", "daqp")
+QP_SOLVERS = ("qpoases", "osqp", "daqp", "hpipm")
 
 
 def lqr_gain(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray
@@ -81,7 +82,8 @@ class MPCController:
     force_rate_limit_N_s : float
         Optional hard limit on the force's rate of change, N/s (``inf``: none).
     solver : str
-        One of :data:`QP_SOLVERS`.
+        One of :data:`QP_SOLVERS` (``hpipm`` solves the same QP in sparse form,
+        :mod:`elevdesign.mpc_sparse`; no force-rate limit there).
     estimator : DisturbanceKalmanFilter, optional
         Estimate state and rail offsets from the car's sensors (default: read the full
         state, no rail knowledge).
@@ -216,14 +218,15 @@ class MPCController:
         self._lbx = np.r_[-np.ones(N * nu), np.zeros(nc)]
         self._ubx = np.r_[np.ones(N * nu), np.full(nc, np.inf)]
         opts: dict = {"error_on_fail": False}
-        if self.solver == "qpoases":
+        dense_solver = "daqp" if self.solver == "hpipm" else self.solver   # qp_data's solver
+        if dense_solver == "qpoases":
             opts["printLevel"] = "none"
-        elif self.solver == "osqp":
+        elif dense_solver == "osqp":
             opts["osqp"] = {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9,
                             "max_iter": 20000, "polish": True,
                             "eps_prim_inf": 1e-15, "eps_dual_inf": 1e-15}
             opts["warm_start_primal"] = True
-        self._qp = ca.conic("mpc", self.solver, {"h": ca.DM(self._H).sparsity(),
+        self._qp = ca.conic("mpc", dense_solver, {"h": ca.DM(self._H).sparsity(),
                                                   "a": ca.DM(A_qp).sparsity()}, opts)
         self._lba = -np.inf * np.ones(A_qp.shape[0])
         # H, A and the simple bounds are constants of one CasADi function: only the vectors
@@ -234,6 +237,15 @@ class MPCController:
                        uba=uba_sym, lbx=ca.DM(self._lbx), ubx=ca.DM(self._ubx), x0=warm_sym)
         self._qp_fn = ca.Function("mpc_step", [g_sym, uba_sym, warm_sym], [sol["x"]])
         self._zero_warm = np.zeros(nz)
+        self._sparse = None
+        if self.solver == "hpipm":       # the same QP in sparse form (module mpc_sparse)
+            if np.isfinite(self.force_rate_limit_N_s):
+                raise ModelError("the force-rate limit couples stages: not available with "
+                                 "hpipm (use daqp, qpoases or osqp)")
+            self._sparse = SparseMPCQP(A, B, Bw, Q, S, R, P, Cd, checks, N,
+                                       self.actuator.force_limit_N, self.stroke_limit_m,
+                                       float(self._g_slack[0]), self._SLACK_UNIT_M,
+                                       model.state_names)
         self._preview_map = self._bottom_from_top() if self.preview_delay_s is not None else None
         self.reset()
         self.setup_time_s = time.perf_counter() - t_setup
@@ -297,6 +309,12 @@ class MPCController:
         prediction step (default 0). ``last_force_N``: the force applied before (for the
         rate limit; default 0).
         """
+        if self._sparse is not None:
+            seq = None
+            if rail_m is not None:
+                rail_m = np.asarray(rail_m, float)
+                seq = np.tile(rail_m, (self._N, 1)) if rail_m.ndim == 1 else rail_m
+            return self._sparse.solve(x0, seq)
         d = self.qp_data(x0, rail_m, last_force_N)
         z = self._qp_fn(d["g"], d["uba"], self._zero_warm if warm is None else warm)
         ok = bool(self._qp_fn.stats().get("success", False))

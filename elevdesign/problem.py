@@ -293,7 +293,7 @@ class MPCSpec:
                                    doc="prediction steps at which the soft stroke limit is imposed")
     force_rate_limit_N_s: float = spec("N/s", low=0, high=1e9, default=0.0,
                                        doc="hard limit on the force rate (0: none)")
-    solver: str = spec(choices=("daqp", "qpoases", "osqp"), default="daqp",
+    solver: str = spec(choices=("daqp", "qpoases", "osqp", "hpipm"), default="daqp",
                        doc="QP solver (through CasADi's conic interface)")
     estimator: str = spec(choices=("kalman", "full_state"), default="kalman",
                           doc="state from the car's sensors (Kalman filter) or the full state "

@@ -119,3 +119,25 @@ def test_prediction_step_option(plant):
     assert ok and plan.shape == (10, 2)
     with pytest.raises(ModelError, match="shorter than the sample time"):
         MPCController(plant, act, default_weights(), prediction_step_s=1e-4)
+
+
+def test_hpipm_sparse_form_drives_the_loop_like_the_condensed_qp(plant):
+    # The sparse (multiple-shooting) QP for HPIPM is the same problem: in closed loop with the
+    # stroke limit binding, its forces follow DAQP's within 1 N (solver tolerances), with no
+    # failures; the force-rate limit (which couples stages) is refused there.
+    from elevdesign.errors import ModelError
+
+    problem = short_problem(0.8, ("scenarios.pulse_xy.start_s=0.2",))
+    exc = excitation_for(problem, "pulse_xy")
+    act = ActuatorModel(XY1, force_limit_N=300.0, lag_s=0.002)
+    runs = {}
+    for solver in ("daqp", "hpipm"):
+        mpc = MPCController(plant, act, default_weights(), horizon=20, stroke_limit_m=0.002,
+                            solver=solver)
+        runs[solver] = simulate_closed_loop(plant, exc, mpc, actuator=act, outputs=["x_m"])
+        assert mpc.failures == 0
+    f_d, f_h = (runs[s].signal("force_x1_N") for s in ("daqp", "hpipm"))
+    assert np.abs(f_d).max() >= 299.0
+    assert np.abs(f_d - f_h).max() < 1.0
+    with pytest.raises(ModelError, match="force-rate limit"):
+        MPCController(plant, act, default_weights(), solver="hpipm", force_rate_limit_N_s=1e5)
