@@ -127,7 +127,7 @@ def test_hpipm_sparse_form_drives_the_loop_like_the_condensed_qp(plant):
     # failures; the force-rate limit (which couples stages) is refused there.
     from elevdesign.errors import ModelError
 
-    problem = short_problem(0.8, ("scenarios.pulse_xy.start_s=0.2",))
+    problem = short_problem(1.2, ("scenarios.pulse_xy.start_s=0.2",))
     exc = excitation_for(problem, "pulse_xy")
     act = ActuatorModel(XY1, force_limit_N=300.0, lag_s=0.002)
     runs = {}
