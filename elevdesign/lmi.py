@@ -172,12 +172,7 @@ class _Pieces:
         self.sys, self.kind = sys, kind
         self.n, self.nw = sys.n, sys.B.shape[1]
         self.na = 0 if sys.S is None else len(sys.acc_rows)
-        zc = sys.C
-        if sys.S is not None:
-            self.Zx = zc
-            self.Za = sys.S
-        else:
-            self.Zx, self.Za = zc, None
+        self.Zx, self.Za = sys.C, sys.S        # z = Zx x + Za a
 
     def lam(self, s: float) -> np.ndarray:
         """``Lambda(s) = [-A_a, -B_a, E_aa(s)]`` (in the variables of ``kind``)."""
