@@ -20,7 +20,9 @@ the returned matrices.
 
 - H-infinity: ``V' + |z|^2 - mu |w|^2 < 0``  =>  ``||G||_inf <= sqrt(mu)`` at every ``s``.
 - H2 (observability form, ``w = 0``): ``V' + |z|^2 < 0`` and ``trace(B' P(s) B) <= nu``
-  =>  ``||G||_2 <= sqrt(nu)``.
+  =>  ``||G||_2 <= sqrt(nu)``. If the solve ends inaccurate (an unobservable mode makes it
+  degenerate), it is retried with the output ``[z; eps x]`` (:data:`H2_REGULARISATION`), whose
+  bound also bounds ``z``; the certificate says so.
 - Stability: ``V' < 0`` and ``P > 0``.
 
 Three outcomes, never mixed up: ``certified`` (solver optimal *and* the a-posteriori
@@ -500,12 +502,41 @@ def _combined(kind: str, parts: list[Certificate]) -> Certificate:
                                     block_bounds=[p.bound for p in parts]))
 
 
+#: output regularisations tried when an H2 solve ends inaccurate (scaled units)
+H2_REGULARISATION = (0.1, 0.3)
+
+
+def _regularised(sys: AffineSystem, eps: float) -> AffineSystem:
+    """``z' = [z; eps x]``: every H2 (and H-infinity) bound of it bounds ``z`` too, and the
+    pair becomes observable (an unobservable mode -- e.g. the roller the paper's full
+    compensation hides from the car -- makes the H2 LMI degenerate)."""
+    C = np.vstack([sys.C, eps * np.eye(sys.n)])
+    S = None if sys.S is None else np.vstack([sys.S, np.zeros((sys.n, sys.S.shape[1]))])
+    return AffineSystem(sys.E0, sys.E1, sys.A, sys.B, C, S, sys.acc_rows)
+
+
+def _one_block(sys: AffineSystem, kind: str, lyapunov: str, solver: str, margin: float
+               ) -> Certificate:
+    cert = _certify(sys, kind, lyapunov, solver, margin)
+    if kind != "h2" or cert.outcome != "solver_failure":
+        return cert
+    for eps in H2_REGULARISATION:
+        retry = _certify(_regularised(sys, eps), kind, lyapunov, solver, margin)
+        if retry.certified:
+            retry.status = f"{retry.status} (output regularised by {eps:g} x state)"
+            retry.details = dict(retry.details, output_regularisation=eps,
+                                 plain_status=cert.status)
+            retry.solve_time_s += cert.solve_time_s
+            return retry
+    return cert
+
+
 def _by_blocks(sys: AffineSystem, kind: str, lyapunov: str, solver: str, margin: float,
                split: bool) -> Certificate:
     blocks = split_blocks(sys) if split else [sys]
     if len(blocks) == 1:
-        return _certify(blocks[0], kind, lyapunov, solver, margin)
-    return _combined(kind, [_certify(b, kind, lyapunov, solver, margin) for b in blocks])
+        return _one_block(blocks[0], kind, lyapunov, solver, margin)
+    return _combined(kind, [_one_block(b, kind, lyapunov, solver, margin) for b in blocks])
 
 
 def hinf_certificate(sys: AffineSystem, lyapunov: str = "affine", solver: str = "clarabel",

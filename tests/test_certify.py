@@ -92,11 +92,9 @@ def test_certified_hinf_bound_holds_at_21_loads(paper, descriptor, kind):
                                   np.linspace(0.0, 1600.0, 21))
     assert cert.bound >= true_inf.max() * (1 - 1e-9)
     assert cert.bound <= 1.1 * true_inf.max()
-    h2 = h2_certificate(sys)
-    if h2.certified:                    # Clarabel ends inaccurate on some loops (documented)
-        assert h2.bound >= true_2.max() * (1 - 1e-9)
-    else:
-        assert h2.bound is None and h2.outcome == "solver_failure"
+    h2 = h2_certificate(sys)            # PD / sky-hook need the output regularisation
+    assert h2.certified
+    assert true_2.max() * (1 - 1e-9) <= h2.bound <= 1.3 * true_2.max()
 
 
 def test_robust_gain_no_worse_than_pd_and_cli(paper, tmp_path, capsys):
