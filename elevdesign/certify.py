@@ -23,7 +23,7 @@ from .atomic_io import write_json_atomic, write_text_atomic
 from .descriptor import load_descriptor
 from .errors import ModelError
 from .lmi import Certificate, h2_certificate, hinf_certificate, stability_certificate
-from .problem import Problem, PulseScenario
+from .problem import Problem, PulseScenario, check_design_scenarios
 from .robust_gain import synthesize_robust_gain
 from .robust_loop import (
     CONTROLLER_KINDS,
@@ -106,6 +106,7 @@ class CertifyReport:
 
 def pulse_energy_mm2_s(problem: Problem) -> float:
     """Energy ``integral |w|^2 dt`` (mm^2 s) of the design pulse (``design.pulse_scenario``)."""
+    check_design_scenarios(problem)
     sc = problem.scenario(problem.design.pulse_scenario)
     if not isinstance(sc, PulseScenario):  # pragma: no cover - guarded by the problem checks
         raise ModelError("design.pulse_scenario is not a pulse")

@@ -39,7 +39,7 @@ from .control_cost import STROKE_SIGNALS, ControlCost
 from .effort import effort_metrics
 from .excitation import Excitation, excitation_for
 from .plant import Plant, build_plant
-from .problem import Problem, RideScenario
+from .problem import Problem, RideScenario, check_compare
 from .results import SimulationResult
 from .ride_quality import ride_quality
 
@@ -261,6 +261,7 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     Comparison
     """
     t_start = time.perf_counter()
+    check_compare(problem)
     workers = max(1, min(4, os.cpu_count() or 1)) if workers is None else max(1, workers)
     say = progress or (lambda _msg: None)
     keys = [k for k in CONTROLLERS if k != "clairvoyant"] if controllers is None \

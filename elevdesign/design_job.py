@@ -31,7 +31,7 @@ from .excitation import excitation_for
 from .modal import modal_analysis
 from .optimize import OptimizationResult, design_loads, optimize_design
 from .plant import build_plant
-from .problem import Problem
+from .problem import Problem, check_design_scenarios
 
 __all__ = ["DesignOutcome", "DesignReport", "run_design", "PASSIVE", "GAINS"]
 
@@ -181,6 +181,7 @@ def run_design(problem: Problem, *, include_active: bool = True,
                include_grid: bool = True) -> DesignReport:
     """Run the whole design study (see the module docstring)."""
     t0 = time.perf_counter()
+    check_design_scenarios(problem)
     spec = problem.design
     loads = design_loads(problem, spec.loads)
     vloads = design_loads(problem, spec.verification_loads)

@@ -464,7 +464,8 @@ def _apply_override(data: dict[str, Any], path: str, value: Any, source: str) ->
     node[parts[-1]] = value
 
 
-def _check_consistency(problem: Problem, source_of: Any) -> None:
+def _check_consistency(problem: Problem, source_of: Any, compare_given: bool = True,
+                       design_given: bool = True) -> None:
     load = problem.load
     if load.min_kg > load.rated_kg:
         raise ProblemError(source_of("load.min_kg"), "load.min_kg",
@@ -488,39 +489,16 @@ def _check_consistency(problem: Problem, source_of: Any) -> None:
                            f"value {act.sample_time_s!r} is not a whole multiple of "
                            f"simulation.dt_s = {sim.dt_s!r}")
     des = problem.design
-    for field_name, kind in (("pulse_scenario", PulseScenario), ("step_scenario", StepScenario),
-                             ("ride_scenario", RideScenario)):
-        name = getattr(des, field_name)
-        if not isinstance(problem.scenarios.get(name), kind):
-            raise ProblemError(source_of(f"design.{field_name}"), f"design.{field_name}",
-                               f"value {name!r} is not a {kind.__name__.removesuffix('Scenario').lower()}"
-                               f" scenario of this file; choose one of "
-                               f"{', '.join(n for n, s in problem.scenarios.items() if isinstance(s, kind))}")
+    if design_given:
+        check_design_scenarios(problem, source_of)
     for fld in dataclasses.fields(DesignVariables):
         var = getattr(des.variables, fld.name)
         if var.upper < var.lower:
             path = f"design.variables.{fld.name}.upper"
             raise ProblemError(source_of(path), path, f"value {var.upper!r} is below lower = "
                                f"{var.lower!r}; allowed >= {var.lower:g}")
-    for k, name in enumerate(problem.compare.scenarios):
-        if name not in problem.scenarios:
-            field = f"compare.scenarios[{k}]"
-            raise ProblemError(source_of("compare.scenarios"), field,
-                               f"value {name!r} is not a scenario of this file; choose from "
-                               f"{', '.join(problem.scenarios)}")
-        sc = problem.scenarios[name]
-        end = sc.start_s + getattr(sc, "duration_s", 0.0) if not isinstance(sc, RideScenario) \
-            else 0.0
-        if end > problem.compare.duration_s:
-            raise ProblemError(source_of("compare.duration_s"), "compare.duration_s",
-                               f"value {problem.compare.duration_s!r} ends the comparison "
-                               f"before scenario {name!r} is over ({end:g} s); allowed "
-                               f">= {end:g} s")
-    steps = problem.compare.duration_s / sim.dt_s
-    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
-        raise ProblemError(source_of("compare.duration_s"), "compare.duration_s",
-                           f"value {problem.compare.duration_s!r} is not a whole number of "
-                           f"simulation.dt_s = {sim.dt_s!r} steps")
+    if compare_given:
+        check_compare(problem, source_of)
     mpc = problem.control.mpc
     if mpc.stroke_check_steps > mpc.horizon:
         raise ProblemError(source_of("control.mpc.stroke_check_steps"),
@@ -555,6 +533,48 @@ def _check_consistency(problem: Problem, source_of: Any) -> None:
             raise ProblemError(source_of(field), field,
                                f"value {sc.max_wavelength_m!r} must exceed min_wavelength_m = "
                                f"{sc.min_wavelength_m!r}; allowed > {sc.min_wavelength_m:g} m")
+
+
+def check_design_scenarios(problem: Problem, source_of: Any = None) -> None:
+    """Check that ``[design]``'s scenario names exist with the right kind (at load time when
+    the file has a ``[design]`` table; otherwise when a design is run)."""
+    source_of = source_of or (lambda _path: problem.source)
+    des = problem.design
+    for field_name, kind in (("pulse_scenario", PulseScenario), ("step_scenario", StepScenario),
+                             ("ride_scenario", RideScenario)):
+        name = getattr(des, field_name)
+        if not isinstance(problem.scenarios.get(name), kind):
+            raise ProblemError(source_of(f"design.{field_name}"), f"design.{field_name}",
+                               f"value {name!r} is not a {kind.__name__.removesuffix('Scenario').lower()}"
+                               f" scenario of this file; choose one of "
+                               f"{', '.join(n for n, s in problem.scenarios.items() if isinstance(s, kind))}")
+
+
+def check_compare(problem: Problem, source_of: Any = None) -> None:
+    """Check ``[compare]`` against the file's scenarios and time step (at load time when the
+    file has a ``[compare]`` table; otherwise when a comparison is run, so that a file
+    without the default scenario names still loads)."""
+    source_of = source_of or (lambda _path: problem.source)
+    sim = problem.simulation
+    for k, name in enumerate(problem.compare.scenarios):
+        if name not in problem.scenarios:
+            field = f"compare.scenarios[{k}]"
+            raise ProblemError(source_of("compare.scenarios"), field,
+                               f"value {name!r} is not a scenario of this file; choose from "
+                               f"{', '.join(problem.scenarios)}")
+        sc = problem.scenarios[name]
+        end = sc.start_s + getattr(sc, "duration_s", 0.0) if not isinstance(sc, RideScenario) \
+            else 0.0
+        if end > problem.compare.duration_s:
+            raise ProblemError(source_of("compare.duration_s"), "compare.duration_s",
+                               f"value {problem.compare.duration_s!r} ends the comparison "
+                               f"before scenario {name!r} is over ({end:g} s); allowed "
+                               f">= {end:g} s")
+    steps = problem.compare.duration_s / sim.dt_s
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        raise ProblemError(source_of("compare.duration_s"), "compare.duration_s",
+                           f"value {problem.compare.duration_s!r} is not a whole number of "
+                           f"simulation.dt_s = {sim.dt_s!r} steps")
 
 
 def parse_problem(data: Mapping[str, Any], source: str = "<string>",
@@ -631,7 +651,8 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
         scenarios[name] = parse_dataclass(SCENARIO_KINDS[kind], table, path, source_of)
     problem = Problem(name=doc["name"], description=doc.get("description", ""),
                       scenarios=scenarios, source=source, **sections)
-    _check_consistency(problem, source_of)
+    _check_consistency(problem, source_of, compare_given="compare" in doc,
+                       design_given="design" in doc)
     return problem
 
 

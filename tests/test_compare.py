@@ -228,3 +228,20 @@ def test_control_cost_matches_a_hand_sum(paper):
         s = max(max(abs(res.signal(n)[k]) for n in STROKE_SIGNALS) - cost.stroke_limit_m, 0)
         total += dt * (y + cost.force_weight * f + cost.stroke_penalty * s)
     assert cost.evaluate(res).total == pytest.approx(total, rel=1e-12)
+
+
+def test_a_file_without_the_default_scenarios_loads_and_compare_names_the_field():
+    # [compare] and [design] default to scenario names of the bundled file; a file that has
+    # neither table nor those names still loads, and the comparison refuses it by field.
+    import pathlib
+    import tomllib
+
+    from elevdesign.problem import parse_problem
+
+    doc = tomllib.loads(pathlib.Path(PAPER).read_text())
+    doc["scenarios"] = {"bump": doc["scenarios"]["pulse_x"]}
+    for key in ("compare", "design"):
+        doc.pop(key, None)
+    problem = parse_problem(doc, "mine.toml")
+    with pytest.raises(ProblemError, match=r"mine\.toml: field 'compare\.scenarios\[0\]'.*bump"):
+        run_comparison(problem)
