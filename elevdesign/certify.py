@@ -23,6 +23,7 @@ from .atomic_io import write_json_atomic, write_text_atomic
 from .descriptor import load_descriptor
 from .errors import ModelError
 from .lmi import Certificate, h2_certificate, hinf_certificate, stability_certificate
+from .plotting import plot_certificate
 from .problem import Problem, PulseScenario, check_design_scenarios
 from .robust_gain import synthesize_robust_gain
 from .robust_loop import (
@@ -225,7 +226,8 @@ def render_certificate(r: CertifyReport) -> str:
               "In body-fixed coordinates the model is affine in the load (only the mass matrix "
               "changes), so the envelope is exactly the segment between its two ends: "
               f"checked at {r.enclosure_loads} loads, largest relative deviation "
-              f"{r.enclosure_error:.1e}.", "", "## Solver", "",
+              f"{r.enclosure_error:.1e}.", "", "![bound and truth against load](certificate.png)",
+             "", "## Solver", "",
               "| certificate | outcome | solver status | time [s] | a-posteriori largest "
               "eigenvalue | LMI condition number | data condition number |",
               "|---|---|---|---|---|---|---|"]
@@ -259,9 +261,16 @@ def render_certificate(r: CertifyReport) -> str:
 
 
 def write_certificate(report: CertifyReport, out_dir: str | os.PathLike[str]) -> list[Path]:
-    """Write certificate.json and CERTIFICATE.md (atomically); returns the paths."""
+    """Write certificate.json, CERTIFICATE.md and certificate.png (atomically); returns the
+    paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "certificate.json", report.to_dict())
     write_text_atomic(out / "CERTIFICATE.md", render_certificate(report))
-    return [out / "certificate.json", out / "CERTIFICATE.md"]
+    unit = "mm/mm" if report.output == "displacement" else "(m/s^2)/mm"
+    panels = [("H-infinity norm", report.true_hinf, report.certificates["hinf"].bound, unit),
+              ("H2 norm", report.true_h2, report.certificates["h2"].bound, unit)]
+    plot_certificate(report.truth_loads_kg, panels, out / "certificate.png",
+                     title=f"{report.controller} on {report.problem}: {report.output} channel -- "
+                           "bound for every load vs the true norm at 21 loads")
+    return [out / "certificate.json", out / "CERTIFICATE.md", out / "certificate.png"]

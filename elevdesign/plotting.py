@@ -25,6 +25,7 @@ from .units import MG_M_S2
 
 __all__ = ["Trace", "plot_six_panel", "plot_sweep", "plot_floor_acceleration",
            "plot_objective_vs_load", "plot_controller_traces", "plot_cost_ratios",
+           "plot_certificate",
            "save_figure"]
 
 _PANELS = (
@@ -221,6 +222,32 @@ def plot_cost_ratios(ratios: dict[str, dict[str, dict[float, float]]],
         ax.grid(True, axis="y", which="both", alpha=0.3)
     axes[0, 0].set_ylabel("cost / clairvoyant bound [-] (log; 1 = physically best)")
     axes[0, 0].legend(fontsize=7, title="load")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def plot_certificate(loads_kg: Sequence[float], panels: Sequence[tuple[str, Sequence[float],
+                                                                    float | None, str]],
+                     path: str | os.PathLike[str], title: str = "") -> None:
+    """True norm against load (python-control) with the certified bound over the envelope.
+
+    ``panels``: ``(label, true values, bound or None, unit)`` per norm.
+    """
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), squeeze=False)
+    for ax, (label, values, bound, unit) in zip(axes[0], panels, strict=True):
+        ax.plot(loads_kg, values, "o-", ms=4, label="true norm (python-control)")
+        if bound is not None:
+            ax.axhline(bound, color="C3", lw=1.5, label=f"certified bound {bound:.4g}")
+        else:
+            ax.text(0.5, 0.9, "no certificate", transform=ax.transAxes, ha="center",
+                    color="C3")
+        ax.set_xlabel("passenger load [kg]")
+        ax.set_ylabel(f"{label} [{unit}]")
+        ax.set_ylim(bottom=0)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
     if title:
         fig.suptitle(title)
     fig.tight_layout()

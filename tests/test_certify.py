@@ -111,6 +111,7 @@ def test_robust_gain_no_worse_than_pd_and_cli(paper, tmp_path, capsys):
     assert data["certificates"]["hinf"]["outcome"] == "certified"
     assert data["truth_check"]["hinf"]["holds"] is True
     assert len(data["truth_check"]["loads_kg"]) >= 21
+    assert (tmp_path / "certificate.png").stat().st_size > 10_000
     text = (tmp_path / "CERTIFICATE.md").read_text()
     assert "Worst vertex" in text and "tightness" in text
     assert "CERTIFIED" in capsys.readouterr().out
