@@ -25,8 +25,7 @@ from .units import MG_M_S2
 
 __all__ = ["Trace", "plot_six_panel", "plot_sweep", "plot_floor_acceleration",
            "plot_objective_vs_load", "plot_controller_traces", "plot_cost_ratios",
-           "plot_certificate",
-           "save_figure"]
+           "plot_certificate", "finish_figure", "save_figure"]
 
 _PANELS = (
     ("excitation", "(a) rail excitation at the shoes", "rail displacement [mm]", 1e3),
@@ -46,6 +45,14 @@ class Trace:
     label: str
     case: int = 0
     scenario: int = 0
+
+
+def finish_figure(fig: plt.Figure, path: str | os.PathLike[str], title: str = "") -> None:
+    """Title (if any), tight layout, then :func:`save_figure`."""
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
 
 
 def save_figure(fig: plt.Figure, path: str | os.PathLike[str], dpi: int = 120) -> None:
@@ -89,10 +96,7 @@ def plot_six_panel(traces: Sequence[Trace], path: str | os.PathLike[str],
         ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    save_figure(fig, path)
+    finish_figure(fig, path, title)
 
 
 _SWEEP_PANELS = (
@@ -147,10 +151,7 @@ def plot_floor_acceleration(traces: Sequence[Trace], path: str | os.PathLike[str
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("time [s]")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    save_figure(fig, path)
+    finish_figure(fig, path, title)
 
 
 def plot_objective_vs_load(curves: dict[str, tuple[Sequence[float], Sequence[float]]],
@@ -192,10 +193,7 @@ def plot_controller_traces(traces: Sequence[Trace], path: str | os.PathLike[str]
     axes[0, 0].legend(fontsize=7, loc="upper right")
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    save_figure(fig, path)
+    finish_figure(fig, path, title)
 
 
 def plot_cost_ratios(ratios: dict[str, dict[str, dict[float, float]]],
@@ -222,10 +220,7 @@ def plot_cost_ratios(ratios: dict[str, dict[str, dict[float, float]]],
         ax.grid(True, axis="y", which="both", alpha=0.3)
     axes[0, 0].set_ylabel("cost / clairvoyant bound [-] (log; 1 = physically best)")
     axes[0, 0].legend(fontsize=7, title="load")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    save_figure(fig, path)
+    finish_figure(fig, path, title)
 
 
 def plot_certificate(loads_kg: Sequence[float], panels: Sequence[tuple[str, Sequence[float],
@@ -248,7 +243,4 @@ def plot_certificate(loads_kg: Sequence[float], panels: Sequence[tuple[str, Sequ
         ax.set_ylim(bottom=0)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="lower right")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    save_figure(fig, path)
+    finish_figure(fig, path, title)
