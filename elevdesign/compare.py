@@ -127,13 +127,6 @@ class Comparison:
                 return r
         raise KeyError((controller, scenario, load_kg))
 
-    def trace(self, controller: str, scenario: str, load_kg: float
-              ) -> tuple[SimulationResult, int, int]:
-        """(result, case, scenario index) of a run, for plotting."""
-        res = self.results[controller]
-        case = [abs(v - load_kg) < 1e-9 for v in self.loads_kg].index(True)
-        return res, case, res.scenario_names.index(scenario)
-
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (no time series)."""
         return {
