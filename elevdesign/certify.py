@@ -32,6 +32,7 @@ from .robust_loop import (
     LinearController,
     affine_system,
     controller_for,
+    tolerance_closed_loops,
     true_norms,
 )
 
@@ -51,6 +52,8 @@ class CertifyReport:
     output: str
     solver: str
     lyapunov: str
+    ke_tolerance: float
+    ce_tolerance: float
     load_min_kg: float
     load_max_kg: float
     enclosure_error: float
@@ -89,6 +92,7 @@ class CertifyReport:
             "output": self.output, "output_meaning": OUTPUT_CHANNELS[self.output],
             "input": "rail displacement at the 8 shoe/axis positions, mm",
             "solver": self.solver, "lyapunov": self.lyapunov,
+            "ke_tolerance": self.ke_tolerance, "ce_tolerance": self.ce_tolerance,
             "envelope_kg": [self.load_min_kg, self.load_max_kg],
             "enclosure": {"kind": "exact two-vertex segment in body-fixed coordinates",
                           "max_relative_deviation": self.enclosure_error,
@@ -118,7 +122,8 @@ def pulse_energy_mm2_s(problem: Problem) -> float:
 
 def run_certify(problem: Problem, controller: str = "pd", output: str = "displacement",
                 solver: str = "clarabel", lyapunov: str = "affine",
-                n_truth: int = N_TRUTH) -> CertifyReport:
+                n_truth: int = N_TRUTH, ke_tolerance: float = 0.0,
+                ce_tolerance: float = 0.0) -> CertifyReport:
     """Certificates of one controller over the load envelope, with the truth check.
 
     Parameters
@@ -136,6 +141,11 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         ``"affine"`` (parameter-dependent) or ``"common"``.
     n_truth : int
         Loads of the truth check (>= 21 recommended; evenly spaced, vertices included).
+    ke_tolerance, ce_tolerance : float
+        Relative tolerance of every shoe's spring / damper (e.g. 0.1 for +/-10 %): the
+        certificate then covers the whole box of ke, ce factors too (its corners as extra
+        vertices; the Lyapunov matrix does not depend on them), and the truth check runs at
+        each load for factors 1 - t, 1, 1 + t.
     """
     t0 = time.perf_counter()
     if controller not in CONTROLLER_KINDS:
@@ -162,12 +172,22 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
                      "pd_true_worst_hinf": float(pd_true.max())}
     else:
         law = controller_for(problem, controller, desc)
-    sys = affine_system(desc, law.closed_loop_A(desc), output)
+    corners = tolerance_closed_loops(problem, law, act, ke_tolerance, ce_tolerance) \
+        if (ke_tolerance or ce_tolerance) else []
+    sys = affine_system(desc, law.closed_loop_A(desc), output, tuple(corners))
     certs = {"stability": stability_certificate(sys, lyapunov, solver),
              "hinf": hinf_certificate(sys, lyapunov, solver),
              "h2": h2_certificate(sys, lyapunov, solver)}
     loads = np.linspace(desc.load_min_kg, desc.load_max_kg, n_truth)
     t_inf, t_2 = true_norms(problem, law, desc, output, loads, act)
+    kes = (1 - ke_tolerance, 1.0, 1 + ke_tolerance) if ke_tolerance else (1.0,)
+    ces = (1 - ce_tolerance, 1.0, 1 + ce_tolerance) if ce_tolerance else (1.0,)
+    for kf in kes:                        # worst over the tolerance grid, load by load
+        for cf in ces:
+            if kf == 1.0 and cf == 1.0:
+                continue
+            a, b = true_norms(problem, law, desc, output, loads, act, kf, cf)
+            t_inf, t_2 = np.maximum(t_inf, a), np.maximum(t_2, b)
     if controller == "robust":
         synthesis["robust_true_worst_hinf"] = float(t_inf.max())
         synthesis["change_vs_pd_pct"] = float(100 * (t_inf.max() / synthesis["pd_true_worst_hinf"]
@@ -175,7 +195,8 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     gain = None if law.state_gain is None else law.state_gain.tolist()
     return CertifyReport(
         problem=problem.name, source=problem.source, controller=controller, output=output,
-        solver=solver, lyapunov=lyapunov, load_min_kg=desc.load_min_kg,
+        solver=solver, lyapunov=lyapunov, ke_tolerance=ke_tolerance,
+        ce_tolerance=ce_tolerance, load_min_kg=desc.load_min_kg,
         load_max_kg=desc.load_max_kg, enclosure_error=desc.enclosure_error,
         enclosure_loads=len(desc.check_loads_kg), certificates=certs,
         truth_loads_kg=[float(v) for v in loads], true_hinf=[float(v) for v in t_inf],
@@ -200,7 +221,11 @@ def render_certificate(r: CertifyReport) -> str:
              f"From `{r.source}`; {r.wall_time_s:.1f} s. Every fixed load from "
              f"{r.load_min_kg:g} to {r.load_max_kg:g} kg; input: rail displacement at the 8 "
              f"shoe/axis positions (mm); output: {OUTPUT_CHANNELS[r.output]}. Linear model: "
-             "no force limit, controller treated as continuous.", "",
+             "no force limit, controller treated as continuous."
+             + (f" Every shoe's ke within +/-{100 * r.ke_tolerance:g} % and ce within "
+                f"+/-{100 * r.ce_tolerance:g} % of the problem's (the truth check takes the "
+                "worst of the factors 1 - t, 1, 1 + t at each load)."
+                if (r.ke_tolerance or r.ce_tolerance) else ""), "",
              "## Outcome", ""]
     names = {"stability": "Robust stability", "hinf": "H-infinity", "h2": "H2"}
     for key in ("stability", "hinf", "h2"):

@@ -85,6 +85,10 @@ def build_parser() -> argparse.ArgumentParser:
     cer.add_argument("--solver", default="clarabel", choices=("clarabel", "scs"))
     cer.add_argument("--lyapunov", default="affine", choices=("affine", "common"),
                      help="Lyapunov matrix affine in the load (default) or common")
+    cer.add_argument("--ke-tolerance", type=float, default=0.0, metavar="FRACTION",
+                     help="relative tolerance of every shoe spring, e.g. 0.1 (default 0)")
+    cer.add_argument("--ce-tolerance", type=float, default=0.0, metavar="FRACTION",
+                     help="relative tolerance of every shoe damper, e.g. 0.1 (default 0)")
     cer.add_argument("--out", default=None, metavar="DIR", help="output folder (default: print only)")
     return parser
 
@@ -151,7 +155,8 @@ def _run(args: argparse.Namespace) -> int:
             print(f"wrote {path}")
         return 0
     if args.command == "certify":
-        report = run_certify(problem, args.controller, args.output, args.solver, args.lyapunov)
+        report = run_certify(problem, args.controller, args.output, args.solver, args.lyapunov,
+                             ke_tolerance=args.ke_tolerance, ce_tolerance=args.ce_tolerance)
         for key, c in report.certificates.items():
             bound = f", bound {c.bound:.5g}" if c.certified and c.kind != "stability" else ""
             print(f"{key}: {c.outcome.upper().replace('_', ' ')}{bound} ({c.status})")

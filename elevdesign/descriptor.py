@@ -127,7 +127,8 @@ def _point_selection(plant: Plant) -> tuple[str, ...]:
 
 
 def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
-                    n_check: int = 41) -> LoadDescriptor:
+                    n_check: int = 41, ke_factor: float = 1.0,
+                    ce_factor: float = 1.0) -> LoadDescriptor:
     """The problem's car over its load envelope, affine in the load (see module doc).
 
     Parameters
@@ -138,6 +139,8 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
         Motors (their lag becomes states; their commands the inputs ``u``).
     n_check : int
         Loads at which affinity is checked (evenly spaced, vertices included).
+    ke_factor, ce_factor : float
+        Every shoe spring ``ke`` / damper ``ce`` multiplied by this (tolerance corners).
 
     Raises
     ------
@@ -150,7 +153,15 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
         raise ModelError(f"load envelope {lo:g}..{hi:g} kg is empty: certificates need "
                          "load.rated_kg > load.min_kg")
     loads = np.linspace(lo, hi, n_check)
-    params = [car_parameters(problem, float(v)) for v in loads]
+    params = []
+    for v in loads:
+        ps = car_parameters(problem, float(v))
+        for name in ps:
+            if name.startswith("ke_"):
+                ps[name] *= ke_factor
+            elif name.startswith("ce_"):
+                ps[name] *= ce_factor
+        params.append(ps)
     if any(abs(ps[n]) > 0 for ps in params for n in PARAMETER_NAMES if n.startswith("cr_")):
         raise ModelError("certificates need roller damping cr = 0 (with it the rail's "
                          "velocity enters the model); set shoes.cr_x = shoes.cr_y = 0")

@@ -56,7 +56,8 @@ class AffineSystem:
 
     ``acc_rows`` are the state indices whose rates ``a`` the output uses (the momentum rows:
     ``E[acc_rows][:, acc_rows] a = A[acc_rows] x + B[acc_rows] w``, and ``E[acc_rows]`` has no
-    other columns). ``S`` may be None (no acceleration output).
+    other columns). ``S`` may be None (no acceleration output). ``A_vertices``: further vertices
+    of a polytope of ``A`` (the certificate covers every ``A`` in their hull with ``A``).
     """
 
     E0: np.ndarray
@@ -66,6 +67,13 @@ class AffineSystem:
     C: np.ndarray
     S: np.ndarray | None = None
     acc_rows: np.ndarray | None = None
+    A_vertices: tuple[np.ndarray, ...] = ()
+
+    @property
+    def all_A(self) -> tuple[np.ndarray, ...]:
+        """``A`` and the extra vertices of a polytope of ``A`` (e.g. ke/ce tolerance corners):
+        the conditions, affine in ``A`` for a fixed Lyapunov matrix, hold on the whole hull."""
+        return (self.A, *self.A_vertices)
 
     @property
     def n(self) -> int:
@@ -155,16 +163,19 @@ def _sym(M: Any) -> Any:
     return 0.5 * (M + M.T)
 
 
-def _unstable_at(sys: AffineSystem, samples: int = 21) -> float | None:
-    """A value of ``s`` where the frozen system is not asymptotically stable, if any."""
+def _unstable_at(sys: AffineSystem, samples: int = 21) -> tuple[float, int] | None:
+    """``(s, vertex)`` where the frozen system is not asymptotically stable, if any
+    (vertex 0: ``A``, then ``A_vertices``)."""
     for s in np.linspace(0.0, 1.0, samples):
-        if np.linalg.eigvals(np.linalg.solve(sys.E(s), sys.A)).real.max() >= 0:
-            return float(s)
+        for v, A in enumerate(sys.all_A):
+            if np.linalg.eigvals(np.linalg.solve(sys.E(s), A)).real.max() >= 0:
+                return float(s), v
     return None
 
 
 def _data_condition(sys: AffineSystem) -> float:
-    return float(max(np.linalg.cond(sys.E(s)) for s in (0.0, 1.0)) * np.abs(sys.A).max())
+    return float(max(np.linalg.cond(sys.E(s)) for s in (0.0, 1.0))
+                 * max(np.abs(A).max() for A in sys.all_A))
 
 
 class _Pieces:
@@ -176,11 +187,12 @@ class _Pieces:
         self.na = 0 if sys.S is None else len(sys.acc_rows)
         self.Zx, self.Za = sys.C, sys.S        # z = Zx x + Za a
 
-    def lam(self, s: float) -> np.ndarray:
+    def lam(self, s: float, A: np.ndarray | None = None) -> np.ndarray:
         """``Lambda(s) = [-A_a, -B_a, E_aa(s)]`` (in the variables of ``kind``)."""
         r = self.sys.acc_rows
+        A = self.sys.A if A is None or not isinstance(A, np.ndarray) else A
         E = self.sys.E(s)[np.ix_(r, r)]
-        cols = [-self.sys.A[r]] + ([-self.sys.B[r]] if self.kind == "hinf" else []) + [E]
+        cols = [-A[r]] + ([-self.sys.B[r]] if self.kind == "hinf" else []) + [E]
         return np.hstack(cols)
 
     def matrix(self, P: Any, mu: Any, G: Any, s: float, quadratic_only: bool = False,
@@ -232,7 +244,7 @@ class _Pieces:
                 lam1[:, -na:] = self.sys.E1[np.ix_(r, r)]
                 GL = G1 @ lam1
             else:
-                GL = (G0 + s * G1) @ self.lam(s)
+                GL = (G0 + s * G1) @ self.lam(s, A)
             mat.add_full(GL + GL.T)
         return mat.build()
 
@@ -314,13 +326,17 @@ def _certify(sys: AffineSystem, kind: str, lyapunov: str, solver: str, margin: f
     if lyapunov not in ("affine", "common"):
         raise ValueError(f"lyapunov {lyapunov!r}: choose 'affine' or 'common'")
     cond = _data_condition(sys)
-    s_bad = _unstable_at(sys)
-    if s_bad is not None:
+    bad = _unstable_at(sys)
+    if bad is not None:
+        s_bad, vertex = bad
+        where = "" if vertex == 0 else f", tolerance corner {vertex}"
         return Certificate(kind, "not_certified", None, solver,
-                           f"unstable at load fraction s = {s_bad:g} (eigenvalue with real part "
-                           ">= 0): no LMI posed", 0.0, margin, data_condition_number=cond,
+                           f"unstable at load fraction s = {s_bad:g}{where} (eigenvalue with "
+                           "real part >= 0): no LMI posed", 0.0, margin,
+                           data_condition_number=cond,
                            what_to_try="stabilise the closed loop first (another gain)",
-                           details={"lyapunov": lyapunov, "unstable_at_s": s_bad})
+                           details={"lyapunov": lyapunov, "unstable_at_s": s_bad,
+                                    "unstable_vertex": vertex})
     n = sys.n
     pieces = _Pieces(sys, kind)
     P0 = cp.Variable((n, n), symmetric=True)
@@ -339,14 +355,16 @@ def _certify(sys: AffineSystem, kind: str, lyapunov: str, solver: str, margin: f
     tau = cp.Variable(nonneg=True) if lyapunov == "affine" else cp.Constant(0.0)
     cons = []
     for s in (0.0, 1.0):
-        M = pieces.matrix((P0, P1), mu, G, s)
-        cons.append(_sym(M) + (margin + tau / 4 + slack) * np.eye(dim_q) << 0)
+        for A in sys.all_A:
+            M = pieces.matrix((P0, P1), mu, G, s, A=A)
+            cons.append(_sym(M) + (margin + tau / 4 + slack) * np.eye(dim_q) << 0)
         cons.append(P0 + s * P1 >> margin * np.eye(n))
         if kind == "h2":
             cons.append(cp.trace(sys.B.T @ (P0 + s * P1) @ sys.B) <= nu)
     if lyapunov == "affine":
-        cons.append(_sym(pieces.matrix((P0, P1), mu, G, 0.0, quadratic_only=True))
-                    + tau * np.eye(dim_q) >> 0)
+        for A in sys.all_A:
+            cons.append(_sym(pieces.matrix((P0, P1), mu, G, 0.0, quadratic_only=True, A=A))
+                        + tau * np.eye(dim_q) >> 0)
     objective = mu if kind == "hinf" else (nu if kind == "h2" else cp.Constant(0.0))
     if center_mu is not None:      # the most strictly feasible P at a fixed bound
         cons.append(slack <= 10.0)
@@ -392,14 +410,17 @@ def central_certificate(sys: AffineSystem, mu: float, lyapunov: str = "affine",
 def _worst(pieces: _Pieces, P: tuple[np.ndarray, np.ndarray], G: np.ndarray | None,
            mu: float | None) -> tuple[float, float]:
     """(largest eigenvalue bound over s in [0, 1], condition number of the vertex LMIs)."""
-    lam = []
-    conds = []
-    for s in (0.0, 1.0):
-        ev = np.linalg.eigvalsh(_sym(pieces.matrix(P, mu, G, s)))
-        lam.append(ev.max())
-        conds.append(np.abs(ev).max() / max(np.abs(ev).min(), 1e-300))
-    quad = np.linalg.eigvalsh(_sym(pieces.matrix(P, mu, G, 0.0, quadratic_only=True))).min()
-    return max(lam) + max(0.0, -quad) / 4.0, max(conds)
+    worst, conds = -np.inf, []
+    for A in pieces.sys.all_A:          # each vertex of A: its own multi-convexity bound
+        lam = []
+        for s in (0.0, 1.0):
+            ev = np.linalg.eigvalsh(_sym(pieces.matrix(P, mu, G, s, A=A)))
+            lam.append(ev.max())
+            conds.append(np.abs(ev).max() / max(np.abs(ev).min(), 1e-300))
+        quad = np.linalg.eigvalsh(_sym(pieces.matrix(P, mu, G, 0.0, quadratic_only=True,
+                                                     A=A))).min()
+        worst = max(worst, max(lam) + max(0.0, -quad) / 4.0)
+    return worst, max(conds)
 
 
 def _a_posteriori(sys: AffineSystem, pieces: _Pieces, kind: str,
@@ -445,7 +466,9 @@ def split_blocks(sys: AffineSystem) -> list[AffineSystem]:
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
 
-    link = (sys.E0 != 0) | (sys.E1 != 0) | (sys.A != 0)
+    link = (sys.E0 != 0) | (sys.E1 != 0)
+    for A in sys.all_A:
+        link = link | (A != 0)
     link = link | link.T
     extra = [np.flatnonzero(col) for col in (sys.B != 0).T]
     rows = sys.C != 0
@@ -474,7 +497,8 @@ def split_blocks(sys: AffineSystem) -> list[AffineSystem]:
             S = sys.S[np.ix_(outs, cols)]
         blocks.append(AffineSystem(sys.E0[np.ix_(st, st)], sys.E1[np.ix_(st, st)],
                                    sys.A[np.ix_(st, st)], sys.B[np.ix_(st, ins)],
-                                   sys.C[np.ix_(outs, st)], S, acc))
+                                   sys.C[np.ix_(outs, st)], S, acc,
+                                   tuple(A[np.ix_(st, st)] for A in sys.A_vertices)))
     return blocks
 
 
@@ -512,7 +536,7 @@ def _regularised(sys: AffineSystem, eps: float) -> AffineSystem:
     compensation hides from the car -- makes the H2 LMI degenerate)."""
     C = np.vstack([sys.C, eps * np.eye(sys.n)])
     S = None if sys.S is None else np.vstack([sys.S, np.zeros((sys.n, sys.S.shape[1]))])
-    return AffineSystem(sys.E0, sys.E1, sys.A, sys.B, C, S, sys.acc_rows)
+    return AffineSystem(sys.E0, sys.E1, sys.A, sys.B, C, S, sys.acc_rows, sys.A_vertices)
 
 
 def _one_block(sys: AffineSystem, kind: str, lyapunov: str, solver: str, margin: float
@@ -562,7 +586,8 @@ def stability_certificate(sys: AffineSystem, lyapunov: str = "affine",
                           solver: str = "clarabel", margin: float = 1e-6,
                           split: bool = True) -> Certificate:
     """Robust stability for every ``s`` in [0, 1]."""
-    bare = AffineSystem(sys.E0, sys.E1, sys.A, sys.B * 0, np.zeros((0, sys.n)))
+    bare = AffineSystem(sys.E0, sys.E1, sys.A, sys.B * 0, np.zeros((0, sys.n)),
+                        A_vertices=sys.A_vertices)
     return _by_blocks(bare, "stability", lyapunov, solver, margin, split)
 
 

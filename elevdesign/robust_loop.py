@@ -24,11 +24,12 @@ from .control_laws import StateFeedbackController
 from .descriptor import LoadDescriptor
 from .errors import ModelError
 from .lmi import AffineSystem
-from .plant import build_plant
+from .plant import build_plant, car_parameters
 from .problem import Problem
 
 __all__ = ["LinearController", "controller_for", "affine_system", "true_norms", "OUTPUT_CHANNELS",
-           "CONTROLLER_KINDS", "simulator_controller"]
+           "CONTROLLER_KINDS", "simulator_controller", "tolerance_corners",
+           "tolerance_closed_loops"]
 
 #: performance channels: rail displacements (mm) to ...
 OUTPUT_CHANNELS = {
@@ -117,36 +118,70 @@ def _scales(desc: LoadDescriptor) -> tuple[np.ndarray, np.ndarray]:
     return S, R
 
 
-def affine_system(desc: LoadDescriptor, A_cl: np.ndarray, output: str) -> AffineSystem:
-    """The scaled certificate system of a closed loop for an output channel."""
+def affine_system(desc: LoadDescriptor, A_cl: np.ndarray, output: str,
+                  A_vertices: tuple[np.ndarray, ...] = ()) -> AffineSystem:
+    """The scaled certificate system of a closed loop for an output channel (``A_vertices``:
+    further closed-loop ``A`` of the same descriptor, e.g. ke/ce tolerance corners)."""
     if output not in OUTPUT_CHANNELS:
         raise ModelError(f"output {output!r}: choose one of {', '.join(OUTPUT_CHANNELS)}")
     S, R = _scales(desc)
     Sd, Rd = np.diag(S), np.diag(R)
     E0, E1 = Rd @ desc.E0 @ Sd, Rd @ desc.E1 @ Sd
     A = Rd @ A_cl @ Sd
+    extra = tuple(Rd @ Av @ Sd for Av in A_vertices)
     B = Rd @ desc.B_w * _RAIL_MM
     if output == "displacement":
         names = [f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4)]
         C = 1e3 * desc.signal_rows(names) @ Sd
-        return AffineSystem(E0, E1, A, B, C)
+        return AffineSystem(E0, E1, A, B, C, A_vertices=extra)
     rows = np.arange(_NQ, 2 * _NQ)
     Sacc = desc.floor_acceleration @ np.diag(S[rows])
-    return AffineSystem(E0, E1, A, B, np.zeros((2, desc.n_states)), Sacc, rows)
+    return AffineSystem(E0, E1, A, B, np.zeros((2, desc.n_states)), Sacc, rows, extra)
+
+
+def tolerance_corners(ke_tolerance: float, ce_tolerance: float) -> list[tuple[float, float]]:
+    """``(ke factor, ce factor)`` at the corners of the tolerance box (1 where no tolerance)."""
+    kes = (1 - ke_tolerance, 1 + ke_tolerance) if ke_tolerance > 0 else (1.0,)
+    ces = (1 - ce_tolerance, 1 + ce_tolerance) if ce_tolerance > 0 else (1.0,)
+    return [(k, c) for k in kes for c in ces]
+
+
+def tolerance_closed_loops(problem: Problem, law: LinearController, actuator: ActuatorModel,
+                           ke_tolerance: float, ce_tolerance: float) -> list[np.ndarray]:
+    """Closed-loop ``A`` of the body-fixed descriptor at every corner of the ke/ce tolerance
+    box (the model is affine in ke and ce, the controller keeps its nominal gains)."""
+    from .descriptor import load_descriptor
+
+    if not (0 <= ke_tolerance < 1 and 0 <= ce_tolerance < 1):
+        raise ModelError(f"tolerances must be in [0, 1): ke {ke_tolerance!r}, ce {ce_tolerance!r}")
+    out = []
+    for kf, cf in tolerance_corners(ke_tolerance, ce_tolerance):
+        corner = load_descriptor(problem, actuator, ke_factor=kf, ce_factor=cf)
+        out.append(law.closed_loop_A(corner))
+    return out
 
 
 def true_norms(problem: Problem, controller: LinearController, desc: LoadDescriptor,
-               output: str, loads_kg: np.ndarray, actuator: ActuatorModel | None = None
+               output: str, loads_kg: np.ndarray, actuator: ActuatorModel | None = None,
+               ke_factor: float = 1.0, ce_factor: float = 1.0
                ) -> tuple[np.ndarray, np.ndarray]:
     """H-infinity and H2 norms (python-control, ``method="scipy"``) of the closed loop built
-    from the centre-of-mass plant at each load: the truth a certificate must bound."""
+    from the centre-of-mass plant at each load (every shoe's ke/ce times the factors): the
+    truth a certificate must bound."""
     act = actuator or actuator_model(problem)
     out_names = ([f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4)]
                  if output == "displacement" else ["acc_floor_x_m_s2", "acc_floor_y_m_s2"])
     scale = 1e3 if output == "displacement" else 1.0
     hinf, h2 = [], []
     for load in loads_kg:
-        plant = build_plant(problem, float(load), actuators=act.locations)
+        scaled = {}
+        if ke_factor != 1.0 or ce_factor != 1.0:
+            for name, value in car_parameters(problem, float(load)).items():
+                if name.startswith("ke_"):
+                    scaled[name] = value * ke_factor
+                elif name.startswith("ce_"):
+                    scaled[name] = value * ce_factor
+        plant = build_plant(problem, float(load), actuators=act.locations, **scaled)
         model = actuated_plant(plant, act)
         f, r = model.force_input_indices, model.rail_input_indices
         if controller.state_gain is not None:

@@ -138,3 +138,20 @@ def test_body_fixed_state_feedback_reproduces_the_pd_in_the_simulator(paper, des
                              outputs=["x_m", "y_m"])
     scale = np.abs(b.outputs).max()
     assert np.abs(a.outputs - b.outputs).max() < 1e-9 * scale
+
+
+def test_spring_damper_tolerances_widen_the_certificate_or_expose_instability(paper):
+    # ce within +/-10 % at every shoe: the sky-hook certificate covers the whole box and bounds
+    # the truth on a 21 x 3 grid of loads and ce factors. With ce -20 % the paper's full
+    # compensation over-cancels the shoe-1 damper: the roller's damping turns negative and the
+    # loop is unstable at that corner -- not certified (the truth check agrees: infinite norm).
+    sky = run_certify(paper, "skyhook", ce_tolerance=0.1)
+    nominal = run_certify(paper, "skyhook")
+    assert sky.certificates["hinf"].certified
+    assert sky.truth("hinf")["holds"]
+    assert sky.certificates["hinf"].bound >= nominal.certificates["hinf"].bound * (1 - 1e-6)
+    assert max(sky.true_hinf) > max(nominal.true_hinf)
+    pd = run_certify(paper, "pd", ce_tolerance=0.2)
+    for cert in pd.certificates.values():
+        assert cert.outcome == "not_certified" and "tolerance corner" in cert.status
+    assert not np.all(np.isfinite(pd.true_hinf))
