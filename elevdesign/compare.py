@@ -38,6 +38,7 @@ from .closed_loop import simulate_closed_loop
 from .control_cost import STROKE_SIGNALS, ControlCost
 from .effort import effort_metrics
 from .excitation import Excitation, excitation_for
+from .metrics import signal_metrics
 from .plant import Plant, build_plant
 from .problem import Problem, RideScenario, check_compare
 from .results import SimulationResult
@@ -191,14 +192,14 @@ def _row(controller: str, result: SimulationResult, case: int, scen: int, load_k
     sig = {n: result.signal(n, case, scen) for n in ("x_m", "y_m", "acc_floor_x_m_s2",
                                                      "acc_floor_y_m_s2")}
     effort = effort_metrics(result, force_limit, stroke_limit, case, scen)
+    disp = {n: signal_metrics(t, sig[n], n) for n in ("x_m", "y_m")}
     value = cost.evaluate(result, case, scen).total
     timing = timing or {}
     return ComparisonRow(
         controller=controller, scenario=result.scenario_names[scen], load_kg=load_kg,
         cost=value, cost_ratio_to_bound=value / bound if bound > 0 else float("nan"),
-        max_x_m=float(np.abs(sig["x_m"]).max()), max_y_m=float(np.abs(sig["y_m"]).max()),
-        iae_x_m_s=float(np.trapezoid(np.abs(sig["x_m"]), t)),
-        iae_y_m_s=float(np.trapezoid(np.abs(sig["y_m"]), t)),
+        max_x_m=disp["x_m"].max_abs, max_y_m=disp["y_m"].max_abs,
+        iae_x_m_s=disp["x_m"].iae, iae_y_m_s=disp["y_m"].iae,
         peak_floor_acc_x_m_s2=float(np.abs(sig["acc_floor_x_m_s2"]).max()),
         peak_floor_acc_y_m_s2=float(np.abs(sig["acc_floor_y_m_s2"]).max()),
         a95_pp_floor_acc_x_mg=ride_quality(sig["acc_floor_x_m_s2"], dt).a95_peak_to_peak_mg,

@@ -34,7 +34,7 @@ from .errors import ModelError
 from .plant import Plant, build_plants, car_parameters
 from .problem import Problem
 
-__all__ = ["LoadDescriptor", "load_descriptor", "ENCLOSURE_TOLERANCE"]
+__all__ = ["LoadDescriptor", "load_descriptor", "shoe_scaled_parameters", "ENCLOSURE_TOLERANCE"]
 
 #: largest relative deviation from exact affinity accepted
 ENCLOSURE_TOLERANCE = 1e-8
@@ -105,9 +105,7 @@ class LoadDescriptor:
     def transform(self, plant: Plant, actuator: ActuatorModel | None = None) -> np.ndarray:
         """``T`` with ``x_descriptor = T x_plant`` for a centre-of-mass plant (actuated with
         ``actuator`` if given) of this car at any load."""
-        Cq = plant.signal_matrices(list(self.point_rows))[0][:, :_NQ]
-        T = np.eye(_NQ)
-        T[:5] = Cq
+        T = _point_transform(plant, self.point_rows)
         blocks = [T, T] + ([np.eye(self.n_states - 2 * _NQ)] if self.n_states > 2 * _NQ else [])
         return scipy.linalg.block_diag(*blocks)
 
@@ -115,6 +113,26 @@ class LoadDescriptor:
         """``(E^-1 A, E^-1 B_w, E^-1 B_u)`` at a load (ordinary state space, SI)."""
         E = self.E(load_kg)
         return tuple(np.linalg.solve(E, M) for M in (self.A, self.B_w, self.B_u))
+
+
+def _point_transform(plant: Plant, points: tuple[str, ...]) -> np.ndarray:
+    """``T`` with ``q_body = T q`` for the plant's coordinates: the five car points' rows,
+    then the rollers unchanged."""
+    T = np.eye(_NQ)
+    T[:5] = plant.signal_matrices(list(points))[0][:, :_NQ]
+    return T
+
+
+def shoe_scaled_parameters(problem: Problem, load_kg: float, ke_factor: float = 1.0,
+                           ce_factor: float = 1.0) -> dict[str, float]:
+    """The car's parameters at a load with every shoe's ``ke`` and ``ce`` scaled."""
+    params = car_parameters(problem, float(load_kg))
+    for name in params:
+        if name.startswith("ke_"):
+            params[name] *= ke_factor
+        elif name.startswith("ce_"):
+            params[name] *= ce_factor
+    return params
 
 
 def _point_selection(plant: Plant) -> tuple[str, ...]:
@@ -153,15 +171,7 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
         raise ModelError(f"load envelope {lo:g}..{hi:g} kg is empty: certificates need "
                          "load.rated_kg > load.min_kg")
     loads = np.linspace(lo, hi, n_check)
-    params = []
-    for v in loads:
-        ps = car_parameters(problem, float(v))
-        for name in ps:
-            if name.startswith("ke_"):
-                ps[name] *= ke_factor
-            elif name.startswith("ce_"):
-                ps[name] *= ce_factor
-        params.append(ps)
+    params = [shoe_scaled_parameters(problem, v, ke_factor, ce_factor) for v in loads]
     if any(abs(ps[n]) > 0 for ps in params for n in PARAMETER_NAMES if n.startswith("cr_")):
         raise ModelError("certificates need roller damping cr = 0 (with it the rail's "
                          "velocity enters the model); set shoes.cr_x = shoes.cr_y = 0")
@@ -176,10 +186,7 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
     fixed = []
     for j, plant in enumerate(plants):
         sl = slice(j * _NQ, (j + 1) * _NQ)
-        Cq = plant.signal_matrices(list(points))[0][:, :_NQ]
-        T = np.eye(_NQ)
-        T[:5] = Cq
-        Ti = np.linalg.inv(T)
+        Ti = np.linalg.inv(_point_transform(plant, points))
         M, C, K = M_all[:, sl], C_all[:, sl], K_all[:, sl]
         Bw = Bw_all[:, j * 8:(j + 1) * 8]
         Bf = Bf_all[:, j * 8:(j + 1) * 8][:, f_cols] if f_cols else np.zeros((_NQ, 0))
@@ -218,8 +225,7 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
     acc_clean[np.abs(acc_clean) < 1e-13 * np.abs(acc_clean).max(axis=1, keepdims=True)] = 0.0
     for plant in plants:
         Cacc = plant.signal_matrices(["acc_floor_x_m_s2", "acc_floor_y_m_s2"])[0]
-        T = np.eye(_NQ)
-        T[:5] = plant.signal_matrices(list(points))[0][:, :_NQ]
+        T = _point_transform(plant, points)
         fit = np.abs(acc_clean @ T @ plant.A[_NQ:] - Cacc).max() / np.abs(Cacc).max()
         err = max(err, float(fit))
     if err > ENCLOSURE_TOLERANCE:

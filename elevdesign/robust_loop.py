@@ -21,10 +21,10 @@ import numpy as np
 from .active import actuator_model, lqr_controller, pd_controller, skyhook_controller
 from .actuator import ActuatorModel, actuated_plant
 from .control_laws import StateFeedbackController
-from .descriptor import LoadDescriptor
+from .descriptor import LoadDescriptor, shoe_scaled_parameters
 from .errors import ModelError
 from .lmi import AffineSystem
-from .plant import build_plant, car_parameters
+from .plant import build_plant, build_plants
 from .problem import Problem
 
 __all__ = ["LinearController", "controller_for", "affine_system", "true_norms", "OUTPUT_CHANNELS",
@@ -174,14 +174,8 @@ def true_norms(problem: Problem, controller: LinearController, desc: LoadDescrip
     scale = 1e3 if output == "displacement" else 1.0
     hinf, h2 = [], []
     for load in loads_kg:
-        scaled = {}
-        if ke_factor != 1.0 or ce_factor != 1.0:
-            for name, value in car_parameters(problem, float(load)).items():
-                if name.startswith("ke_"):
-                    scaled[name] = value * ke_factor
-                elif name.startswith("ce_"):
-                    scaled[name] = value * ce_factor
-        plant = build_plant(problem, float(load), actuators=act.locations, **scaled)
+        params = shoe_scaled_parameters(problem, float(load), ke_factor, ce_factor)
+        plant = build_plants([params], act.locations, load_kg=[float(load)])[0]
         model = actuated_plant(plant, act)
         f, r = model.force_input_indices, model.rail_input_indices
         if controller.state_gain is not None:
