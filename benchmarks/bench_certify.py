@@ -16,13 +16,13 @@ import time
 import numpy as np
 
 from elevdesign import load_problem
-from elevdesign.active import actuator_model
-from elevdesign.bundled import bundled_problem_path
-from elevdesign.certify import pulse_energy_mm2_s
-from elevdesign.descriptor import load_descriptor
-from elevdesign.lmi import h2_certificate, hinf_certificate, stability_certificate
-from elevdesign.robust_gain import synthesize_robust_gain
-from elevdesign.robust_loop import affine_system, controller_for, true_norms
+from elevdesign.certify.lmi import h2_certificate, hinf_certificate, stability_certificate
+from elevdesign.certify.robust_gain import synthesize_robust_gain
+from elevdesign.certify.robust_loop import affine_system, controller_for, true_norms
+from elevdesign.control.factory import actuator_model
+from elevdesign.model.descriptor import load_descriptor
+from elevdesign.problem.bundled import bundled_problem_path
+from elevdesign.sim.excitation import pulse_energy_mm2_s
 
 
 def main() -> None:

@@ -15,17 +15,17 @@ import time
 import numpy as np
 
 from elevdesign import load_problem
-from elevdesign.bundled import bundled_problem_path
-from elevdesign.design_job import GAINS, PASSIVE, _grid
-from elevdesign.design_model import VARIABLES, design_function, parameter_vector, variable_values
-from elevdesign.design_verify import evaluate_design, exact_terms, worst_case
-from elevdesign.optimize import design_loads, optimize_design
+from elevdesign.design.job import GAINS, PASSIVE, _grid
+from elevdesign.design.model import VARIABLES, design_function, parameter_vector, variable_values
+from elevdesign.design.optimize import optimize_design
+from elevdesign.design.verify import evaluate_design, exact_terms, worst_case
+from elevdesign.problem.bundled import bundled_problem_path
 
 
 def main() -> None:
     problem = load_problem(bundled_problem_path())
-    loads = design_loads(problem, problem.design.loads)
-    vloads = design_loads(problem, problem.design.verification_loads)
+    loads = problem.load.envelope(problem.design.loads)
+    vloads = problem.load.envelope(problem.design.verification_loads)
     base = variable_values(problem)
     F, names, _ = design_function(problem, False)
     refs_s = F(base, parameter_vector(problem, problem.load.nominal_kg))[0]

@@ -13,25 +13,26 @@ horizon 20, and at least 100x faster than do-mpc, median to median.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 
 import numpy as np
 
 from elevdesign import build_plant, excitation_for, load_problem, simulate_closed_loop
-from elevdesign.active import actuator_model, control_cost
-from elevdesign.bundled import bundled_problem_path
-from elevdesign.mpc import QP_SOLVERS, MPCController
+from elevdesign.control.factory import actuator_model, control_cost
+from elevdesign.control.mpc import MPCController
+from elevdesign.problem.bundled import bundled_problem_path
+from elevdesign.problem.choices import QP_SOLVERS
 
 N_PEER_STATES = 60
 
 
 def _ours(problem, plant, act, cost, horizon, solver):
-    m = problem.control.mpc
-    mpc = MPCController(plant, act, cost.output_weights, force_weight=m.force_weight,
-                        horizon=horizon, stroke_limit_m=cost.stroke_limit_m,
-                        stroke_penalty=m.stroke_penalty, stroke_check_steps=m.stroke_check_steps,
-                        solver=solver)
+    settings = dataclasses.replace(problem.control.mpc, horizon=horizon, solver=solver)
+    mpc = MPCController(plant, act, cost.output_weights, settings,
+                        sample_time_s=problem.actuator.sample_time_s,
+                        stroke_limit_m=cost.stroke_limit_m)
     exc = excitation_for(problem, "pulse_xy_shoe4")
     res = simulate_closed_loop(plant, exc, mpc, actuator=act, outputs=["x_m"], store_states=True)
     return mpc, res.states[0, 0]

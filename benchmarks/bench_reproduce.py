@@ -16,12 +16,12 @@ import time
 import numpy as np
 
 from elevdesign import build_plants, car_parameters, excitation_for, load_problem
-from elevdesign.active import actuator_model, pd_controller
-from elevdesign.bundled import bundled_problem_path
-from elevdesign.closed_loop import simulate_closed_loop
-from elevdesign.plant import uniform_shoe_parameters
-from elevdesign.reproduce import reproduce_study
-from elevdesign.reproduce_report import write_reproduction
+from elevdesign.control.factory import actuator_model, pd_controller
+from elevdesign.model.plant import uniform_shoe_parameters
+from elevdesign.problem.bundled import bundled_problem_path
+from elevdesign.report.reproduce import write_reproduction
+from elevdesign.sim.closed_loop import simulate_closed_loop
+from elevdesign.studies.reproduce import reproduce_study
 
 
 def main() -> None:

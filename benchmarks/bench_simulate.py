@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from elevdesign import build_plants, car_parameters, excitation_for, load_problem, simulate
-from elevdesign.reference import simulate_solve_ivp
+from elevdesign.sim.reference import simulate_solve_ivp
 
 PAPER = Path(__file__).resolve().parents[1] / "problems" / "paper.toml"
 OUTPUTS = ["x_m", "y_m", "yaw_rad", "pitch_rad", "tilt_rad"]

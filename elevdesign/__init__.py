@@ -7,47 +7,41 @@ The public API, in the order data flows (problem file -> figure)::
     excitation = excitation_for(problem, "pulse_x")      # rail inputs over time
     result = simulate(plant, excitation)                 # exact ZOH, batched
     metrics = run_metrics(result)                        # max, IAE, RMS, settling, Wd/A95
+
+The subpackages follow the same flow (docs/ARCHITECTURE.md): :mod:`.problem`, :mod:`.model`,
+:mod:`.sim`, :mod:`.analysis`, :mod:`.control`, :mod:`.design`, :mod:`.certify`,
+:mod:`.studies`, :mod:`.report`. Every name below is imported on first use, so
+``import elevdesign`` loads no plotting library, no LMI solver and no optimiser.
 """
 
-from .actuator import ActuatorModel, actuated_plant
-from .car_model import (
-                        FORCE_INPUTS,
-                        OUTPUT_NAMES,
-                        PARAMETER_NAMES,
-                        RAIL_INPUTS,
-                        STATE_NAMES,
-                        CarModel,
-                        RotationSigns,
-                        build_car_model,
-)
-from .closed_loop import simulate_closed_loop
-from .control_laws import PDCompensationController, SkyhookController
-from .controllers import Controller, PassiveController
-from .discretize import DiscreteSystem, discretize_zoh
-from .errors import ElevdesignError, ModelError, ProblemError, SolverError
-from .excitation import Excitation, excitation_for, pulse, ride, step, time_grid
-from .jobs import ModesReport, ScenarioRun, modes_report, run_scenario, write_scenario_run
-from .load_model import MassProperties, mass_properties
-from .metrics import RunMetrics, SignalMetrics, run_metrics, signal_metrics
-from .modal import Mode, modal_analysis
-from .plant import Plant, build_plant, build_plants, car_parameters
-from .problem import Problem, load_problem, parse_problem
-from .results import SimulationResult
-from .ride_quality import RideQuality, ride_quality, wd_filter, wd_gain
-from .sensors import SensorModel
-from .simulator import simulate
+from ._lazy import lazy_exports
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "FORCE_INPUTS", "OUTPUT_NAMES", "PARAMETER_NAMES", "RAIL_INPUTS", "STATE_NAMES", "CarModel",
-    "RotationSigns", "build_car_model", "Controller", "PassiveController", "DiscreteSystem",
-    "discretize_zoh", "ElevdesignError", "ModelError", "ProblemError", "SolverError",
-    "Excitation", "excitation_for", "pulse", "ride", "step", "time_grid", "ModesReport",
-    "ScenarioRun", "modes_report", "run_scenario", "write_scenario_run", "MassProperties",
-    "mass_properties", "RunMetrics", "SignalMetrics", "run_metrics", "signal_metrics", "Mode",
-    "modal_analysis", "Plant", "build_plant", "build_plants", "car_parameters", "Problem",
-    "load_problem", "parse_problem", "SimulationResult", "RideQuality", "ride_quality",
-    "wd_filter", "wd_gain", "simulate", "simulate_closed_loop", "ActuatorModel", "actuated_plant",
-    "SensorModel", "PDCompensationController", "SkyhookController", "__version__",
-]
+__getattr__, __dir__, _exports = lazy_exports(__name__, {
+    "model.car_model": ["FORCE_INPUTS", "OUTPUT_NAMES", "PARAMETER_NAMES", "RAIL_INPUTS",
+                        "STATE_NAMES", "CarModel", "RotationSigns", "build_car_model"],
+    "model.signals": ["Signal", "signal"],
+    "model.actuator": ["ActuatorModel", "actuated_plant"],
+    "model.discretize": ["DiscreteSystem", "discretize_zoh"],
+    "model.load_model": ["MassProperties", "mass_properties"],
+    "model.plant": ["Plant", "build_plant", "build_plants", "car_parameters"],
+    "model.sensors": ["SensorModel"],
+    "errors": ["ElevdesignError", "ModelError", "ProblemError", "SolverError"],
+    "solver_stats": ["SolverStats"],
+    "problem.specs": ["Problem"],
+    "problem.loader": ["load_problem", "parse_problem"],
+    "sim.excitation": ["Excitation", "excitation_for", "pulse", "ride", "step", "time_grid"],
+    "sim.simulator": ["simulate"],
+    "sim.closed_loop": ["simulate_closed_loop"],
+    "sim.results": ["SimulationResult"],
+    "analysis.metrics": ["RunMetrics", "SignalMetrics", "run_metrics", "signal_metrics"],
+    "analysis.modal": ["Mode", "modal_analysis"],
+    "analysis.ride_quality": ["RideQuality", "ride_quality", "wd_filter", "wd_gain"],
+    "sim.controller": ["Controller"],
+    "control.open_loop": ["PassiveController"],
+    "control.laws": ["PDCompensationController", "SkyhookController"],
+    "studies.single_runs": ["ModesReport", "ScenarioRun", "modes_report", "run_scenario"],
+    "report.scenario": ["write_scenario_run"],
+})
+__all__ = [*_exports, "__version__"]

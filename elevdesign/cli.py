@@ -1,4 +1,4 @@
-"""The ``elevdesign`` command: a thin skin over :mod:`elevdesign.jobs`.
+"""The ``elevdesign`` command: a thin skin over :mod:`elevdesign.studies.single_runs`.
 
 Exit status: 0 success; 2 bad input (problem file, ``--set``, arguments);
 1 a computation failed (e.g. a solver) or an output could not be written.
@@ -11,15 +11,15 @@ import json
 import sys
 from collections.abc import Sequence
 
-from .bundled import bundled_problem_path
-from .certify import run_certify, write_certificate
-from .compare import CONTROLLERS, run_comparison
-from .compare_report import write_comparison
-from .design_job import run_design
-from .design_report import write_design
 from .errors import ElevdesignError, ModelError, ProblemError
-from .jobs import modes_report, reproduce, run_scenario, write_scenario_run
-from .problem import load_problem
+from .problem.bundled import bundled_problem_path
+from .problem.choices import (
+    CERTIFIED_CONTROLLERS,
+    CERTIFIED_OUTPUTS,
+    COMPARED_CONTROLLERS,
+    LMI_SOLVERS,
+)
+from .problem.loader import load_problem
 
 __all__ = ["main", "build_parser"]
 
@@ -71,18 +71,18 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--out", required=True, metavar="DIR", help="output folder")
     cmp.add_argument("--controllers", default=None, metavar="LIST",
                      help="comma-separated subset of: " + ", ".join(
-                         k for k in CONTROLLERS if k != "clairvoyant") + " (default: all)")
+                         k for k in COMPARED_CONTROLLERS if k != "clairvoyant") + " (default: all)")
 
     cer = sub.add_parser("certify", help="LMI certificates over the load envelope, checked "
                                          "against python-control: certificate.json + "
                                          "CERTIFICATE.md")
     _add_problem_args(cer)
     cer.add_argument("--controller", required=True,
-                     choices=("passive", "pd", "skyhook", "lqr", "robust"),
+                     choices=CERTIFIED_CONTROLLERS,
                      help="linear controller to certify (robust: synthesise the robust gain)")
-    cer.add_argument("--output", default="displacement", choices=("displacement", "acceleration"),
+    cer.add_argument("--output", default="displacement", choices=CERTIFIED_OUTPUTS,
                      help="performance channel from the rails (default displacement)")
-    cer.add_argument("--solver", default="clarabel", choices=("clarabel", "scs"))
+    cer.add_argument("--solver", default="clarabel", choices=LMI_SOLVERS)
     cer.add_argument("--lyapunov", default="affine", choices=("affine", "common"),
                      help="Lyapunov matrix affine in the load (default) or common")
     cer.add_argument("--ke-tolerance", type=float, default=0.0, metavar="FRACTION",
@@ -96,10 +96,13 @@ def build_parser() -> argparse.ArgumentParser:
 def _run(args: argparse.Namespace) -> int:
     problem = load_problem(args.problem or bundled_problem_path(), args.overrides)
     if args.command == "modes":
+        from .studies.single_runs import modes_report
         report = modes_report(problem, args.load)
         print(json.dumps(report.to_dict(), indent=2) if args.json else report.to_text())
         return 0
     if args.command == "simulate":
+        from .report.scenario import write_scenario_run
+        from .studies.single_runs import run_scenario
         run = run_scenario(problem, args.scenario, args.load)
         paths = write_scenario_run(run, args.out)
         m = run.metrics.signals
@@ -113,7 +116,9 @@ def _run(args: argparse.Namespace) -> int:
             print(f"wrote {path}")
         return 0
     if args.command == "reproduce":
-        report, paths = reproduce(problem, args.out)
+        from .report.reproduce import write_reproduction
+        from .studies.reproduce import reproduce_study
+        report, paths = write_reproduction(reproduce_study(problem), args.out)
         t2 = report.table2
         print(f"Table 2 on our model (pulse at shoe 1, {report.force_limit_N:g} N limit): "
               f"x max {t2.quantity('x').max_change_pct:+.1f} %, IAE "
@@ -124,6 +129,8 @@ def _run(args: argparse.Namespace) -> int:
         print(f"wrote {len(paths)} files to {args.out} in {report.wall_time_s:.1f} s")
         return 0
     if args.command == "design":
+        from .design.job import run_design
+        from .report.design import write_design
         report = run_design(problem, include_active=not args.passive_only)
         paths = write_design(report, args.out)
         rob = report.outcomes["robust_passive"]
@@ -141,12 +148,14 @@ def _run(args: argparse.Namespace) -> int:
             return 1
         return 0
     if args.command == "compare":
+        from .report.compare import write_comparison
+        from .studies.compare import run_comparison
         keys = None if args.controllers is None else \
             [k.strip() for k in args.controllers.split(",") if k.strip()]
-        bad = [k for k in keys or () if k not in CONTROLLERS]
+        bad = [k for k in keys or () if k not in COMPARED_CONTROLLERS]
         if bad:
             raise ModelError(f"--controllers: unknown {', '.join(bad)}; choose from "
-                             f"{', '.join(CONTROLLERS)}")
+                             f"{', '.join(COMPARED_CONTROLLERS)}")
         report = run_comparison(problem, keys, progress=lambda m: print(f"  {m}", flush=True))
         paths = write_comparison(report, args.out)
         for c in report.checks:
@@ -155,6 +164,8 @@ def _run(args: argparse.Namespace) -> int:
             print(f"wrote {path}")
         return 0
     if args.command == "certify":
+        from .certify.job import run_certify
+        from .report.certificate import write_certificate
         report = run_certify(problem, args.controller, args.output, args.solver, args.lyapunov,
                              ke_tolerance=args.ke_tolerance, ce_tolerance=args.ce_tolerance)
         for key, c in report.certificates.items():

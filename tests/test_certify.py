@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from elevdesign import build_plant
-from elevdesign.active import actuator_model
-from elevdesign.certify import run_certify
+from elevdesign.certify.job import run_certify
+from elevdesign.certify.lmi import AffineSystem, h2_certificate, hinf_certificate, stability_certificate
+from elevdesign.certify.robust_loop import LinearController, affine_system, controller_for, true_norms
 from elevdesign.cli import main
-from elevdesign.descriptor import check_against_plant, load_descriptor
-from elevdesign.lmi import AffineSystem, h2_certificate, hinf_certificate, stability_certificate
-from elevdesign.robust_loop import LinearController, affine_system, controller_for, true_norms
+from elevdesign.control.factory import actuator_model
+from elevdesign.model.descriptor import check_against_plant, load_descriptor
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +67,7 @@ def test_an_unstable_closed_loop_is_never_given_a_bound(paper, descriptor):
 
 
 def test_inaccurate_solver_status_is_a_failure_not_a_certificate(monkeypatch):
-    import elevdesign.lmi as lmi
+    import elevdesign.certify.lmi as lmi
 
     real = lmi._solve
 
@@ -97,6 +97,7 @@ def test_certified_hinf_bound_holds_at_21_loads(paper, descriptor, kind):
     assert true_2.max() * (1 - 1e-9) <= h2.bound <= 1.3 * true_2.max()
 
 
+@pytest.mark.slow  # ~35 s (P-K synthesis): run with `pytest -m slow`
 def test_robust_gain_no_worse_than_pd_and_cli(paper, tmp_path, capsys):
     report = run_certify(paper, "robust")
     s = report.synthesis
@@ -122,8 +123,8 @@ def test_body_fixed_state_feedback_reproduces_the_pd_in_the_simulator(paper, des
     # centre-of-mass coordinates (per-run gains) drives the simulator exactly like the PD
     # controller itself, at two loads: the coordinate maps and per-run gains are right.
     from elevdesign import excitation_for, load_problem, simulate_closed_loop
-    from elevdesign.active import pd_controller
-    from elevdesign.robust_loop import simulator_controller
+    from elevdesign.certify.robust_loop import simulator_controller
+    from elevdesign.control.factory import pd_controller
 
     from .conftest import PAPER
 

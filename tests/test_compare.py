@@ -6,20 +6,29 @@ import numpy as np
 import pytest
 
 from elevdesign import ActuatorModel, build_plant, excitation_for, load_problem
-from elevdesign.active import control_cost, lqr_controller, mpc_controller
-from elevdesign.actuator import actuated_plant
-from elevdesign.clairvoyant import clairvoyant_bound
-from elevdesign.closed_loop import simulate_closed_loop
-from elevdesign.compare import CONTROLLERS, run_comparison
-from elevdesign.control_cost import STROKE_SIGNALS, ControlCost
-from elevdesign.discretize import discretize_zoh
+from elevdesign.control.clairvoyant import clairvoyant_bound
+from elevdesign.control.cost import STROKE_SIGNALS, ControlCost
+from elevdesign.control.factory import control_cost, lqr_controller
+from elevdesign.control.mpc import MPCController, default_weights
 from elevdesign.errors import ProblemError
-from elevdesign.mpc import MPCController, default_weights
-from elevdesign.simulator import input_array
+from elevdesign.model.actuator import actuated_plant
+from elevdesign.model.discretize import discretize_zoh
+from elevdesign.problem.specs import MPCSpec
+from elevdesign.sim.closed_loop import simulate_closed_loop
+from elevdesign.sim.simulator import input_array
+from elevdesign.studies.compare import CONTROLLERS, run_comparison
 
 from .conftest import PAPER
 
 XY1 = (("x", 1), ("y", 1))
+
+
+def make_mpc(plant, act, *, stroke_limit_m=0.01, sample_time_s=1e-3, estimator=None,
+             preview_delay_s=None, **settings):
+    """The MPC on the default weights, [control.mpc] defaults except ``settings``."""
+    return MPCController(plant, act, default_weights(), MPCSpec(**settings),
+                         sample_time_s=sample_time_s, stroke_limit_m=stroke_limit_m,
+                         estimator=estimator, preview_delay_s=preview_delay_s)
 
 
 def _lq_tracking_cost(plant, act, exc, cost: ControlCost) -> float:
@@ -90,7 +99,7 @@ def test_no_controller_beats_the_clairvoyant_bound(short_comparison):
 
 
 def test_comparison_reports_timing_force_and_files(short_comparison, tmp_path):
-    from elevdesign.compare_report import write_comparison
+    from elevdesign.report.compare import write_comparison
 
     cmp = short_comparison
     for key in ("mpc_full_state", "mpc_kf", "mpc_kf_no_disturbance", "mpc_kf_preview:ride_10"):
@@ -108,15 +117,40 @@ def test_comparison_reports_timing_force_and_files(short_comparison, tmp_path):
     assert "cost_ratio_to_bound" in header and "peak_force_N" in header
 
 
-def test_saturated_lqr_is_the_mpc_feedback(paper):
-    # The LQR controller is the MPC's own unconstrained law (DARE of the same cost).
+def test_lqr_gain_is_a_fixed_point_of_policy_iteration(paper):
+    # Independent of the DARE solver that built it: the cost-to-go matrix of the policy
+    # u = -K x (a discrete Lyapunov equation, scipy's solve_discrete_lyapunov) must give K
+    # back as its greedy policy (Bellman), and the loop must be stable -- which holds only
+    # for the optimal gain of the cost Q, S, R.
+    import scipy.linalg
+
     plant = build_plant(paper, 0.0, actuators=XY1)
     lqr = lqr_controller(paper, plant)
-    mpc = mpc_controller(paper, plant, estimator="full_state")
-    np.testing.assert_allclose(lqr.gain, mpc.lqr_K, rtol=1e-10)
+    cost = control_cost(paper)
+    model = actuated_plant(plant, ActuatorModel(XY1, lag_s=paper.actuator.lag_s))
+    f = model.force_input_indices
+    d = discretize_zoh(model.A, model.B, model.C, model.D, paper.actuator.sample_time_s)
+    A, B = d.Ad, d.Bd[:, f]
+    Cy, Dy = model.signal_matrices(list(cost.output_weights))
+    W = np.diag(list(cost.output_weights.values()))
+    Dy = Dy[:, f]
+    Q, S = Cy.T @ W @ Cy, Cy.T @ W @ Dy
+    R = Dy.T @ W @ Dy + cost.force_weight * np.eye(f.size)
+    K = lqr.gain
+    assert np.abs(np.linalg.eigvals(A - B @ K)).max() < 1.0
+    stage = Q - S @ K - K.T @ S.T + K.T @ R @ K
+    P = scipy.linalg.solve_discrete_lyapunov((A - B @ K).T, stage)
+    greedy = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + S.T)
+    np.testing.assert_allclose(greedy, K, rtol=1e-6, atol=1e-6 * np.abs(K).max())
+    # the check has teeth: a gain 2 % off is not a fixed point
+    K2 = 1.02 * K
+    P2 = scipy.linalg.solve_discrete_lyapunov(
+        (A - B @ K2).T, Q - S @ K2 - K2.T @ S.T + K2.T @ R @ K2)
+    assert np.abs(np.linalg.solve(R + B.T @ P2 @ B, B.T @ P2 @ A + S.T) - K2).max() \
+        > 1e-3 * np.abs(K).max()
     x = np.zeros((1, len(lqr.state_names)))
     x[0, 0] = 1e-4
-    np.testing.assert_allclose(lqr.step(x), -x @ mpc.lqr_K.T)
+    np.testing.assert_allclose(lqr.step(x), -x @ K.T)
 
 
 class _KnownRails:
@@ -149,7 +183,7 @@ def test_preview_takes_the_bottom_shoes_rail_from_the_top_shoes_history(paper):
     n = actuated_plant(plant, act).n_states
     rails = tuple(plant.input_names[k] for k in plant.rail_input_indices)
     est = _KnownRails(n, rails)
-    mpc = MPCController(plant, act, default_weights(), horizon=10, estimator=est,
+    mpc = make_mpc(plant, act, horizon=10, estimator=est,
                         preview_delay_s=0.005, prediction_step_s=0.001)
     mpc.reset()
     for _ in range(20):
@@ -172,7 +206,7 @@ def test_solver_failure_falls_back_to_the_previous_plan(paper):
     # (zero without a plan) and is counted.
     plant = build_plant(paper, 0.0, actuators=XY1)
     act = ActuatorModel(XY1, 300.0, 0.002)
-    mpc = MPCController(plant, act, default_weights(), horizon=5)
+    mpc = make_mpc(plant, act, horizon=5)
     calls = {"n": 0}
     real = mpc.solve
 
@@ -236,7 +270,7 @@ def test_a_file_without_the_default_scenarios_loads_and_compare_names_the_field(
     import pathlib
     import tomllib
 
-    from elevdesign.problem import parse_problem
+    from elevdesign.problem.loader import parse_problem
 
     doc = tomllib.loads(pathlib.Path(PAPER).read_text())
     doc["scenarios"] = {"bump": doc["scenarios"]["pulse_x"]}

@@ -1,11 +1,20 @@
 """Acceptance of the MPC on the paper problem: the full comparison at empty, half and full
-load on the pulse at shoe 1, the far-shoe pulse, the step and the 10 m/s ride (~70 s)."""
+load on the pulse at shoe 1, the far-shoe pulse, the step and the 10 m/s ride (~75 s, marked
+slow: outside CI, run with ``pytest -m slow``).
+
+Every figure is recomputed here from the raw simulated signals (the cost with its own
+formula, the peaks with numpy), not read from the flags or rows the library computed."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
-from elevdesign.compare import run_comparison
+from elevdesign.studies.compare import run_comparison
+
+pytestmark = pytest.mark.slow   # ~75 s: run with `pytest -m slow`
+
+STROKES = [f"delta_{ax}{i}_m" for ax in "xy" for i in range(1, 5)]
 
 
 @pytest.fixture(scope="module")
@@ -13,32 +22,76 @@ def comparison(paper):
     return run_comparison(paper, ["passive", "pd", "skyhook", "mpc_kf"])
 
 
-def _check(cmp, starts: str) -> list:
-    found = [c for c in cmp.checks if c.statement.startswith(starts) or starts in c.statement]
-    assert found, starts
-    return found
+def _run(cmp, controller: str, scenario: str, load_kg: float):
+    """(result, case, scenario index) of one run; preview runs are stored per scenario."""
+    case = cmp.loads_kg.index(load_kg)
+    return cmp.results[controller], case, cmp.scenarios.index(scenario)
+
+
+def _cost(cmp, controller: str, scenario: str, load_kg: float) -> float:
+    """The comparison cost from the signals: sum_t [sum_j w_j y_j^2 + r |f|^2
+    + p max(0, max_i |delta_i| - limit)] dt, written out independently of ControlCost."""
+    res, c, s = _run(cmp, controller, scenario, load_kg)
+    dt = res.time_s[1] - res.time_s[0]
+    cost = cmp.cost
+    total = 0.0
+    for name, w in cost.output_weights.items():
+        total += w * np.sum(res.outputs[c, s, :, res.output_names.index(name)] ** 2) * dt
+    for k, name in enumerate(res.input_names):
+        if name.startswith("force_"):
+            total += cost.force_weight * np.sum(res.inputs[c, s, :, k] ** 2) * dt
+    stroke = np.max(np.abs(np.stack([res.outputs[c, s, :, res.output_names.index(n)]
+                                     for n in STROKES])), axis=0)
+    total += cost.stroke_penalty * np.sum(np.maximum(stroke - cost.stroke_limit_m, 0)) * dt
+    return float(total)
+
+
+def _peak(cmp, controller: str, scenario: str, load_kg: float, output: str) -> float:
+    res, c, s = _run(cmp, controller, scenario, load_kg)
+    return float(np.abs(res.outputs[c, s, :, res.output_names.index(output)]).max())
+
+
+def test_recomputed_costs_equal_the_reported_rows(comparison):
+    for ctrl in ("passive", "pd", "skyhook", "mpc_kf"):
+        for s in comparison.scenarios:
+            for load in comparison.loads_kg:
+                assert comparison.row(ctrl, s, load).cost == pytest.approx(
+                    _cost(comparison, ctrl, s, load), rel=1e-9)
 
 
 def test_mpc_no_worse_than_pd_and_skyhook_everywhere(comparison):
-    for c in _check(comparison, "no worse than"):
-        assert c.passed, (c.statement, c.detail)
     assert len(comparison.loads_kg) == 3 and len(comparison.scenarios) == 4
+    for rival in ("pd", "skyhook"):
+        for s in comparison.scenarios:
+            for load in comparison.loads_kg:
+                assert _cost(comparison, "mpc_kf", s, load) <= _cost(comparison, rival, s, load), \
+                    (rival, s, load)
 
 
 def test_mpc_strictly_better_on_far_shoe_and_ride(comparison):
-    checks = _check(comparison, "strictly better")
-    assert {c.statement.split(" on ")[-1] for c in checks} == {"pulse_xy_shoe4", "ride_10"}
-    for c in checks:
-        assert c.passed, (c.statement, c.detail)
+    for rival in ("pd", "skyhook"):
+        for s in ("pulse_xy_shoe4", "ride_10"):
+            for load in comparison.loads_kg:
+                assert _cost(comparison, "mpc_kf", s, load) < _cost(comparison, rival, s, load)
 
 
 def test_far_shoe_peaks_cut_by_half(comparison):
-    for c in _check(comparison, "cuts the x and y peaks"):
-        assert c.passed, (c.statement, c.detail)
+    for load in comparison.loads_kg:
+        for out in ("x_m", "y_m"):
+            mpc = _peak(comparison, "mpc_kf", "pulse_xy_shoe4", load, out)
+            passive = _peak(comparison, "passive", "pulse_xy_shoe4", load, out)
+            assert mpc <= 0.5 * passive, (load, out, mpc / passive)
+
+
+def test_no_controller_beats_the_clairvoyant_bound(comparison):
+    for (s, load), bound in comparison.bounds.items():
+        for ctrl in ("passive", "pd", "skyhook", "mpc_kf"):
+            assert _cost(comparison, ctrl, s, load) >= bound.cost * (1 - 1e-6), (ctrl, s, load)
 
 
 @pytest.mark.xfail(strict=True, reason="measured: the MPC + filter's far-shoe cost is 2.02-2.09x "
                                        "the clairvoyant bound (target 2x); see docs/ACTIVE_SHOE.md")
 def test_far_shoe_cost_within_twice_the_bound(comparison):
-    for c in _check(comparison, "within 2x of the clairvoyant bound"):
-        assert c.passed, (c.statement, c.detail)
+    for load in comparison.loads_kg:
+        bound = comparison.bounds[("pulse_xy_shoe4", load)].cost
+        assert _cost(comparison, "mpc_kf", "pulse_xy_shoe4", load) <= 2.0 * bound

@@ -14,8 +14,8 @@ from elevdesign import (
     simulate,
     simulate_closed_loop,
 )
-from elevdesign.active import actuator_model, pd_controller, skyhook_controller
-from elevdesign.metrics import signal_metrics
+from elevdesign.analysis.metrics import signal_metrics
+from elevdesign.control.factory import actuator_model, pd_controller, skyhook_controller
 
 from .conftest import short_problem
 

@@ -83,16 +83,16 @@ def test_natural_frequency_floor_holds_over_the_envelope():
     # (eigenvalue constraints with exact derivatives); the exact verification at 21 loads
     # confirms it, and the floor binds (the unconstrained optimum has a 0.46 Hz mode).
     from elevdesign import load_problem
-    from elevdesign.design_job import PASSIVE
-    from elevdesign.design_verify import evaluate_design
-    from elevdesign.optimize import design_loads, optimize_design
+    from elevdesign.design.job import PASSIVE
+    from elevdesign.design.optimize import optimize_design
+    from elevdesign.design.verify import evaluate_design
 
     problem = load_problem(PAPER, ["design.lowest_frequency_min_hz=0.8", "design.loads=2"])
     res = optimize_design(problem, PASSIVE, False, multistart=1)
     assert res.success
     refs = {"ride_acc_x": 1.0, "ride_acc_y": 1.0, "pulse_peak_x": 1.0, "pulse_peak_y": 1.0,
             "pulse_iae_x": 1.0, "pulse_iae_y": 1.0}
-    evals = evaluate_design(problem, res.vector(), design_loads(problem, 21), False, refs)
+    evals = evaluate_design(problem, res.vector(), problem.load.envelope(21), False, refs)
     lowest = min(e.lowest_frequency_hz for e in evals)
     assert 0.8 * (1 - 1e-6) <= lowest < 0.85
 
@@ -105,7 +105,7 @@ def test_active_designs_and_sizing_run_end_to_end(tmp_path):
                    "--set", "design.multistart=1", "--set", "design.grid_points=2",
                    "--set", "design.verification_loads=3"])
     spec = json.loads((tmp_path / "spec.json").read_text())
-    assert status == (0 if spec["all_converged"] else 1)
+    assert status == 0 and spec["all_converged"]
     designs = spec["designs"]
     assert {"sequential_active", "codesign_active"} <= set(designs)
     co, seq = designs["codesign_active"], designs["sequential_active"]

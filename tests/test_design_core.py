@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from elevdesign.casadi_linalg import expm, sampled_noise, squarings_for, stationary_covariance, zoh
-from elevdesign.design_model import design_function, parameter_vector, variable_values
-from elevdesign.design_verify import exact_terms
-from elevdesign.lagrange import EnergySystem, second_order_matrices, symbolic_state_space
-from elevdesign.optimize import solve_minmax
+from elevdesign.design.casadi_linalg import expm, sampled_noise, squarings_for, stationary_covariance, zoh
+from elevdesign.design.model import design_function, parameter_vector, variable_values
+from elevdesign.design.optimize import solve_minmax
+from elevdesign.design.verify import exact_terms
+from elevdesign.model.lagrange import EnergySystem, second_order_matrices, symbolic_state_space
 
 from .conftest import short_problem
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from elevdesign import SimulationResult
-from elevdesign.bundled import bundled_problem_path
+from elevdesign.analysis.effort import effort_metrics
 from elevdesign.cli import main
-from elevdesign.effort import effort_metrics
-from elevdesign.paper_reference import PAPER_TABLE2
+from elevdesign.problem.bundled import bundled_problem_path
+from elevdesign.studies.paper_reference import PAPER_TABLE2
 
 from .conftest import PAPER
 

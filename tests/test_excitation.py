@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from elevdesign import RAIL_INPUTS, excitation_for, pulse, step, time_grid
-from elevdesign.excitation import ride
-from elevdesign.rail_profile import PowerLawPSD, synthesize_profile
+from elevdesign.sim.excitation import ride
+from elevdesign.sim.rail_profile import PowerLawPSD, synthesize_profile
 
 from .conftest import short_problem
 

@@ -19,7 +19,7 @@ from elevdesign import (
     simulate,
 )
 from elevdesign.errors import ModelError
-from elevdesign.lagrange import EnergySystem, second_order_matrices
+from elevdesign.model.lagrange import EnergySystem, second_order_matrices
 
 from .conftest import PAPER, short_problem
 
@@ -195,8 +195,9 @@ def test_non_quadratic_energy_is_refused():
 
 
 def test_output_names_have_units():
-    from elevdesign.units import unit_of
+    from elevdesign.model.signals import UNIT_TEXT, signal
 
     for name in OUTPUT_NAMES:
-        unit_of(name)  # raises if a name carries no unit
+        sig = signal(name)          # raises if a name has no identity
+        assert sig.unit in UNIT_TEXT and name.endswith("_" + sig.unit)
     assert PAPER.exists()

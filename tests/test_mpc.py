@@ -6,11 +6,21 @@ import numpy as np
 import pytest
 
 from elevdesign import ActuatorModel, build_plant, excitation_for, simulate_closed_loop
-from elevdesign.mpc import QP_SOLVERS, MPCController, default_weights
+from elevdesign.control.mpc import MPCController, default_weights
+from elevdesign.problem.choices import QP_SOLVERS
+from elevdesign.problem.specs import MPCSpec
 
 from .conftest import short_problem
 
 XY1 = (("x", 1), ("y", 1))
+
+
+def make_mpc(plant, act, *, stroke_limit_m=0.01, sample_time_s=1e-3, estimator=None,
+             preview_delay_s=None, **settings):
+    """The MPC on the default weights, [control.mpc] defaults except ``settings``."""
+    return MPCController(plant, act, default_weights(), MPCSpec(**settings),
+                         sample_time_s=sample_time_s, stroke_limit_m=stroke_limit_m,
+                         estimator=estimator, preview_delay_s=preview_delay_s)
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +33,7 @@ def test_unconstrained_first_move_equals_lqr(plant, solver):
     # Acceptance: constraints inactive, long horizon: the first move equals the
     # infinite-horizon LQR (DARE) feedback to 1e-6 relative.
     act = ActuatorModel(XY1, force_limit_N=1e9, lag_s=0.002)
-    mpc = MPCController(plant, act, default_weights(), horizon=40, stroke_limit_m=1.0,
+    mpc = make_mpc(plant, act, horizon=40, stroke_limit_m=1.0,
                         solver=solver)
     rng = np.random.default_rng(5)
     for _ in range(3):
@@ -50,7 +60,7 @@ def _qp_reference(mpc: MPCController, x0: np.ndarray, **kw) -> np.ndarray:
 @pytest.mark.parametrize("solver", QP_SOLVERS)
 def test_every_solver_matches_a_reference_with_active_constraints(plant, solver):
     act = ActuatorModel(XY1, force_limit_N=300.0, lag_s=0.002)
-    mpc = MPCController(plant, act, default_weights(), horizon=20, stroke_limit_m=0.002,
+    mpc = make_mpc(plant, act, horizon=20, stroke_limit_m=0.002,
                         solver=solver)
     x0 = np.zeros(mpc._A.shape[0])
     x0[:13] = 4 * np.r_[3e-3, -2e-3, 1e-3, 5e-4, -8e-4, 6e-3, 0, 0, 2e-3, -5e-3, 0, 0, 0]
@@ -67,7 +77,7 @@ def test_force_limit_holds_and_soft_stroke_limit_binds(plant):
     problem = short_problem(3.0)
     exc = excitation_for(problem, "pulse_xy")
     act = ActuatorModel(XY1, force_limit_N=300.0, lag_s=0.002)
-    mpc = MPCController(plant, act, default_weights(), horizon=20, stroke_limit_m=0.002)
+    mpc = make_mpc(plant, act, horizon=20, stroke_limit_m=0.002)
     res = simulate_closed_loop(plant, exc, mpc, actuator=act)
     for ax in "xy":
         assert np.abs(res.signal(f"motor_force_{ax}1_N")).max() <= 300.0 + 1e-9
@@ -86,8 +96,8 @@ def test_kalman_filter_estimates_a_rail_offset_at_the_far_shoe(plant):
     # rail; the leaky disturbance model then bleeds it slowly into the unobservable common
     # offset of all rails (time constant 1 s), so the estimate decays, as designed.
     from elevdesign import simulate, step, time_grid
-    from elevdesign.actuator import actuated_plant
-    from elevdesign.estimator import DisturbanceKalmanFilter
+    from elevdesign.control.estimator import DisturbanceKalmanFilter
+    from elevdesign.model.actuator import actuated_plant
 
     problem = short_problem(3.0)
     act = ActuatorModel(XY1, lag_s=0.002)
@@ -112,13 +122,13 @@ def test_prediction_step_option(plant):
     from elevdesign.errors import ModelError
 
     act = ActuatorModel(XY1, force_limit_N=300.0, lag_s=0.002)
-    mpc = MPCController(plant, act, default_weights(), horizon=10, prediction_step_s=0.02)
+    mpc = make_mpc(plant, act, horizon=10, prediction_step_s=0.02)
     x0 = np.zeros(mpc._A.shape[0])
     x0[0] = 1e-3
     plan, ok = mpc.solve(x0)
     assert ok and plan.shape == (10, 2)
     with pytest.raises(ModelError, match="shorter than the sample time"):
-        MPCController(plant, act, default_weights(), prediction_step_s=1e-4)
+        make_mpc(plant, act, prediction_step_s=1e-4)
 
 
 def test_hpipm_sparse_form_drives_the_loop_like_the_condensed_qp(plant):
@@ -132,7 +142,7 @@ def test_hpipm_sparse_form_drives_the_loop_like_the_condensed_qp(plant):
     act = ActuatorModel(XY1, force_limit_N=300.0, lag_s=0.002)
     runs = {}
     for solver in ("daqp", "hpipm"):
-        mpc = MPCController(plant, act, default_weights(), horizon=20, stroke_limit_m=0.002,
+        mpc = make_mpc(plant, act, horizon=20, stroke_limit_m=0.002,
                             solver=solver)
         runs[solver] = simulate_closed_loop(plant, exc, mpc, actuator=act, outputs=["x_m"])
         assert mpc.failures == 0
@@ -140,4 +150,4 @@ def test_hpipm_sparse_form_drives_the_loop_like_the_condensed_qp(plant):
     assert np.abs(f_d).max() >= 299.0
     assert np.abs(f_d - f_h).max() < 1.0
     with pytest.raises(ModelError, match="force-rate limit"):
-        MPCController(plant, act, default_weights(), solver="hpipm", force_rate_limit_N_s=1e5)
+        make_mpc(plant, act, solver="hpipm", force_rate_limit_N_s=1e5)

@@ -158,8 +158,8 @@ def test_any_stiffness_is_accepted_iff_in_range(value):
 
 def test_problem_file_reference_is_current():
     # docs/PROBLEM_FILE.md is generated from the schema; regenerate with
-    # `python -m elevdesign.problem_docs > docs/PROBLEM_FILE.md`.
-    from elevdesign.problem_docs import problem_file_reference
+    # `python -m elevdesign.problem.docs > docs/PROBLEM_FILE.md`.
+    from elevdesign.problem.docs import problem_file_reference
 
     committed = (PAPER.parents[1] / "docs" / "PROBLEM_FILE.md").read_text(encoding="utf-8")
     assert committed == problem_file_reference()

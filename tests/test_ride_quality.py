@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import signal as sps
 
-from elevdesign.ride_quality import (
+from elevdesign.analysis.ride_quality import (
     nearest_rank_percentile,
     peak_to_peak_values,
     ride_quality,

@@ -21,9 +21,9 @@ from elevdesign import (
     step,
     time_grid,
 )
-from elevdesign.lagrange import EnergySystem, second_order_matrices, symbolic_state_space
-from elevdesign.reference import simulate_solve_ivp
-from elevdesign.simulator import _run_direct
+from elevdesign.model.lagrange import EnergySystem, second_order_matrices, symbolic_state_space
+from elevdesign.sim.reference import simulate_solve_ivp
+from elevdesign.sim.simulator import _run_direct
 
 from .conftest import short_problem
 

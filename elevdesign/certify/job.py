@@ -1,0 +1,195 @@
+"""``elevdesign certify``: guaranteed bounds over the whole load envelope, checked against truth.
+
+:func:`run_certify` builds the car affine in the load (:mod:`elevdesign.model.descriptor`, the
+enclosure checked at 41 loads), closes the loop with the chosen linear controller (or
+synthesises the robust state feedback, :mod:`elevdesign.certify.robust_gain`), solves the stability,
+H-infinity and H2 certificates (:mod:`elevdesign.certify.lmi`) and compares every bound with the true
+norms python-control computes at 21 loads from the centre-of-mass plant (an independent
+construction). :func:`elevdesign.report.certificate.write_certificate` writes ``certificate.json``,
+``CERTIFICATE.md`` and ``certificate.png``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..control.factory import actuator_model
+from ..errors import ModelError
+from ..model.descriptor import load_descriptor
+from ..problem.choices import CERTIFIED_CONTROLLERS, CERTIFIED_OUTPUTS
+from ..problem.specs import Problem
+from ..sim.excitation import pulse_energy_mm2_s
+from .lmi import Certificate, h2_certificate, hinf_certificate, stability_certificate
+from .robust_gain import synthesize_robust_gain
+from .robust_loop import (
+    LinearController,
+    affine_system,
+    controller_for,
+    tolerance_closed_loops,
+    true_norms,
+)
+
+__all__ = ["CertifyReport", "run_certify"]
+
+N_TRUTH = 21
+
+
+@dataclass
+class CertifyReport:
+    """Everything ``elevdesign certify`` found (SI unless the field name says otherwise)."""
+
+    problem: str
+    source: str
+    controller: str
+    output: str
+    solver: str
+    lyapunov: str
+    ke_tolerance: float
+    ce_tolerance: float
+    load_min_kg: float
+    load_max_kg: float
+    enclosure_error: float
+    enclosure_loads: int
+    certificates: dict[str, Certificate]
+    truth_loads_kg: list[float]
+    true_hinf: list[float]
+    true_h2: list[float]
+    synthesis: dict[str, Any] = field(default_factory=dict)
+    gain: list[list[float]] | None = None
+    wall_time_s: float = 0.0
+
+    def truth(self, kind: str) -> dict[str, Any]:
+        """Bound vs the worst true norm: ``{"bound", "worst_true", "at_load_kg", "holds",
+        "tightness"}`` (bound None unless certified).
+
+        Parameters
+        ----------
+        kind : str
+            ``"hinf"`` or ``"h2"``.
+        """
+        values = np.asarray(self.true_hinf if kind == "hinf" else self.true_h2)
+        k = int(np.argmax(values))
+        cert = self.certificates[kind]
+        out = {"bound": cert.bound, "worst_true": float(values[k]),
+               "at_load_kg": self.truth_loads_kg[k], "holds": None, "tightness": None}
+        if cert.certified:
+            out["holds"] = bool(cert.bound >= values.max() * (1 - 1e-9))
+            out["tightness"] = float(cert.bound / values.max()) if values.max() > 0 else None
+        return out
+
+    @property
+    def worst_vertex(self) -> str:
+        """The envelope end with the larger true H-infinity norm."""
+        return "empty (load.min_kg)" if self.true_hinf[0] >= self.true_hinf[-1] else \
+            "full (load.rated_kg)"
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict."""
+        return {
+            "problem": self.problem, "source": self.source, "controller": self.controller,
+            "output": self.output, "output_meaning": CERTIFIED_OUTPUTS[self.output],
+            "input": "rail displacement at the 8 shoe/axis positions, mm",
+            "solver": self.solver, "lyapunov": self.lyapunov,
+            "ke_tolerance": self.ke_tolerance, "ce_tolerance": self.ce_tolerance,
+            "envelope_kg": [self.load_min_kg, self.load_max_kg],
+            "enclosure": {"kind": "exact two-vertex segment in body-fixed coordinates",
+                          "max_relative_deviation": self.enclosure_error,
+                          "checked_at_loads": self.enclosure_loads},
+            "certificates": {k: c.to_dict() for k, c in self.certificates.items()},
+            "truth_check": {"loads_kg": self.truth_loads_kg, "true_hinf": self.true_hinf,
+                            "true_h2": [v if np.isfinite(v) else None for v in self.true_h2],
+                            "hinf": self.truth("hinf"), "h2": self.truth("h2"),
+                            "method": "python-control norm(method='scipy') of the "
+                                      "centre-of-mass closed loop at each load"},
+            "worst_vertex": self.worst_vertex,
+            "synthesis": self.synthesis, "gain_N_per_state": self.gain,
+            "wall_time_s": self.wall_time_s,
+        }
+
+
+def run_certify(problem: Problem, controller: str = "pd", output: str = "displacement",
+                solver: str = "clarabel", lyapunov: str = "affine",
+                n_truth: int = N_TRUTH, ke_tolerance: float = 0.0,
+                ce_tolerance: float = 0.0) -> CertifyReport:
+    """Certificates of one controller over the load envelope, with the truth check.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (actuator, controller gains, load envelope).
+    controller : str
+        One of :data:`~elevdesign.problem.choices.CERTIFIED_CONTROLLERS`; ``"robust"`` synthesises the
+        robust state feedback from the paper's PD.
+    output : str
+        Performance channel, one of :data:`~elevdesign.problem.choices.CERTIFIED_OUTPUTS`.
+    solver : str
+        ``"clarabel"`` or ``"scs"``.
+    lyapunov : str
+        ``"affine"`` (parameter-dependent) or ``"common"``.
+    n_truth : int
+        Loads of the truth check (>= 21 recommended; evenly spaced, vertices included).
+    ke_tolerance, ce_tolerance : float
+        Relative tolerance of every shoe's spring / damper (e.g. 0.1 for +/-10 %): the
+        certificate then covers the whole box of ke, ce factors too (its corners as extra
+        vertices; the Lyapunov matrix does not depend on them), and the truth check runs at
+        each load for factors 1 - t, 1, 1 + t.
+    """
+    t0 = time.perf_counter()
+    if controller not in CERTIFIED_CONTROLLERS:
+        raise ModelError(f"controller {controller!r}: choose one of {', '.join(CERTIFIED_CONTROLLERS)}")
+    if output not in CERTIFIED_OUTPUTS:
+        raise ModelError(f"output {output!r}: choose one of {', '.join(CERTIFIED_OUTPUTS)}")
+    act = actuator_model(problem)
+    desc = load_descriptor(problem, act)
+    synthesis: dict[str, Any] = {}
+    if controller == "robust":
+        pd = controller_for(problem, "pd", desc)
+        energy = pulse_energy_mm2_s(problem)
+        res = synthesize_robust_gain(desc, pd, output, act.force_limit_N, energy, solver=solver)
+        law: LinearController = res.controller
+        loads = problem.load.envelope(n_truth)
+        pd_true = true_norms(problem, pd, desc, output, loads, act)[0]
+        synthesis = {"start": "PD + compensation (problem gains) as state feedback",
+                     "bound_history": res.history, "iterations": res.iterations,
+                     "stopped_because": res.stopped_because, "time_s": res.time_s,
+                     "force_bound_N": res.force_bound_N, "disturbance_energy_mm2_s": energy,
+                     "force_bound_imposed": res.force_bound_imposed,
+                     "force_bound_note": "Lyapunov-level bound on |u| for any rail input of "
+                                         "that energy, at load fractions 0, .25, .5, .75, 1",
+                     "pd_true_worst_hinf": float(pd_true.max())}
+    else:
+        law = controller_for(problem, controller, desc)
+    corners = tolerance_closed_loops(problem, law, act, ke_tolerance, ce_tolerance) \
+        if (ke_tolerance or ce_tolerance) else []
+    sys = affine_system(desc, law.closed_loop_A(desc), output, tuple(corners))
+    certs = {"stability": stability_certificate(sys, lyapunov, solver),
+             "hinf": hinf_certificate(sys, lyapunov, solver),
+             "h2": h2_certificate(sys, lyapunov, solver)}
+    loads = problem.load.envelope(n_truth)
+    t_inf, t_2 = true_norms(problem, law, desc, output, loads, act)
+    kes = (1 - ke_tolerance, 1.0, 1 + ke_tolerance) if ke_tolerance else (1.0,)
+    ces = (1 - ce_tolerance, 1.0, 1 + ce_tolerance) if ce_tolerance else (1.0,)
+    for kf in kes:                        # worst over the tolerance grid, load by load
+        for cf in ces:
+            if kf == 1.0 and cf == 1.0:
+                continue
+            a, b = true_norms(problem, law, desc, output, loads, act, kf, cf)
+            t_inf, t_2 = np.maximum(t_inf, a), np.maximum(t_2, b)
+    if controller == "robust":
+        synthesis["robust_true_worst_hinf"] = float(t_inf.max())
+        synthesis["change_vs_pd_pct"] = float(100 * (t_inf.max() / synthesis["pd_true_worst_hinf"]
+                                                     - 1))
+    gain = None if law.state_gain is None else law.state_gain.tolist()
+    return CertifyReport(
+        problem=problem.name, source=problem.source, controller=controller, output=output,
+        solver=solver, lyapunov=lyapunov, ke_tolerance=ke_tolerance,
+        ce_tolerance=ce_tolerance, load_min_kg=desc.load_min_kg,
+        load_max_kg=desc.load_max_kg, enclosure_error=desc.enclosure_error,
+        enclosure_loads=len(desc.check_loads_kg), certificates=certs,
+        truth_loads_kg=[float(v) for v in loads], true_hinf=[float(v) for v in t_inf],
+        true_h2=[float(v) for v in t_2], synthesis=synthesis, gain=gain,
+        wall_time_s=time.perf_counter() - t0)

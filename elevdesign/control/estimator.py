@@ -1,0 +1,117 @@
+"""Steady-state Kalman filter of the car with the rail displacements as disturbance states.
+
+Augmented discrete model at the controller's sample time (ZOH; the rail held over a sample):
+
+    x[k+1] = A x[k] + B_f f[k] + B_w w[k]
+    w[k+1] = a w[k] + xi[k]                       (8 rail offsets, one per shoe and axis)
+    y[k]   = C x[k] + D_f f[k] + v[k]             (the car's sensors)
+
+``a = exp(-T / tau)`` makes each rail offset a *leaky* random walk: a uniform shift of all
+rails moves car and rollers together and no relative sensor or accelerometer can see it, so a
+pure random walk would not be detectable (no steady-state filter exists); with ``tau`` of a
+second or so the filter tracks rail features while forgetting the unobservable common offset.
+The gain comes from the discrete Riccati equation of the dual problem.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from ..errors import ModelError
+from ..model.actuator import ActuatorModel, actuated_plant
+from ..model.car_model import AXES, SHOES
+from ..model.discretize import discretize_zoh
+from ..model.plant import Plant
+from ..model.signals import signal
+
+__all__ = ["DisturbanceKalmanFilter", "DEFAULT_SENSORS"]
+
+#: the sensors a real car has: accelerometers and gap sensors at every shoe
+DEFAULT_SENSORS = tuple(f"acc_{ax}{i}_m_s2" for ax in AXES for i in SHOES) + \
+    tuple(f"delta_{ax}{i}_m" for ax in AXES for i in SHOES)
+
+
+@dataclass
+class DisturbanceKalmanFilter:
+    """Estimates the plant state and the rail offsets from the car's sensors.
+
+    Parameters
+    ----------
+    plant : Plant
+        Passive plant with the actuator's force inputs.
+    actuator : ActuatorModel
+        Its lag is part of the model.
+    sample_time_s : float
+        Filter period (the controller's), s.
+    sensors : sequence of str
+        Measured outputs (default :data:`DEFAULT_SENSORS`).
+    rail_step_m : float
+        Standard deviation of the rail offset change per sample (process noise), m.
+    rail_time_constant_s : float
+        ``tau`` of the leaky random walk, s.
+    acceleration_noise_m_s2, displacement_noise_m : float
+        Sensor noise standard deviations used for the gain (not added to anything).
+    """
+
+    plant: Plant
+    actuator: ActuatorModel
+    sample_time_s: float = 1e-3
+    sensors: Sequence[str] = DEFAULT_SENSORS
+    rail_step_m: float = 2e-4
+    rail_time_constant_s: float = 1.0
+    acceleration_noise_m_s2: float = 0.01
+    displacement_noise_m: float = 1e-5
+    state_noise: float = 1e-9
+    _z: dict[int, np.ndarray] = field(default_factory=dict, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        model = actuated_plant(self.plant, self.actuator)
+        rail = model.rail_input_indices
+        f_idx = model.force_input_indices
+        d = discretize_zoh(model.A, model.B, model.C, model.D, self.sample_time_s)
+        n, nw = model.n_states, rail.size
+        a = np.exp(-self.sample_time_s / self.rail_time_constant_s)
+        self.A = np.block([[d.Ad, d.Bd[:, rail]], [np.zeros((nw, n)), a * np.eye(nw)]])
+        self.B = np.vstack([d.Bd[:, f_idx], np.zeros((nw, f_idx.size))])
+        C, D = model.signal_matrices(list(self.sensors))
+        if np.any(D[:, rail]):
+            raise ModelError("a sensor sees the rail directly; not supported by this filter")
+        self.C = np.hstack([C, np.zeros((C.shape[0], nw))])
+        self.D = D[:, f_idx]
+        self.n_plant, self.n_rail = n, nw
+        self.state_names = model.state_names
+        q = np.r_[np.full(n, self.state_noise ** 2), np.full(nw, self.rail_step_m ** 2)]
+        r = np.array([self.acceleration_noise_m_s2 ** 2 if signal(s).unit == "m_s2"
+                      else self.displacement_noise_m ** 2 for s in self.sensors])
+        P = scipy.linalg.solve_discrete_are(self.A.T, self.C.T, np.diag(q), np.diag(r))
+        S = self.C @ P @ self.C.T + np.diag(r)
+        self.L = P @ self.C.T @ np.linalg.inv(S)          # filtered (current) estimate gain
+        err = (np.eye(self.A.shape[0]) - self.L @ self.C) @ self.A
+        self.error_spectral_radius = float(np.abs(np.linalg.eigvals(err)).max())
+
+    def reset(self) -> None:
+        """Start every run from zero state and zero rail offsets."""
+        self._z = {}
+
+    def update(self, run: int, y: np.ndarray, f_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Estimate after measuring ``y`` with ``f_prev`` held since the last sample:
+        (plant state, rail offsets).
+
+        Parameters
+        ----------
+        run : int
+            Index of the parallel run.
+        y : numpy.ndarray
+            Sensor readings of this run, in the order of ``sensors``.
+        f_prev : numpy.ndarray
+            Force applied over the last sample, N.
+        """
+        z = self._z.get(run)
+        z_pred = np.zeros(self.A.shape[0]) if z is None else self.A @ z + self.B @ f_prev
+        z = z_pred + self.L @ (y - self.C @ z_pred - self.D @ f_prev)
+        self._z[run] = z
+        return z[:self.n_plant], z[self.n_plant:]

@@ -1,0 +1,262 @@
+"""Controllers of the active shoe, behind the :class:`~elevdesign.control.open_loop.Controller`
+interface: ``reset()``, ``step(measurement) -> force`` at ``sample_time_s``.
+
+Every controller works on a batch of parallel runs: ``measurement`` has shape
+(n_runs, len(measurement_names)) and the returned force (n_runs, len(force_names)), N.
+Gains are given per axis, or per run and axis (an (n_runs, n_axes) array) for sweeps
+in which each run has its own car.
+
+- :class:`PDCompensationController` -- the paper's "PD control with disturbance
+  compensation" as we read it (docs/MODEL.md): the wanted total shoe force on the car is
+  a PD law on the car's own motion at the shoe, ``F = -(kp u + kd u')``; the passive
+  spring/damper already pushes the car with ``-(ke delta + ce delta')``, so the motor
+  supplies the difference, ``f = F + g (ke delta + ce delta')`` with compensation gain
+  ``g`` (1 = full compensation).
+- :class:`SkyhookController` -- sky-hook damping ``f = -c v`` with ``v`` the car's absolute
+  velocity at the shoe (Su et al. 2023 use it for elevator cars).
+- :class:`StateFeedbackController` -- ``f = -K x`` on the full state (e.g. the LQR of the
+  MPC's cost, or a robust gain); the simulator's force limit saturates it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ModelError
+
+__all__ = ["PDCompensationController", "SkyhookController", "StateFeedbackController"]
+
+
+def _per_axis(value: float | Sequence[float] | np.ndarray, axes: tuple[str, ...],
+              name: str) -> np.ndarray:
+    """A gain per axis (shape (n_axes,)), or per run and axis (shape (n_runs, n_axes))."""
+    arr = np.asarray(value, float)
+    if arr.ndim <= 1:
+        arr = np.broadcast_to(arr, (len(axes),)).copy()
+    elif arr.ndim != 2 or arr.shape[1] != len(axes):
+        raise ModelError(f"{name}: expected shape ({len(axes)},) or (n_runs, {len(axes)}), "
+                         f"got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ModelError(f"{name} = {value!r}: must be finite")
+    return arr
+
+
+@dataclass
+class PDCompensationController:
+    """PD on the car's motion at the active shoe plus compensation of the passive force.
+
+    Parameters
+    ----------
+    shoe : int
+        The active shoe (1-4).
+    axes : tuple of str
+        Axes the motor acts in, ``("x",)``, ``("y",)`` or ``("x", "y")``.
+    kp_N_m, kd_N_s_m : float or sequence
+        PD gains of the wanted total shoe force, per axis.
+    ke_N_m, ce_N_s_m : float or sequence
+        The passive spring and damper the compensation assumes, per axis.
+    compensation_gain : float
+        Fraction of the passive force compensated (1 = the paper's full compensation).
+    sample_time_s : float
+        Controller period, s.
+    derive_velocity : bool
+        Take u' and delta' as backward differences of the displacements (True) or read
+        them from velocity sensors (False, default).
+    """
+
+    shoe: int
+    axes: tuple[str, ...]
+    kp_N_m: float | Sequence[float]
+    kd_N_s_m: float | Sequence[float]
+    ke_N_m: float | Sequence[float]
+    ce_N_s_m: float | Sequence[float]
+    compensation_gain: float = 1.0
+    sample_time_s: float = 1e-3
+    derive_velocity: bool = False
+    _previous: np.ndarray | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.axes = tuple(self.axes)
+        for name in ("kp_N_m", "kd_N_s_m", "ke_N_m", "ce_N_s_m"):
+            setattr(self, name, _per_axis(getattr(self, name), self.axes, name))
+
+    @property
+    def measurement_names(self) -> tuple[str, ...]:
+        """Car-point displacement and shoe deflection (and their rates unless derived)."""
+        i = self.shoe
+        names = [f"car_{ax}{i}_m" for ax in self.axes] + [f"delta_{ax}{i}_m" for ax in self.axes]
+        if not self.derive_velocity:
+            names += [f"vel_{ax}{i}_m_s" for ax in self.axes]
+            names += [f"delta_rate_{ax}{i}_m_s" for ax in self.axes]
+        return tuple(names)
+
+    @property
+    def force_names(self) -> tuple[str, ...]:
+        """Motor force inputs driven."""
+        return tuple(f"force_{ax}{self.shoe}_N" for ax in self.axes)
+
+    def reset(self) -> None:
+        """Forget the previous sample (used by derived velocities)."""
+        self._previous = None
+
+    def gains(self, run: int = 0) -> np.ndarray:
+        """Static output-feedback matrix K with ``force = K @ measurement`` (velocities
+        measured) of run ``run``, one row per axis: the law as a matrix, for linear analysis.
+
+        Parameters
+        ----------
+        run : int
+            Index of the parallel run (each may have its own ke/ce).
+        """
+        na = len(self.axes)
+
+        def gain(name: str) -> np.ndarray:
+            arr = getattr(self, name)
+            return arr if arr.ndim == 1 else arr[run]
+
+        K = np.zeros((na, 4 * na))
+        K[np.arange(na), np.arange(na)] = -gain("kp_N_m")
+        K[np.arange(na), na + np.arange(na)] = self.compensation_gain * gain("ke_N_m")
+        K[np.arange(na), 2 * na + np.arange(na)] = -gain("kd_N_s_m")
+        K[np.arange(na), 3 * na + np.arange(na)] = self.compensation_gain * gain("ce_N_s_m")
+        return K
+
+    def step(self, measurement: np.ndarray) -> np.ndarray:
+        """Motor force (n_runs, n_axes), N.
+
+        Parameters
+        ----------
+        measurement : numpy.ndarray
+            Measurements of every run, (n_runs, n_measurements), in the order of
+            ``measurement_names``.
+        """
+        na = len(self.axes)
+        m = np.atleast_2d(measurement)
+        u, delta = m[:, :na], m[:, na:2 * na]
+        if self.derive_velocity:
+            now = m[:, :2 * na]
+            prev = now if self._previous is None else self._previous
+            rates = (now - prev) / self.sample_time_s
+            self._previous = now.copy()
+            u_rate, delta_rate = rates[:, :na], rates[:, na:]
+        else:
+            u_rate, delta_rate = m[:, 2 * na:3 * na], m[:, 3 * na:]
+        wanted = -(self.kp_N_m * u + self.kd_N_s_m * u_rate)
+        passive = self.ke_N_m * delta + self.ce_N_s_m * delta_rate
+        return wanted + self.compensation_gain * passive
+
+
+@dataclass
+class SkyhookController:
+    """Sky-hook damping at the active shoe: ``f = -c v``, v the car's absolute velocity there.
+
+    Parameters
+    ----------
+    shoe : int
+        The active shoe.
+    axes : tuple of str
+        Axes the motor acts in.
+    c_N_s_m : float or sequence
+        Sky-hook damping coefficient per axis, N s/m.
+    sample_time_s : float
+        Controller period, s.
+    """
+
+    shoe: int
+    axes: tuple[str, ...]
+    c_N_s_m: float | Sequence[float]
+    sample_time_s: float = 1e-3
+
+    def __post_init__(self) -> None:
+        self.axes = tuple(self.axes)
+        self.c_N_s_m = _per_axis(self.c_N_s_m, self.axes, "c_N_s_m")
+
+    @property
+    def measurement_names(self) -> tuple[str, ...]:
+        """Car-point velocity at the shoe."""
+        return tuple(f"vel_{ax}{self.shoe}_m_s" for ax in self.axes)
+
+    @property
+    def force_names(self) -> tuple[str, ...]:
+        """Motor force inputs driven."""
+        return tuple(f"force_{ax}{self.shoe}_N" for ax in self.axes)
+
+    def reset(self) -> None:
+        """Stateless."""
+
+    def gains(self) -> np.ndarray:
+        """``force = K @ measurement``."""
+        return -np.diag(self.c_N_s_m)
+
+    def step(self, measurement: np.ndarray) -> np.ndarray:
+        """Motor force (n_runs, n_axes), N.
+
+        Parameters
+        ----------
+        measurement : numpy.ndarray
+            Measurements of every run, (n_runs, n_measurements), in the order of
+            ``measurement_names``.
+        """
+        return -self.c_N_s_m * np.atleast_2d(measurement)
+
+
+@dataclass
+class StateFeedbackController:
+    """Full-state feedback ``f = -K x`` (saturated by the actuator's limit in the loop).
+
+    Parameters
+    ----------
+    gain : numpy.ndarray
+        ``K`` (n_forces, n_states), N per state unit, or (n_runs, n_forces, n_states): one
+        gain per run (e.g. the same physical gain seen in each run's coordinates).
+    state_names : sequence of str
+        The states ``K`` multiplies (states of the actuated plant, by name).
+    force_names : sequence of str
+        Forces driven.
+    sample_time_s : float
+        Controller period, s.
+    """
+
+    gain: np.ndarray
+    state_names: Sequence[str]
+    force_names: Sequence[str]
+    sample_time_s: float = 1e-3
+
+    def __post_init__(self) -> None:
+        self.gain = np.asarray(self.gain, float)
+        if self.gain.ndim == 1:
+            self.gain = self.gain[None]
+        self.state_names, self.force_names = tuple(self.state_names), tuple(self.force_names)
+        if self.gain.shape[-2:] != (len(self.force_names), len(self.state_names)) or \
+                self.gain.ndim > 3:
+            raise ModelError(f"gain has shape {self.gain.shape}; expected "
+                             f"([n_runs,] {len(self.force_names)}, {len(self.state_names)})")
+        if not np.all(np.isfinite(self.gain)):
+            raise ModelError("gain must be finite")
+
+    @property
+    def measurement_names(self) -> tuple[str, ...]:
+        """The full state."""
+        return self.state_names
+
+    def reset(self) -> None:
+        """Stateless."""
+
+    def step(self, measurement: np.ndarray) -> np.ndarray:
+        """Force (n_runs, n_forces), N.
+
+        Parameters
+        ----------
+        measurement : numpy.ndarray
+            Measurements of every run, (n_runs, n_measurements), in the order of
+            ``measurement_names``.
+        """
+        x = np.atleast_2d(measurement)
+        if self.gain.ndim == 3:
+            if self.gain.shape[0] != x.shape[0]:
+                raise ModelError(f"{self.gain.shape[0]} per-run gains for {x.shape[0]} runs")
+            return -np.einsum("rfn,rn->rf", self.gain, x)
+        return -x @ self.gain.T

@@ -1,0 +1,471 @@
+"""Linear MPC of the active shoe: a condensed QP solved through CasADi's conic interface.
+
+Prediction model: the plant with the actuator's current loop, discretised exactly (ZOH) at
+the controller's sample time. Stage cost ``sum_j w_j y_j^2 + r |u|^2`` on weighted outputs
+``y = C x + D u`` (floor accelerations, car displacements ...), terminal cost ``x' P x`` with
+``P`` the discrete algebraic Riccati solution of the same stage cost, so that with no active
+constraint the first move *is* the infinite-horizon LQR move. Hard force limits; soft stroke
+limits ``|delta_i| <= limit + s_k`` with slacks ``s_k >= 0`` and an exact (L1) penalty plus a
+tiny quadratic term, so the QP is always feasible.
+
+The QP's matrices are built once; each step only its linear term and constraint bounds
+change (parameters: the state). Decision variables are forces scaled by the force limit.
+A solver failure never crashes the loop: the step falls back to the previous plan's next
+move (or zero force), and is counted.
+
+Measurements: either the full state of the prediction model (``measurement_names`` are
+its state names; the closed-loop simulator supplies states by name), or the car's sensors
+through a :class:`~elevdesign.control.estimator.DisturbanceKalmanFilter`, whose estimated rail
+offsets the prediction then holds over the horizon.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from ..errors import ModelError
+from ..model.actuator import ActuatorModel, actuated_plant
+from ..model.discretize import discretize_zoh
+from ..model.plant import Plant
+from ..model.signals import BELOW, at_shoe, signal
+from ..problem.choices import QP_SOLVERS
+from ..problem.specs import MPCSpec
+from ..solver_stats import SolverStats
+from .mpc_sparse import SparseMPCQP
+
+__all__ = ["MPCController", "lqr_gain"]
+
+
+def lqr_gain(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """``(K, P)`` of the infinite-horizon discrete LQR with cross term (u = -K x).
+
+    Parameters
+    ----------
+    Ad : numpy.ndarray
+        Discrete state matrix.
+    Bd : numpy.ndarray
+        Discrete input matrix.
+    Q : numpy.ndarray
+        State weight.
+    R : numpy.ndarray
+        Input weight (positive definite).
+    S : numpy.ndarray
+        State-input cross weight.
+    """
+    P = scipy.linalg.solve_discrete_are(Ad, Bd, Q, R, s=S)
+    K = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad + S.T)
+    return K, P
+
+
+@dataclass
+class MPCController:
+    """Condensed linear MPC behind the :class:`~elevdesign.control.open_loop.Controller` interface.
+
+    Parameters
+    ----------
+    plant : Plant
+        Passive plant whose force inputs are the actuator's locations (the prediction
+        model: usually the car at the nominal load).
+    actuator : ActuatorModel
+        Force limit (hard constraint) and lag (part of the prediction model).
+    output_weights : mapping of str to float
+        ``w_j`` per output name (SI units; weight per unit^2).
+    settings : MPCSpec
+        Horizon, prediction step, force weight, stroke penalty and checks, force-rate limit
+        and QP solver: the problem's ``[control.mpc]`` (its defaults are the only ones; see
+        :class:`~elevdesign.problem.specs.MPCSpec` for each field). ``hpipm`` solves the same
+        QP in sparse form (:mod:`elevdesign.control.mpc_sparse`; no force-rate limit there).
+        The stroke limit is imposed at ``stroke_check_steps`` evenly spaced prediction steps
+        (the last included), each carrying the penalty of ``horizon / stroke_check_steps``
+        steps: the stroke moves with the car's ~1 Hz modes, so a few checks lose little.
+    sample_time_s : float
+        Controller period, s (the problem's ``actuator.sample_time_s``).
+    stroke_limit_m : float
+        Soft limit on every shoe's ``|delta|``, m (``actuator.stroke_limit_m``).
+    estimator : DisturbanceKalmanFilter, optional
+        Estimate state and rail offsets from the car's sensors (default: read the full
+        state, no rail knowledge).
+    use_disturbance : bool
+        With an estimator: predict with the estimated rail offsets held over the horizon
+        (False: the no-disturbance-model variant, for comparison).
+    preview_delay_s : float, optional
+        With an estimator: the bottom shoes (2, 4) meet what the top shoes (1, 3) on the same
+        rail met this long ago (``(a + b) / v`` on a run at speed ``v``): their rail over the
+        horizon is their own estimate now plus the change the top shoes' estimate went through
+        over the matching stretch (preview). None: hold every estimate.
+    """
+
+    plant: Plant
+    actuator: ActuatorModel
+    output_weights: Mapping[str, float]
+    settings: MPCSpec
+    sample_time_s: float
+    stroke_limit_m: float
+    estimator: object | None = None
+    use_disturbance: bool = True
+    preview_delay_s: float | None = None
+    solve_times_s: list[float] = field(default_factory=list, init=False, repr=False)
+    failures: int = field(default=0, init=False)
+    setup_time_s: float = field(default=0.0, init=False)
+    #: QP conditioning: stroke rows in mm, stroke slack in units of 10 um
+    _STROKE_ROW_SCALE: ClassVar[float] = 1e3
+    _SLACK_UNIT_M: ClassVar[float] = 1e-5
+
+    @property
+    def horizon(self) -> int:
+        """Prediction steps."""
+        return self.settings.horizon
+
+    @property
+    def force_weight(self) -> float:
+        """Weight of each motor force squared, 1/N^2."""
+        return self.settings.force_weight
+
+    @property
+    def stroke_penalty(self) -> float:
+        """L1 penalty per metre of stroke excess per prediction step, 1/m."""
+        return self.settings.stroke_penalty
+
+    @property
+    def stroke_check_steps(self) -> int:
+        """Prediction steps at which the soft stroke limit is imposed."""
+        return self.settings.stroke_check_steps
+
+    @property
+    def force_rate_limit_N_s(self) -> float:
+        """Hard limit on the force rate, N/s (``inf``: none)."""
+        return self.settings.force_rate_limit_N_s or float("inf")
+
+    @property
+    def solver(self) -> str:
+        """The QP solver."""
+        return self.settings.solver
+
+    @property
+    def prediction_step_s(self) -> float | None:
+        """Step of the prediction model, s (None: the sample time)."""
+        return self.settings.prediction_step_s or None
+
+    @property
+    def solver_stats(self) -> SolverStats:
+        """All per-step solves so far as one :class:`~elevdesign.solver_stats.SolverStats`
+        (success: no step failed; time: their sum)."""
+        return SolverStats(solver=self.solver, status=f"{self.failures} of "
+                           f"{len(self.solve_times_s)} steps failed", success=self.failures == 0,
+                           iterations=None, solve_time_s=float(np.sum(self.solve_times_s)))
+
+    def __post_init__(self) -> None:
+        t_setup = time.perf_counter()
+        if self.solver not in QP_SOLVERS:
+            raise ModelError(f"QP solver {self.solver!r}: choose one of {QP_SOLVERS}")
+        if self.horizon < 1 or not 1 <= self.stroke_check_steps <= self.horizon:
+            raise ModelError(f"horizon {self.horizon!r} and stroke_check_steps "
+                             f"{self.stroke_check_steps!r}: need 1 <= checks <= horizon")
+        if self.preview_delay_s is not None and (self.estimator is None
+                                                 or not self.use_disturbance):
+            raise ModelError("preview needs the estimator with its disturbance model")
+        model = actuated_plant(self.plant, self.actuator)
+        f_idx, r_idx = model.force_input_indices, model.rail_input_indices
+        self.force_names = tuple(model.input_names[k] for k in f_idx)
+        self._rail_names = tuple(model.input_names[k] for k in r_idx)
+        self.measurement_names = (model.state_names if self.estimator is None
+                                  else tuple(self.estimator.sensors))
+        step = self.prediction_step_s or self.sample_time_s
+        if step < self.sample_time_s * (1 - 1e-9):
+            raise ModelError(f"prediction_step_s {step!r} is shorter than the sample time")
+        self._step = step
+        sysd = discretize_zoh(model.A, model.B, model.C, model.D, step)
+        A, B, Bw = sysd.Ad, sysd.Bd[:, f_idx], sysd.Bd[:, r_idx]
+        self._A, self._B = A, B
+        names = list(self.output_weights)
+        Cy, Dy = model.signal_matrices(names)
+        if np.any(Dy[:, r_idx]):
+            raise ModelError("a weighted output depends directly on the rail; not supported")
+        Dy = Dy[:, f_idx]
+        W = np.diag([self.output_weights[n] for n in names])
+        nu, nw, n, N = f_idx.size, r_idx.size, A.shape[0], self.horizon
+        Q, S = Cy.T @ W @ Cy, Cy.T @ W @ Dy
+        R = Dy.T @ W @ Dy + self.force_weight * np.eye(nu)
+        K, P = lqr_gain(A, B, Q, R, S)
+        self._Q, self._S, self._R, self._P = Q, S, R, P
+        self.lqr_K = K
+        self.lqr_state_names = model.state_names
+        # condensed prediction X = Psi x0 + Omega U + OmegaW Wseq, X = [x_0; ...; x_N]
+        Psi = np.zeros(((N + 1) * n, n))
+        Omega = np.zeros(((N + 1) * n, N * nu))
+        OmegaW = np.zeros(((N + 1) * n, N * nw))
+        Ak = np.eye(n)
+        powers = []
+        for k in range(N + 1):
+            Psi[k * n:(k + 1) * n] = Ak
+            powers.append(Ak)
+            Ak = A @ Ak
+        for k in range(1, N + 1):
+            for j in range(k):
+                Omega[k * n:(k + 1) * n, j * nu:(j + 1) * nu] = powers[k - 1 - j] @ B
+                OmegaW[k * n:(k + 1) * n, j * nw:(j + 1) * nw] = powers[k - 1 - j] @ Bw
+        Qbar = scipy.linalg.block_diag(*([Q] * N + [P]))
+        Sbar = np.zeros(((N + 1) * n, N * nu))
+        for k in range(N):
+            Sbar[k * n:(k + 1) * n, k * nu:(k + 1) * nu] = S
+        Rbar = scipy.linalg.block_diag(*([R] * N))
+        scale = np.tile(np.full(nu, self.actuator.force_limit_N
+                                if np.isfinite(self.actuator.force_limit_N) else 1e3), N)
+        Hu = 2 * (Omega.T @ Qbar @ Omega + Omega.T @ Sbar + Sbar.T @ Omega + Rbar)
+        Gu = 2 * (Omega.T @ Qbar @ Psi + Sbar.T @ Psi)            # g_u = Gu x0
+        Gw = 2 * (Omega.T @ Qbar @ OmegaW + Sbar.T @ OmegaW)      # + Gw Wseq
+        Hu = scale[:, None] * Hu * scale[None, :]
+        self._Gu, self._Gw = scale[:, None] * Gu, scale[:, None] * Gw
+        self._hold = np.kron(np.ones((N, 1)), np.eye(nw))        # rail held: Wseq = hold w
+        # soft stroke constraints |C_d x_k| <= limit + s_c at the check steps (slack in 10 um)
+        checks = np.unique(np.round(np.linspace(N / self.stroke_check_steps, N,
+                                                self.stroke_check_steps)).astype(int))
+        Cd, _ = model.signal_matrices([f"delta_{ax}{i}_m" for ax in "xy" for i in range(1, 5)])
+        nd, nc = Cd.shape[0], checks.size
+        self._Cd = Cd
+        self._Au = np.vstack([Cd @ Omega[k * n:(k + 1) * n] * scale[None, :] for k in checks])
+        self._Ax = np.vstack([Cd @ Psi[k * n:(k + 1) * n] for k in checks])
+        self._Aw = np.vstack([Cd @ OmegaW[k * n:(k + 1) * n] for k in checks])
+        row = self._STROKE_ROW_SCALE
+        slack_map = np.kron(np.eye(nc), np.ones((nd, 1))) * self._SLACK_UNIT_M * row
+        zeros_s = np.zeros((0, nc))
+        blocks = [np.hstack([self._Au * row, -slack_map]), np.hstack([-self._Au * row, -slack_map])]
+        rate = self.force_rate_limit_N_s
+        if np.isfinite(rate):          # |u_j - u_{j-1}| <= rate * step, u_{-1}: last applied
+            Dd = np.eye(N * nu) - np.eye(N * nu, k=-nu)
+            Dd = Dd * scale[None, :]
+            blocks += [np.hstack([Dd, np.zeros((N * nu, nc))]),
+                       np.hstack([-Dd, np.zeros((N * nu, nc))])]
+        A_qp = np.vstack(blocks) if blocks else zeros_s
+        nz = N * nu + nc
+        H = np.zeros((nz, nz))
+        H[:N * nu, :N * nu] = Hu
+        H[N * nu:, N * nu:] = 1e-6 * np.abs(Hu).max() * np.eye(nc)
+        self._H = 0.5 * (H + H.T)
+        self._g_slack = np.full(nc, self.stroke_penalty * N / nc * self._SLACK_UNIT_M)
+        self._A_qp = A_qp
+        self._nu, self._nw, self._N, self._nd, self._nc = nu, nw, N, nd, nc
+        self._scale = scale
+        self._lbx = np.r_[-np.ones(N * nu), np.zeros(nc)]
+        self._ubx = np.r_[np.ones(N * nu), np.full(nc, np.inf)]
+        opts: dict = {"error_on_fail": False}
+        dense_solver = "daqp" if self.solver == "hpipm" else self.solver   # qp_data's solver
+        if dense_solver == "qpoases":
+            opts["printLevel"] = "none"
+        elif dense_solver == "osqp":
+            opts["osqp"] = {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9,
+                            "max_iter": 20000, "polish": True,
+                            "eps_prim_inf": 1e-15, "eps_dual_inf": 1e-15}
+            opts["warm_start_primal"] = True
+        self._qp = ca.conic("mpc", dense_solver, {"h": ca.DM(self._H).sparsity(),
+                                                  "a": ca.DM(A_qp).sparsity()}, opts)
+        self._lba = -np.inf * np.ones(A_qp.shape[0])
+        # H, A and the simple bounds are constants of one CasADi function: only the vectors
+        # that change (g, uba, warm start) cross from numpy at each step
+        g_sym, uba_sym, warm_sym = (ca.MX.sym(k, m) for k, m in
+                                    (("g", nz), ("uba", A_qp.shape[0]), ("warm", nz)))
+        sol = self._qp(h=ca.DM(self._H), a=ca.DM(A_qp), g=g_sym, lba=ca.DM(self._lba),
+                       uba=uba_sym, lbx=ca.DM(self._lbx), ubx=ca.DM(self._ubx), x0=warm_sym)
+        self._qp_fn = ca.Function("mpc_step", [g_sym, uba_sym, warm_sym], [sol["x"]])
+        self._zero_warm = np.zeros(nz)
+        self._sparse = None
+        if self.solver == "hpipm":       # the same QP in sparse form (module mpc_sparse)
+            if np.isfinite(self.force_rate_limit_N_s):
+                raise ModelError("the force-rate limit couples stages: not available with "
+                                 "hpipm (use daqp, qpoases or osqp)")
+            self._sparse = SparseMPCQP(A, B, Bw, Q, S, R, P, Cd, checks, N,
+                                       self.actuator.force_limit_N, self.stroke_limit_m,
+                                       float(self._g_slack[0]), self._SLACK_UNIT_M,
+                                       model.state_names)
+        self._preview_map = self._bottom_from_top() if self.preview_delay_s is not None else None
+        self.reset()
+        self.setup_time_s = time.perf_counter() - t_setup
+
+    def _bottom_from_top(self) -> np.ndarray:
+        """Index of the top-shoe rail each rail input copies under preview (-1: none)."""
+        top_of = {below: top for top, below in BELOW.items()}
+        index = []
+        for name in self._rail_names:
+            sig = signal(name)
+            src = at_shoe("rail", sig.axis, top_of[sig.shoe]).name if sig.shoe in top_of else None
+            index.append(self._rail_names.index(src) if src in self._rail_names else -1)
+        return np.array(index)
+
+    def reset(self) -> None:
+        """Forget warm starts, the previous plan, timing and failure counts."""
+        self._plans: dict[int, np.ndarray] = {}
+        self._applied: dict[int, np.ndarray] = {}
+        self._rail_history: dict[int, list[np.ndarray]] = {}
+        if self.estimator is not None:
+            self.estimator.reset()
+        self.solve_times_s = []
+        self.failures = 0
+
+    def qp_data(self, x0: np.ndarray, rail_m: np.ndarray | None = None,
+                last_force_N: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The QP at state ``x0``: ``min 1/2 z'Hz + g'z, lba <= A z <= uba, lbx <= z <= ubx``
+        (``z``: forces / limit, then stroke slacks), as arrays (see :meth:`solve`).
+
+        Parameters
+        ----------
+        x0 : numpy.ndarray
+            State of the prediction model now.
+        rail_m : numpy.ndarray, optional
+            Rail inputs over the horizon: (n_rails,) held, or (N, n_rails) per prediction step,
+            m (default 0).
+        last_force_N : numpy.ndarray, optional
+            The force applied at the previous sample, N (for the rate limit; default 0).
+        """
+        N, nu = self._N, self._nu
+        gu = self._Gu @ x0
+        dx = self._Ax @ x0
+        if rail_m is not None:
+            rail_m = np.asarray(rail_m, float)
+            seq = self._hold @ rail_m if rail_m.ndim == 1 else rail_m.ravel()
+            gu = gu + self._Gw @ seq
+            dx = dx + self._Aw @ seq
+        lim, row = self.stroke_limit_m, self._STROKE_ROW_SCALE
+        uba = [row * (lim - dx), row * (lim + dx)]
+        if np.isfinite(self.force_rate_limit_N_s):
+            step_max = self.force_rate_limit_N_s * np.r_[self.sample_time_s,
+                                                         np.full(N - 1, self._step)]
+            room = np.repeat(step_max, nu) / self._scale
+            first = np.zeros(N * nu)
+            if last_force_N is not None:
+                first[:nu] = np.asarray(last_force_N) / self._scale[:nu]
+            uba += [room + first, room - first]
+        return {"h": self._H, "g": np.r_[gu, self._g_slack], "a": self._A_qp,
+                "lba": self._lba, "uba": np.concatenate(uba), "lbx": self._lbx,
+                "ubx": self._ubx}
+
+    def forces_of(self, z: np.ndarray) -> np.ndarray:
+        """The force plan (N, n_forces), N, in a QP solution ``z``.
+
+        Parameters
+        ----------
+        z : numpy.ndarray
+            A solution of the QP of :meth:`qp_data`.
+        """
+        return (np.asarray(z).ravel()[:self._N * self._nu] * self._scale).reshape(self._N, -1)
+
+    def solve(self, x0: np.ndarray, warm: np.ndarray | None = None,
+              rail_m: np.ndarray | None = None, last_force_N: np.ndarray | None = None
+              ) -> tuple[np.ndarray, bool]:
+        """The QP at state ``x0``: (plan of forces (N, n_forces) in N, success).
+
+        ``rail_m``: rail inputs over the horizon, (n_rails,) held or (N, n_rails) per
+        prediction step (default 0). ``last_force_N``: the force applied before (for the
+        rate limit; default 0).
+
+        Parameters
+        ----------
+        x0 : numpy.ndarray
+            State of the prediction model now.
+        warm : numpy.ndarray, optional
+            Warm start of the QP (scaled forces then slacks; default zero).
+        rail_m : numpy.ndarray, optional
+            Rail inputs over the horizon: (n_rails,) held, or (N, n_rails) per prediction step,
+            m (default 0).
+        last_force_N : numpy.ndarray, optional
+            The force applied at the previous sample, N (for the rate limit; default 0).
+        """
+        if self._sparse is not None:
+            seq = None
+            if rail_m is not None:
+                rail_m = np.asarray(rail_m, float)
+                seq = np.tile(rail_m, (self._N, 1)) if rail_m.ndim == 1 else rail_m
+            return self._sparse.solve(x0, seq)
+        d = self.qp_data(x0, rail_m, last_force_N)
+        z = self._qp_fn(d["g"], d["uba"], self._zero_warm if warm is None else warm)
+        ok = bool(self._qp_fn.stats().get("success", False))
+        return self.forces_of(z), ok
+
+    def step(self, measurement: np.ndarray) -> np.ndarray:
+        """First move of the plan for each run (n_runs, n_forces), N.
+
+        Parameters
+        ----------
+        measurement : numpy.ndarray
+            Measurements of every run, (n_runs, n_measurements), in the order of
+            ``measurement_names``.
+        """
+        m = np.atleast_2d(measurement)
+        out = np.zeros((m.shape[0], self._nu))
+        for r in range(m.shape[0]):
+            x0, rail = self._state_of(r, m[r])
+            prev = self._plans.get(r)
+            warm = None
+            if prev is not None:
+                shifted = np.vstack([prev[1:], prev[-1:]]) / self._scale.reshape(self._N, -1)
+                warm = np.r_[shifted.ravel(), np.zeros(self._nc)]
+            t0 = time.perf_counter()
+            try:
+                plan, ok = self.solve(x0, warm, rail, self._applied.get(r))
+            except RuntimeError:
+                plan, ok = None, False
+            self.solve_times_s.append(time.perf_counter() - t0)
+            if not ok or plan is None or not np.all(np.isfinite(plan)):
+                self.failures += 1
+                plan = np.vstack([prev[1:], np.zeros((1, self._nu))]) if prev is not None \
+                    else np.zeros((self._N, self._nu))
+            self._plans[r] = plan
+            out[r] = np.clip(plan[0], -self.actuator.force_limit_N, self.actuator.force_limit_N)
+            self._applied[r] = out[r].copy()
+        return out
+
+    def _state_of(self, run: int, measurement: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(state, rail over the horizon) from the measurement: the measurement itself (full
+        state, no rail knowledge), or the estimator's answer (held, or with preview)."""
+        if self.estimator is None:
+            return measurement, None
+        f_prev = self._applied.get(run, np.zeros(self._nu))
+        x, w = self.estimator.update(run, measurement, f_prev)
+        if not self.use_disturbance:
+            return x, None
+        if self._preview_map is None:
+            return x, w
+        history = self._rail_history.setdefault(run, [])
+        history.append(w.copy())
+        now = len(history) - 1
+        seq = np.tile(w, (self._N, 1))
+        take = self._preview_map >= 0
+        src = self._preview_map[take]
+        lag = int(round(self.preview_delay_s / self.sample_time_s))
+        base = history[max(now - lag, 0)][src]       # what the top shoe met as the bottom's now
+        for j in range(1, self._N):
+            back = int(round((self.preview_delay_s - j * self._step) / self.sample_time_s))
+            if back < 0:
+                back = 0                   # beyond what the top shoes have met: hold the latest
+            # the bottom shoe's own estimate now, plus the change the top shoe has met since
+            seq[j, take] = w[take] + history[max(now - back, 0)][src] - base
+        return x, seq
+
+    def timing(self) -> dict[str, float]:
+        """Per-step solve time statistics, s (median, p99, max), setup time and failures."""
+        t = np.asarray(self.solve_times_s)
+        stats = {"setup_s": self.setup_time_s, "steps": int(t.size), "failures": self.failures}
+        if t.size == 0:
+            return stats | {"median_s": float("nan"), "p99_s": float("nan"),
+                            "max_s": float("nan")}
+        return stats | {"median_s": float(np.median(t)), "p99_s": float(np.percentile(t, 99)),
+                        "max_s": float(t.max())}
+
+
+def default_weights(outputs: Sequence[str] = ("acc_floor_x_m_s2", "acc_floor_y_m_s2", "x_m",
+                                              "y_m")) -> dict[str, float]:
+    """This project's default weights (docs/ACTIVE_SHOE.md): 1 mm of car displacement costs
+    as much as 0.32 m/s^2 of floor acceleration (``w_acc = 1e3 s^4/m^2``, ``w_x = 1e8 /m^2``).
+
+    The guide clearance is what a large pulse threatens; an acceleration-heavy cost lets the
+    displacement grow (on the far-shoe pulse even the clairvoyant optimum of the 1e4/1e6
+    weighting cuts the peak by only 6 %, against 67 % with these).
+    """
+    return {n: (1e3 if signal(n).unit == "m_s2" else 1e8) for n in outputs}

@@ -1,0 +1,334 @@
+"""The design problem's model: objective terms and constraints as CasADi expressions of the
+design variables, at one load.
+
+Design variables (physical units, :data:`VARIABLES`): ``ke_x, ke_y, ce_x, ce_y`` (the same at
+all four shoes), ``kp_x, kp_y, kd_x, kd_y, compensation_gain`` (the PD + compensation law of
+the active shoe, as continuous static output feedback through the actuator's first-order lag;
+the 1 kHz sample-and-hold and the force limit are left to the verification, which simulates
+them).
+
+Terms (each a smooth function with exact derivatives):
+- ``ride_acc_{x,y}``: RMS of the Wd-weighted floor acceleration when every rail input is an
+  independent band-limited random walk with the ride scenario's spectrum
+  (``S(f) = S0 v / f^2`` above ``f_c = v / max_wavelength``: a leaky integrator of white
+  noise). Exact H2 via the sampled covariance (:mod:`elevdesign.design.casadi_linalg`). The
+  top/bottom-shoe delay correlation and the joint steps are not in this term (the time-domain
+  verification has them).
+- ``pulse_peak``, ``pulse_iae``, ``step_peak``, ``step_iae``, ``settling`` from trajectories
+  of the exact zero-order-hold discretisation at ``design.dt_s``: peaks by log-sum-exp of
+  ``sqrt(y^2 + eps^2)``, integrals by sums. Step terms are about the final value.
+- constraints: smooth peak stroke ``|delta|`` at every shoe (pulse and step), smooth peak motor
+  force under the pulse, RMS motor force under the ride spectrum.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy import signal as sps
+
+from ..analysis.ride_quality import wd_zpk
+from ..model.car_model import (
+    AXES,
+    FORCE_INPUTS,
+    OUTPUT_NAMES,
+    PARAMETER_NAMES,
+    RAIL_INPUTS,
+    SHOES,
+    build_car_model,
+)
+from ..model.plant import car_parameters
+from ..model.signals import at_shoe
+from ..problem.specs import Problem
+from ..sim.excitation import excitation_for
+from .casadi_linalg import sampled_noise, squarings_for, stationary_covariance, zoh
+
+__all__ = ["VARIABLES", "DesignTerms", "design_terms", "variable_values", "ride_shaping",
+           "parameter_vector", "design_function"]
+
+VARIABLES = ("ke_x", "ke_y", "ce_x", "ce_y", "kp_x", "kp_y", "kd_x", "kd_y", "compensation_gain")
+_DOUBLINGS = 30
+_RIDE_DT = 0.1
+
+
+def variable_values(problem: Problem) -> np.ndarray:
+    """The problem's own values of :data:`VARIABLES` (its baseline design)."""
+    sh, pd = problem.shoes, problem.control.pd
+    return np.array([sh.ke_x, sh.ke_y, sh.ce_x, sh.ce_y, pd.kp_x_N_m, pd.kp_y_N_m,
+                     pd.kd_x_N_s_m, pd.kd_y_N_s_m, pd.compensation_gain], float)
+
+
+@dataclass(frozen=True)
+class DesignTerms:
+    """Objective terms and constraint values (CasADi expressions of the variables)."""
+
+    terms: dict[str, ca.MX]
+    constraints: dict[str, ca.MX]
+    closed_loop: ca.MX
+
+
+def ride_shaping(problem: Problem) -> tuple[float, float]:
+    """(corner rad/s, white-noise intensity m^2/s) of the leaky-integrator rail model."""
+    sc = problem.scenario(problem.design.ride_scenario)
+    v = sc.speed_m_s
+    corner = 2 * np.pi * v / sc.max_wavelength_m
+    # one-sided S(f) = S0 n0^e v^(e-1) f^-e with e = 2; w' = -a w + xi, E[xi xi] = q delta:
+    # one-sided PSD of w = 2 q / ((2 pi f)^2 + a^2) -> q = 2 pi^2 S0 n0^2 v for e = 2
+    s0 = sc.psd_level_m3 * sc.psd_reference_cycles_per_m ** sc.psd_exponent
+    return corner, 2 * np.pi ** 2 * s0 * v
+
+
+def _wd_state_space() -> tuple[np.ndarray, ...]:
+    z, p, k = wd_zpk()
+    return sps.zpk2ss(z, p, k)
+
+
+def _sym_parameters(p_base: ca.MX, theta: ca.MX) -> ca.MX:
+    entries = []
+    for k, name in enumerate(PARAMETER_NAMES):
+        value = p_base[k]
+        for kind, idx in (("ke", {"x": 0, "y": 1}), ("ce", {"x": 2, "y": 3})):
+            for ax in AXES:
+                if name in {f"{kind}_{ax}{i}_{'N_m' if kind == 'ke' else 'N_s_m'}" for i in SHOES}:
+                    value = theta[idx[ax]]
+        entries.append(value)
+    return ca.vertcat(*entries)
+
+
+def _smooth_abs(y: ca.MX, eps: float) -> ca.MX:
+    return ca.sqrt(y ** 2 + eps ** 2)
+
+
+def _smooth_max(values: ca.MX, sharpness: float) -> ca.MX:
+    """log-sum-exp of a row of (normalised, positive) values."""
+    m = ca.mmax(values)
+    return m + ca.log(ca.sum2(ca.exp(sharpness * (values - m)))) / sharpness
+
+
+def parameter_vector(problem: Problem, load_kg: float) -> np.ndarray:
+    """Numeric model parameters of the car at ``load_kg`` (the design variables' entries are
+    overwritten inside the design function).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    load_kg : float
+        Passenger load, kg.
+    """
+    base = car_parameters(problem, load_kg)
+    return np.array([base[n] for n in PARAMETER_NAMES])
+
+
+def design_terms(problem: Problem, p_base: ca.MX, theta: ca.MX, active: bool,
+                 scales: dict[str, float] | None = None) -> DesignTerms:
+    """Terms and constraints as expressions of ``theta`` (physical units) and of the load's
+    parameter vector ``p_base`` (:func:`parameter_vector`).
+
+    ``scales`` normalise signals inside the smooth peaks (name -> typical size, SI); by
+    default 1 cm.
+    """
+    scales = scales or {}
+    model = build_car_model()
+    p = _sym_parameters(p_base, theta)
+    A, B, C, D = model.state_space_function(p)
+    n = A.shape[0]
+    rail = list(range(8))
+    act = problem.actuator
+    axes = tuple(ax for ax, _ in act.locations) if active else ()
+    f_cols = [len(RAIL_INPUTS) + FORCE_INPUTS.index(at_shoe("force", ax, act.shoe).name) for ax in axes]
+    out = {name: k for k, name in enumerate(OUTPUT_NAMES)}
+    na = len(axes)
+    if active:
+        i = act.shoe
+        idx = {"x": 0, "y": 1}
+        kp = ca.vertcat(*[theta[4 + idx[ax]] for ax in axes])
+        kd = ca.vertcat(*[theta[6 + idx[ax]] for ax in axes])
+        ke = ca.vertcat(*[theta[0 + idx[ax]] for ax in axes])
+        ce = ca.vertcat(*[theta[2 + idx[ax]] for ax in axes])
+        g = theta[8]
+        rows = ([out[f"car_{ax}{i}_m"] for ax in axes] + [out[f"delta_{ax}{i}_m"] for ax in axes]
+                + [out[f"vel_{ax}{i}_m_s"] for ax in axes]
+                + [out[f"delta_rate_{ax}{i}_m_s"] for ax in axes])
+        Cm = C[rows, :]
+        K = ca.horzcat(ca.diag(-kp), ca.diag(g * ke), ca.diag(-kd), ca.diag(g * ce))
+        Bf = B[:, f_cols]
+        tau = act.lag_s
+        if tau > 0:
+            A_cl = ca.vertcat(ca.horzcat(A, Bf), ca.horzcat(K @ Cm / tau, -ca.MX.eye(na) / tau))
+            B_w = ca.vertcat(B[:, rail], ca.MX.zeros(na, 8))
+            C_out = ca.horzcat(C, D[:, f_cols])
+            C_force = ca.horzcat(ca.MX.zeros(na, n), ca.MX.eye(na))
+        else:
+            A_cl = A + Bf @ K @ Cm
+            B_w = B[:, rail]
+            C_out = C + D[:, f_cols] @ K @ Cm
+            C_force = K @ Cm
+    else:
+        A_cl, B_w, C_out, C_force = A, B[:, rail], C, None
+    theta0 = variable_values(problem)
+    p0 = parameter_vector(problem, problem.load.nominal_kg)
+    blocks, rails_of = _decoupled_blocks(problem, theta, p_base, A_cl, B_w, theta0, p0)
+    f_num = ca.Function("num", [theta, p_base], [A_cl, C_out])
+    A0, C0 = (np.asarray(v) for v in f_num(theta0, p0))
+
+    terms: dict[str, ca.MX] = {}
+    cons: dict[str, ca.MX] = {}
+
+    # --- ride: rail shaping (leaky integrators) -> car -> Wd filters on floor acc x, y,
+    # block by block (independent rails, so the variances add)
+    corner, q = ride_shaping(problem)
+    Aw, Bw_, Cw, Dw = _wd_state_space()
+    nw = Aw.shape[0]
+    var = {ax: 0 for ax in AXES}
+    var_f = {ax: 0 for ax in axes}
+    for b, rails_b in zip(blocks, rails_of, strict=True):
+        bl, rl = b.tolist(), rails_b.tolist()
+        nb, nr = b.size, rails_b.size
+        acc_axes = [ax for ax in AXES if np.any(C0[out[f"acc_floor_{ax}_m_s2"], b] != 0)]
+        big_n = nb + nr + nw * len(acc_axes)
+        M = ca.MX.zeros(big_n, big_n)
+        M[:nb, :nb] = A_cl[bl, bl]
+        M[:nb, nb:nb + nr] = B_w[bl, rl]
+        M[nb:nb + nr, nb:nb + nr] = -corner * ca.MX.eye(nr)
+        rows = {}
+        for k, ax in enumerate(acc_axes):
+            s0 = nb + nr + k * nw
+            acc_row = C_out[out[f"acc_floor_{ax}_m_s2"], bl]
+            M[s0:s0 + nw, s0:s0 + nw] = Aw
+            M[s0:s0 + nw, :nb] = ca.MX(Bw_) @ acc_row
+            c_row = ca.MX.zeros(1, big_n)
+            c_row[0, s0:s0 + nw] = Cw
+            c_row[0, :nb] = Dw[0, 0] * acc_row
+            rows[ax] = c_row
+        G = ca.MX.zeros(big_n, big_n)
+        G[nb:nb + nr, nb:nb + nr] = q * ca.MX.eye(nr)
+        # Van Loan needs e^{-A dt} too: keep |lambda| dt small for the fastest mode (the lag,
+        # the Wd low-pass), judged at the baseline with a margin for the optimiser's moves.
+        M0 = np.asarray(ca.Function("m0", [theta, p_base], [M])(theta0, p0))
+        radius = float(np.abs(np.linalg.eigvals(M0)).max())
+        dt_ride = min(_RIDE_DT, 2.0 / radius)
+        sq = squarings_for(float(np.abs(M0).sum(axis=0).max()) * dt_ride * 2, margin=3)
+        Ad_r, Qd_r = sampled_noise(M, G, dt_ride, sq)
+        P = stationary_covariance(Ad_r, Qd_r, _DOUBLINGS)
+        for ax, c_row in rows.items():
+            var[ax] = var[ax] + c_row @ P @ c_row.T
+        for k, ax in enumerate(axes):
+            c_row = ca.MX.zeros(1, big_n)
+            c_row[0, :nb] = C_force[k, bl]
+            var_f[ax] = var_f[ax] + c_row @ P @ c_row.T
+    for ax in AXES:
+        terms[f"ride_acc_{ax}"] = ca.sqrt(var[ax] + 1e-12)
+    for ax in axes:
+        cons[f"ride_rms_force_{ax}"] = ca.sqrt(var_f[ax] + 1e-6)  # +1 mN^2
+
+    # --- pulse and step trajectories (exact ZOH at design.dt_s), block by block
+    dt = problem.design.dt_s
+    sharp = problem.design.smooth_max_sharpness
+    w = problem.design.weights
+    kinds = [("pulse", problem.design.pulse_scenario)]
+    if w.step_peak > 0 or w.step_iae > 0:
+        kinds.append(("step", problem.design.step_scenario))
+    sel = [out["x_m"], out["y_m"]] + [out[f"delta_{ax}{i}_m"] for ax in AXES for i in SHOES]
+    C_sel = C_out[sel, :]
+    if active:
+        C_sel = ca.vertcat(C_sel, C_force)
+    for kind, name in kinds:
+        exc = excitation_for(problem, name)
+        stride = max(1, int(round(dt / exc.dt_s)))
+        u = exc.rail_m[::stride]                              # (N, 8), held dt
+        N = u.shape[0]
+        Y = 0
+        for b, rails_b in zip(blocks, rails_of, strict=True):
+            live = np.intersect1d(np.flatnonzero(np.any(u != 0, axis=0)), rails_b)
+            if live.size == 0:
+                continue  # nothing excites this block: its states stay at zero
+            bl, nb = b.tolist(), b.size
+            norm_b = float(np.abs(A0[np.ix_(b, b)]).sum(axis=0).max())
+            Ad, Bd = zoh(A_cl[bl, bl], B_w[bl, live.tolist()], dt, squarings_for(norm_b * dt, 3))
+            x = ca.MX.sym("x", nb)
+            uk = ca.MX.sym("u", live.size)
+            Ads, Bds = ca.MX.sym("Ad", nb, nb), ca.MX.sym("Bd", nb, live.size)
+            Cs = ca.MX.sym("C", C_sel.shape[0], nb)
+            step = ca.Function("step", [x, uk, Ads, Bds, Cs], [Ads @ x + Bds @ uk, Cs @ x])
+            traj = step.mapaccum("traj", N, [0], [0])
+            _, Yb = traj(ca.MX.zeros(nb), ca.DM(u[:, live].T), Ad, Bd, C_sel[:, bl])
+            Y = Y + Yb                                        # (rows, N)
+        t = np.arange(N) * dt
+        for r, ax in enumerate(("x", "y")):
+            y = Y[r, :]
+            if kind == "step":
+                y = y - Y[r, -1]
+            ref = scales.get(f"{kind}_{ax}", 1e-2)
+            mag = _smooth_abs(y / ref, 1e-3)
+            terms[f"{kind}_peak_{ax}"] = _smooth_max(mag, sharp) * ref
+            terms[f"{kind}_iae_{ax}"] = ca.sum2(mag) * dt * ref
+            if kind == "pulse":
+                terms[f"settling_{ax}"] = ca.sum2(mag * ca.DM(t).T) * dt * ref
+        stroke = _smooth_abs(Y[2:10, :] / 1e-2, 1e-3)
+        cons[f"{kind}_stroke_m"] = _smooth_max(ca.vec(stroke.T).T, sharp) * 1e-2
+        if active and kind == "pulse":
+            for k, ax in enumerate(axes):
+                f = _smooth_abs(Y[10 + k, :] / 100.0, 1e-3)
+                cons[f"pulse_peak_force_{ax}"] = _smooth_max(f, sharp) * 100.0
+    return DesignTerms(terms=terms, constraints=cons, closed_loop=A_cl)
+
+
+def _decoupled_blocks(problem: Problem, theta: ca.MX, p_base: ca.MX, A_cl: ca.MX, B_w: ca.MX,
+                      theta0: np.ndarray, p0: np.ndarray) -> tuple[list[np.ndarray],
+                                                                   list[np.ndarray]]:
+    """State blocks no entry of A couples (checked at the baseline and at a random design at
+    full load), and the rail inputs of each. One block if any rail drives two blocks."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = ca.Function("pattern", [theta, p_base], [A_cl, B_w])
+    v = problem.design.variables
+    lo = np.array([getattr(v, n).lower for n in VARIABLES])
+    hi = np.array([getattr(v, n).upper for n in VARIABLES])
+    rng = np.random.default_rng(1)
+    samples = [(theta0, p0), (lo + rng.uniform(0.2, 0.8, lo.size) * (hi - lo),
+                              parameter_vector(problem, problem.load.rated_kg))]
+    pat_a, pat_b = 0, 0
+    for th, pp in samples:
+        a, b = (np.asarray(m) for m in f(th, pp))
+        pat_a = pat_a + (a != 0)
+        pat_b = pat_b + (b != 0)
+    pat_a, pat_b = pat_a > 0, pat_b > 0
+    n_blocks, labels = connected_components(csr_matrix(pat_a | pat_a.T), directed=False)
+    blocks = [np.flatnonzero(labels == k) for k in range(n_blocks)]
+    rails = [np.flatnonzero(np.any(pat_b[blk], axis=0)) for blk in blocks]
+    owners = np.zeros(pat_b.shape[1], int)
+    for r in rails:
+        owners[r] += 1
+    if np.any(owners > 1):
+        all_states = np.arange(pat_a.shape[0])
+        return [all_states], [np.flatnonzero(np.any(pat_b, axis=0))]
+    keep = [k for k, r in enumerate(rails) if r.size]  # blocks no rail drives stay at zero
+    return [blocks[k] for k in keep], [rails[k] for k in keep]
+
+
+def design_function(problem: Problem, active: bool) -> tuple[ca.Function, list[str], list[str]]:
+    """``F(theta, p_base) -> (terms, constraints, vec(A_closed_loop))`` built once, called
+    per load.
+
+    Returns the function and the names of its term and constraint outputs (in order).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    active : bool
+        True for the active design (PD + compensation at the active shoe), False for the passive
+        car.
+    """
+    theta = ca.MX.sym("theta", len(VARIABLES))
+    p_base = ca.MX.sym("p", len(PARAMETER_NAMES))
+    d = design_terms(problem, p_base, theta, active)
+    F = ca.Function("design_terms", [theta, p_base],
+                    [ca.vertcat(*d.terms.values()), ca.vertcat(*d.constraints.values()),
+                     ca.vec(d.closed_loop)],
+                    ["theta", "p"], ["terms", "constraints", "closed_loop"])
+    return F, list(d.terms), list(d.constraints)

@@ -1,0 +1,257 @@
+"""Exact verification of designs: the true objective at many loads, grid search, tolerances.
+
+A design is re-evaluated with **exact, non-smoothed** metrics on a dense load grid:
+- pulse (and step) terms from the exact simulator at the problem's time step (1 ms): true
+  max |.|, trapezoidal IAE and ITAE; an active design runs the real closed loop (1 kHz
+  sample-and-hold, force limit, current-loop lag);
+- the ride term as the exact H2 norm of the same stochastic rail model, by scipy's
+  ``solve_continuous_lyapunov`` (a second method for the optimiser's doubling iteration);
+  for an active design the continuous closed loop with the lag (no sampling) is used;
+- constraints: true peak stroke at every shoe, peak motor force, ride RMS force.
+The objective is the same weighted sum, normalised by the same baseline computed the same
+(exact) way, so the baseline design scores ``sum(weights)`` at the nominal load.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import scipy.linalg
+from scipy import signal as sps
+
+from ..analysis.metrics import signal_metrics
+from ..analysis.ride_quality import wd_zpk
+from ..control.factory import active_axes, actuator_model, pd_controller
+from ..control.laws import PDCompensationController
+from ..model.car_model import AXES, SHOES
+from ..model.plant import Plant, build_plants, car_parameters, uniform_shoe_parameters
+from ..problem.specs import PDSpec, Problem
+from ..sim.closed_loop import simulate_closed_loop
+from ..sim.excitation import excitation_for
+from ..sim.simulator import simulate
+from .eigen_callback import modal_values
+from .model import VARIABLES, ride_shaping
+from .optimize import TERM_GROUPS, objective_weights
+
+__all__ = ["LoadEvaluation", "evaluate_design", "exact_terms", "worst_case",
+           "design_pd_controller", "design_shoe_parameters"]
+
+_PULSE_OUTPUTS = ["x_m", "y_m"] + [f"delta_{ax}{i}_m" for ax in AXES for i in SHOES]
+
+
+@dataclass(frozen=True)
+class LoadEvaluation:
+    """Exact terms, objective and constraint values of one design at one load."""
+
+    load_kg: float
+    objective: float
+    terms: dict[str, float]
+    peak_stroke_m: float
+    peak_force_N: float
+    ride_rms_force_N: float
+    min_damping_ratio: float
+    lowest_frequency_hz: float
+    feasible: bool
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready dict."""
+        return asdict(self)
+
+
+def design_shoe_parameters(values: np.ndarray) -> dict[str, float]:
+    """Per-shoe ke/ce of a design vector (the same at every shoe of an axis)."""
+    v = dict(zip(VARIABLES, values, strict=True))
+    return uniform_shoe_parameters({k: v[k] for k in ("ke_x", "ke_y", "ce_x", "ce_y")})
+
+
+def design_pd_controller(problem: Problem, values: np.ndarray) -> PDCompensationController:
+    """The PD + compensation law of a design vector: its gains, and its ke/ce (the same at
+    every shoe) as the passive values the compensation assumes."""
+    v = dict(zip(VARIABLES, values, strict=True))
+    gains = PDSpec(kp_x_N_m=v["kp_x"], kp_y_N_m=v["kp_y"], kd_x_N_s_m=v["kd_x"],
+                   kd_y_N_s_m=v["kd_y"], compensation_gain=v["compensation_gain"])
+    axes = active_axes(problem)
+    return pd_controller(problem, ke_N_m=[v[f"ke_{ax}"] for ax in axes],
+                         ce_N_s_m=[v[f"ce_{ax}"] for ax in axes], gains=gains)
+
+
+def _ride_h2(plant: Plant, problem: Problem, gain: np.ndarray | None,
+             meas_idx: list[int], lag_s: float
+             ) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
+    """Exact H2 RMS of the Wd-weighted floor accelerations and of the motor forces, and the
+    closed-loop state matrix."""
+    corner, q = ride_shaping(problem)
+    rail = plant.rail_input_indices
+    f_idx = plant.force_input_indices
+    A, B, C, D = plant.A, plant.B, plant.C, plant.D
+    n = A.shape[0]
+    if gain is None:
+        A_cl, B_w, C_out, C_f = A, B[:, rail], C, np.zeros((0, n))
+    else:
+        K = gain @ C[meas_idx]
+        nf = f_idx.size
+        if lag_s > 0:
+            A_cl = np.block([[A, B[:, f_idx]], [K / lag_s, -np.eye(nf) / lag_s]])
+            B_w = np.vstack([B[:, rail], np.zeros((nf, rail.size))])
+            C_out = np.hstack([C, D[:, f_idx]])
+            C_f = np.hstack([np.zeros((nf, n)), np.eye(nf)])
+        else:
+            A_cl = A + B[:, f_idx] @ K
+            B_w = B[:, rail]
+            C_out = C + D[:, f_idx] @ K
+            C_f = K
+    nz = A_cl.shape[0]
+    Aw, Bw, Cw, Dw = sps.zpk2ss(*wd_zpk())
+    nw = Aw.shape[0]
+    acc = [C_out[plant.output_index(f"acc_floor_{ax}_m_s2")] for ax in AXES]
+    N = nz + rail.size + 2 * nw
+    big = np.zeros((N, N))
+    big[:nz, :nz] = A_cl
+    big[:nz, nz:nz + rail.size] = B_w
+    big[nz:nz + rail.size, nz:nz + rail.size] = -corner * np.eye(rail.size)
+    for k in range(2):
+        s0 = nz + rail.size + k * nw
+        big[s0:s0 + nw, s0:s0 + nw] = Aw
+        big[s0:s0 + nw, :nz] = Bw @ acc[k][None, :]
+    G = np.zeros((N, N))
+    G[nz:nz + rail.size, nz:nz + rail.size] = q * np.eye(rail.size)
+    P = scipy.linalg.solve_continuous_lyapunov(big, -G)
+    out = {}
+    for k, ax in enumerate(AXES):
+        s0 = nz + rail.size + k * nw
+        c = np.zeros(N)
+        c[s0:s0 + nw] = Cw[0]
+        c[:nz] = Dw[0, 0] * acc[k]
+        out[f"ride_acc_{ax}"] = float(np.sqrt(c @ P @ c))
+    forces = np.array([np.sqrt(cf @ P[:nz, :nz] @ cf) for cf in C_f])
+    return out, forces, A_cl
+
+
+def exact_terms(problem: Problem, values: np.ndarray, loads: Sequence[float], active: bool
+                ) -> list[dict[str, float]]:
+    """Exact terms and constraint values of one design at each load (batched simulation).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    values : numpy.ndarray
+        Design vector, one value per design variable in
+        :data:`~elevdesign.design.model.VARIABLES` order (SI).
+    loads : sequence of float
+        Passenger loads, kg.
+    active : bool
+        True for the active design (PD + compensation at the active shoe), False for the passive
+        car.
+    """
+    values = np.asarray(values, float)
+    params = [car_parameters(problem, m, **design_shoe_parameters(values)) for m in loads]
+    kinds = [("pulse", problem.design.pulse_scenario)]
+    w = problem.design.weights
+    if w.step_peak > 0 or w.step_iae > 0:
+        kinds.append(("step", problem.design.step_scenario))
+    excs = [excitation_for(problem, name) for _, name in kinds]
+    rows: list[dict[str, float]] = [{} for _ in loads]
+    if active:
+        ctrl = design_pd_controller(problem, values)
+        outputs = sorted(set(_PULSE_OUTPUTS) | set(ctrl.measurement_names)
+                         | {f"acc_floor_{ax}_m_s2" for ax in AXES} | {"delta_rate_x1_m_s"})
+        plants = build_plants(params, actuators=problem.actuator.locations, outputs=outputs,
+                              load_kg=loads)
+        res = simulate_closed_loop(plants, excs, ctrl, actuator=actuator_model(problem),
+                                   outputs=_PULSE_OUTPUTS + [
+                                       f"motor_force_{ax}{s}_N"
+                                       for ax, s in problem.actuator.locations])
+        meas_idx = [plants[0].output_index(n) for n in ctrl.measurement_names]
+        gain = ctrl.gains()
+    else:
+        plants = build_plants(params, outputs=_PULSE_OUTPUTS + [
+            f"acc_floor_{ax}_m_s2" for ax in AXES], load_kg=loads)
+        res = simulate(plants, excs, store_states=False)
+        meas_idx, gain = [], None
+    t = res.time_s
+    for c in range(len(loads)):
+        row = rows[c]
+        strokes, forces = [], []
+        for s, (kind, _) in enumerate(kinds):
+            for ax in ("x", "y"):
+                y = res.signal(f"{ax}_m", c, s)
+                m = signal_metrics(t, y - (y[-1] if kind == "step" else 0.0), f"{ax}_m")
+                row[f"{kind}_peak_{ax}"] = m.max_abs
+                row[f"{kind}_iae_{ax}"] = m.iae
+                if kind == "pulse":
+                    row[f"settling_{ax}"] = float(np.trapezoid(t * np.abs(y), t))
+            strokes += [np.abs(res.signal(f"delta_{ax}{i}_m", c, s)).max()
+                        for ax in AXES for i in SHOES]
+            if active and kind == "pulse":
+                forces += [np.abs(res.signal(f"motor_force_{ax}{sh}_N", c, s)).max()
+                           for ax, sh in problem.actuator.locations]
+        ride, rms, a_cl = _ride_h2(plants[c], problem, gain, meas_idx, problem.actuator.lag_s)
+        row.update(ride)
+        zeta, freq, _ = modal_values(a_cl)
+        row["min_damping_ratio"] = float(zeta.min())
+        row["lowest_frequency_hz"] = float(freq.min())
+        row["peak_stroke_m"] = float(max(strokes))
+        row["peak_force_N"] = float(max(forces)) if forces else 0.0
+        row["ride_rms_force_N"] = float(rms.max()) if rms.size else 0.0
+    return rows
+
+
+def _objective(row: dict[str, float], weights: dict[str, float], refs: dict[str, float]) -> float:
+    total = 0.0
+    for group, w in weights.items():
+        names = TERM_GROUPS[group]
+        total += w * sum(row[n] / refs[n] for n in names) / len(names)
+    return total
+
+
+def evaluate_design(problem: Problem, values: np.ndarray, loads: Sequence[float], active: bool,
+                    refs: dict[str, float]) -> list[LoadEvaluation]:
+    """Exact objective and constraints of a design at every load in ``loads``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    values : numpy.ndarray
+        Design vector, one value per design variable in
+        :data:`~elevdesign.design.model.VARIABLES` order (SI).
+    loads : sequence of float
+        Passenger loads, kg.
+    active : bool
+        True for the active design (PD + compensation at the active shoe), False for the passive
+        car.
+    refs : dict of str to float
+        Reference value of each objective term (normalisation).
+    """
+    weights = objective_weights(problem)
+    act, des = problem.actuator, problem.design
+    out = []
+    for load, row in zip(loads, exact_terms(problem, values, loads, active), strict=True):
+        feasible = (row["peak_stroke_m"] <= act.stroke_limit_m * (1 + 1e-9)
+                    and row["ride_rms_force_N"] <= des.max_rms_force_N * (1 + 1e-9)
+                    and row["min_damping_ratio"] >= des.min_damping_ratio * (1 - 1e-9)
+                    and des.lowest_frequency_min_hz * (1 - 1e-9) <= row["lowest_frequency_hz"]
+                    <= des.lowest_frequency_max_hz * (1 + 1e-9))
+        out.append(LoadEvaluation(
+            load_kg=float(load), objective=_objective(row, weights, refs),
+            terms={k: v for k, v in row.items() if k in refs}, peak_stroke_m=row["peak_stroke_m"],
+            peak_force_N=row["peak_force_N"], ride_rms_force_N=row["ride_rms_force_N"],
+            min_damping_ratio=row["min_damping_ratio"],
+            lowest_frequency_hz=row["lowest_frequency_hz"], feasible=feasible))
+    return out
+
+
+def worst_case(evals: Sequence[LoadEvaluation]) -> LoadEvaluation:
+    """The load with the largest objective.
+
+    Parameters
+    ----------
+    evals : sequence of LoadEvaluation
+        Evaluations of one design at several loads.
+    """
+    return max(evals, key=lambda e: e.objective)
+
+

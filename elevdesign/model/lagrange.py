@@ -1,0 +1,181 @@
+"""Linear equations of motion from energy, in CasADi.
+
+Given kinetic energy ``T(q̇)``, potential energy ``V(q, w)``, Rayleigh dissipation
+``D(q̇, ẇ)`` and the virtual work ``W(q, f)`` of applied forces, all quadratic or
+bilinear in their arguments, Lagrange's equations give
+
+    M q̈ + C q̇ + K q = B_w w + B_wd ẇ + B_f f
+
+with M = ∂²T/∂q̇², C = ∂²D/∂q̇², K = ∂²V/∂q², B_w = -∂²V/∂q∂w,
+B_wd = -∂²D/∂q̇∂ẇ and B_f = ∂²W/∂q∂f. Nothing is typed by hand: the matrices are
+CasADi hessians/jacobians and stay symbolic in every parameter.
+
+To keep the first-order form free of input derivatives when dampers connect to
+the excitation (``B_wd != 0``), the state is ``z = [q; v]`` with
+``v = q̇ - M⁻¹ B_wd w``. Where ``B_wd = 0`` (no roller damping) ``v = q̇``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from ..errors import ModelError
+
+__all__ = ["EnergySystem", "SecondOrderMatrices", "SymbolicStateSpace", "second_order_matrices",
+           "symbolic_state_space"]
+
+
+@dataclass(frozen=True)
+class EnergySystem:
+    """A mechanical system described by its energies (all CasADi ``SX``).
+
+    Attributes
+    ----------
+    q : casadi.SX
+        Generalised coordinates (column, n).
+    qd : casadi.SX
+        Generalised velocities (column, n).
+    w : casadi.SX
+        Prescribed (excitation) displacements (column, n_w).
+    wd : casadi.SX
+        Their time derivatives (column, n_w).
+    f : casadi.SX
+        Applied forces (column, n_f).
+    params : casadi.SX
+        Physical parameters (column); every matrix is a function of them.
+    kinetic : casadi.SX
+        Kinetic energy T(q̇), J.
+    potential : casadi.SX
+        Potential energy V(q, w), J.
+    dissipation : casadi.SX
+        Rayleigh dissipation function D(q̇, ẇ), W (half the dissipated power).
+    virtual_work : casadi.SX
+        Work of the applied forces W(q, f) = Σ f_j · (displacement of its point), J.
+    """
+
+    q: ca.SX
+    qd: ca.SX
+    w: ca.SX
+    wd: ca.SX
+    f: ca.SX
+    params: ca.SX
+    kinetic: ca.SX
+    potential: ca.SX
+    dissipation: ca.SX
+    virtual_work: ca.SX
+
+
+@dataclass(frozen=True)
+class SecondOrderMatrices:
+    """``M q̈ + C q̇ + K q = B_w w + B_wd ẇ + B_f f``, each entry ``SX`` in ``params``."""
+
+    M: ca.SX
+    C: ca.SX
+    K: ca.SX
+    B_w: ca.SX
+    B_wd: ca.SX
+    B_f: ca.SX
+
+
+@dataclass(frozen=True)
+class SymbolicStateSpace:
+    """``ż = A z + B u``, ``y = C z + D u`` with ``u = [w; f]``, symbolic in ``params``."""
+
+    A: ca.SX
+    B: ca.SX
+    C: ca.SX
+    D: ca.SX
+
+
+def _zero_at_origin(expr: ca.SX, system: EnergySystem) -> ca.SX:
+    """Evaluate a hessian at q = q̇ = w = ẇ = f = 0 (exact for quadratic energies)."""
+    variables = [system.q, system.qd, system.w, system.wd, system.f]
+    zeros = [ca.SX.zeros(v.shape) for v in variables]
+    return ca.substitute([expr], variables, zeros)[0]
+
+
+def _require_constant(matrix: ca.SX, system: EnergySystem, name: str) -> None:
+    for var, label in ((system.q, "q"), (system.qd, "qd"), (system.w, "w"),
+                       (system.wd, "wd"), (system.f, "f")):
+        if var.numel() and ca.depends_on(matrix, var):
+            raise ModelError(
+                f"{name} depends on {label}: the energies are not quadratic, so the "
+                "system is not linear. Linearise the energies before building the model."
+            )
+
+
+def second_order_matrices(system: EnergySystem) -> SecondOrderMatrices:
+    """Derive M, C, K and the input matrices from the energies by differentiation.
+
+    Parameters
+    ----------
+    system : EnergySystem
+        Energies of a linear (quadratic-energy) mechanical system.
+
+    Returns
+    -------
+    SecondOrderMatrices
+        Symbolic matrices; raises :class:`ModelError` if an energy is not quadratic.
+    """
+    M = ca.hessian(system.kinetic, system.qd)[0]
+    K = ca.hessian(system.potential, system.q)[0]
+    C = ca.hessian(system.dissipation, system.qd)[0]
+    B_w = -ca.jacobian(ca.gradient(system.potential, system.q), system.w)
+    B_wd = -ca.jacobian(ca.gradient(system.dissipation, system.qd), system.wd)
+    B_f = ca.jacobian(ca.gradient(system.virtual_work, system.q), system.f)
+    out = {}
+    for name, mat in (("M", M), ("C", C), ("K", K), ("B_w", B_w), ("B_wd", B_wd), ("B_f", B_f)):
+        _require_constant(mat, system, name)
+        out[name] = _zero_at_origin(mat, system)
+    return SecondOrderMatrices(**out)
+
+
+def symbolic_state_space(system: EnergySystem, matrices: SecondOrderMatrices,
+                         qdd: ca.SX, outputs: ca.SX) -> SymbolicStateSpace:
+    """First-order form with outputs that may use q, q̇, q̈, w and f.
+
+    Parameters
+    ----------
+    system : EnergySystem
+        The energies (for the symbols q, q̇, w, f).
+    matrices : SecondOrderMatrices
+        From :func:`second_order_matrices`.
+    qdd : casadi.SX
+        Symbol standing for q̈ inside ``outputs``.
+    outputs : casadi.SX
+        Column of output expressions, linear in (q, q̇, q̈, w, f).
+
+    Returns
+    -------
+    SymbolicStateSpace
+        State ``z = [q; v]``, ``v = q̇ - M⁻¹ B_wd w``, input ``u = [w; f]``.
+
+    Raises
+    ------
+    ModelError
+        If an output uses an acceleration that depends on the excitation's rate
+        (ẇ), which the state-space form cannot express without ẇ as an input.
+    """
+    n = system.q.numel()
+    M, C, K = matrices.M, matrices.C, matrices.K
+    Minv_Bwd = ca.solve(M, matrices.B_wd)
+    v = ca.SX.sym("v", n)
+    z = ca.vertcat(system.q, v)
+    u = ca.vertcat(system.w, system.f)
+    qd_of_z = v + Minv_Bwd @ system.w
+    vdot = ca.solve(M, -C @ qd_of_z - K @ system.q + matrices.B_w @ system.w + matrices.B_f @ system.f)
+    zdot = ca.vertcat(qd_of_z, vdot)
+    # q̈ = v̇ + M⁻¹ B_wd ẇ: outputs may only use the part that does not need ẇ.
+    leak = ca.jacobian(outputs, qdd) @ Minv_Bwd
+    if leak.nnz() and not all(leak.nz[k].is_zero() for k in range(leak.nnz())):
+        raise ModelError("an output uses an acceleration driven by the excitation rate "
+                         "(ẇ); outputs may only use accelerations of coordinates that no "
+                         "damper ties to the excitation")
+    y = ca.substitute([outputs], [system.qd, qdd], [qd_of_z, vdot])[0]
+    A = ca.jacobian(zdot, z)
+    B = ca.jacobian(zdot, u)
+    Cy = ca.jacobian(y, z)
+    Dy = ca.jacobian(y, u)
+    return SymbolicStateSpace(A=A, B=B, C=Cy, D=Dy)

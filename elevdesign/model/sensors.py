@@ -1,0 +1,90 @@
+"""Sensors between the plant and a controller: noise (seeded) and delay.
+
+The default :class:`SensorModel` is ideal: the controller reads the plant outputs it
+names, exactly and at once. Noise is white and Gaussian at each controller sample,
+its standard deviation chosen by the unit of the signal (``*_m_s2`` acceleration,
+``*_m_s`` velocity, ``*_m`` displacement); delay is a whole number of controller
+samples (``delay_s`` rounded to the nearest).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ModelError
+from .signals import signal
+
+__all__ = ["SensorModel", "SensorChannel"]
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Noise and delay of the measurements.
+
+    Attributes
+    ----------
+    displacement_noise_m, velocity_noise_m_s, acceleration_noise_m_s2 : float
+        Standard deviation of the white noise on each kind of signal.
+    delay_s : float
+        Transport delay of every measurement, s.
+    seed : int
+        Seed of the noise.
+    """
+
+    displacement_noise_m: float = 0.0
+    velocity_noise_m_s: float = 0.0
+    acceleration_noise_m_s2: float = 0.0
+    delay_s: float = 0.0
+    seed: int = 0
+
+    @property
+    def ideal(self) -> bool:
+        """No noise and no delay."""
+        return (self.displacement_noise_m == 0 and self.velocity_noise_m_s == 0
+                and self.acceleration_noise_m_s2 == 0 and self.delay_s == 0)
+
+    def channel(self, names: Sequence[str], sample_time_s: float) -> SensorChannel:
+        """A stateful measurement channel (for any number of parallel runs).
+
+        Parameters
+        ----------
+        names : sequence of str
+            Measured signal names, in order.
+        sample_time_s : float
+            Controller sample time, s (the delay is a whole number of samples).
+        """
+        return SensorChannel(self, tuple(names), sample_time_s)
+
+
+class SensorChannel:
+    """Applies a :class:`SensorModel` to a stream of measurements (one per controller sample)."""
+
+    def __init__(self, model: SensorModel, names: tuple[str, ...], sample_time_s: float) -> None:
+        per_unit = {"m": model.displacement_noise_m, "m_s": model.velocity_noise_m_s,
+                    "m_s2": model.acceleration_noise_m_s2}
+        std = []
+        for name in names:
+            unit = signal(name).unit
+            if unit not in per_unit and not model.ideal:
+                raise ModelError(f"sensor noise for {name!r} (unit {unit}) is not modelled")
+            std.append(per_unit.get(unit, 0.0))
+        self._std = np.array(std)
+        self._delay = int(round(model.delay_s / sample_time_s))
+        self._rng = np.random.default_rng(model.seed)
+        self._buffer: deque[np.ndarray] = deque()
+
+    def measure(self, true_values: np.ndarray) -> np.ndarray:
+        """Noisy, delayed measurement of ``true_values`` (n_runs, n_signals)."""
+        values = true_values
+        if np.any(self._std):
+            values = values + self._rng.standard_normal(values.shape) * self._std
+        if self._delay == 0:
+            return values
+        self._buffer.append(values)
+        if len(self._buffer) <= self._delay:
+            return np.zeros_like(values)  # nothing has arrived yet
+        return self._buffer.popleft()

@@ -1,0 +1,39 @@
+"""Every choice list of the tool, in one place: solvers, estimators, controllers, channels.
+
+The problem specs, the controllers, the certificates and the command line all take their
+allowed values from here, so a new solver or controller is added once.
+"""
+
+from __future__ import annotations
+
+__all__ = ["QP_SOLVERS", "MPC_ESTIMATORS", "LMI_SOLVERS", "CERTIFIED_CONTROLLERS",
+           "CERTIFIED_OUTPUTS", "COMPARED_CONTROLLERS", "AXIS_CHOICES"]
+
+#: conic QP solvers of the MPC (through CasADi; each tested against a reference solution)
+QP_SOLVERS: tuple[str, ...] = ("daqp", "qpoases", "osqp", "hpipm")
+#: where the MPC's state comes from
+MPC_ESTIMATORS: tuple[str, ...] = ("kalman", "full_state")
+#: SDP solvers of the LMI certificates (through cvxpy)
+LMI_SOLVERS: tuple[str, ...] = ("clarabel", "scs")
+#: linear controllers ``elevdesign certify`` can certify (``robust``: synthesise the gain)
+CERTIFIED_CONTROLLERS: tuple[str, ...] = ("passive", "pd", "skyhook", "lqr", "robust")
+#: performance channels of the certificates, with their meaning
+CERTIFIED_OUTPUTS: dict[str, str] = {
+    "displacement": "car displacement at the four shoes, x and y (mm per mm of rail)",
+    "acceleration": "floor acceleration x and y (m/s^2 per mm of rail)",
+}
+#: controllers of ``elevdesign compare``, with their labels
+COMPARED_CONTROLLERS: dict[str, str] = {
+    "passive": "passive",
+    "pd": "PD + compensation (paper)",
+    "skyhook": "sky-hook",
+    "lqr": "LQR, full state, saturated",
+    "robust_lmi": "robust LMI gain (state feedback, saturated)",
+    "mpc_full_state": "MPC, full state",
+    "mpc_kf_no_disturbance": "MPC + Kalman filter, no rail model",
+    "mpc_kf": "MPC + Kalman filter + rail estimate",
+    "mpc_kf_preview": "MPC + Kalman filter + rail estimate + preview",
+    "clairvoyant": "clairvoyant bound",
+}
+#: axis settings of actuators and scenarios
+AXIS_CHOICES: tuple[str, ...] = ("x", "y", "xy")

@@ -1,0 +1,330 @@
+"""Reading a problem file: TOML, ``--set`` overrides, validation into a :class:`Problem`.
+
+A problem file is TOML (see ``problems/paper.toml``). :func:`load_problem` parses,
+applies ``--set`` overrides and validates; bad input raises
+:class:`~elevdesign.errors.ProblemError` naming the file (or the ``--set`` argument), the
+dotted field, the value and the allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from ..errors import ProblemError
+from .schema import parse_dataclass
+from .specs import (
+    SCENARIO_KINDS,
+    ActuatorSpec,
+    CarSpec,
+    CompareSpec,
+    ControlSpec,
+    DesignSpec,
+    DesignVariables,
+    LoadSpec,
+    Problem,
+    PulseScenario,
+    RideScenario,
+    Scenario,
+    SensorSpec,
+    ShoeSpec,
+    SimulationSpec,
+    StepScenario,
+)
+
+__all__ = ["load_problem", "parse_problem", "parse_override", "check_design_scenarios",
+           "check_compare"]
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Split ``"shoes.ke_x=5e4"`` into ``("shoes.ke_x", 50000.0)``.
+
+    The value is read as a TOML value (numbers, ``true``, ``[1, 2]``, quoted
+    strings); anything that is not valid TOML is taken as a bare string.
+
+    Parameters
+    ----------
+    text : str
+        ``PATH=VALUE`` as given to ``--set``.
+    """
+    if "=" not in text:
+        raise ProblemError(f"--set {text}", text or "(empty)",
+                           "expected PATH=VALUE, e.g. --set shoes.ke_x=5e4")
+    path, raw = text.split("=", 1)
+    path = path.strip()
+    if not path or any(not part for part in path.split(".")):
+        raise ProblemError(f"--set {text}", path or "(empty)",
+                           "expected a dotted path such as shoes.ke_x")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return path, value
+
+
+def _apply_override(data: dict[str, Any], path: str, value: Any, source: str) -> None:
+    parts = path.split(".")
+    node = data
+    for k, part in enumerate(parts[:-1]):
+        child = node.get(part)
+        if child is None:
+            child = node[part] = {}
+        if not isinstance(child, dict):
+            raise ProblemError(source, ".".join(parts[:k + 1]),
+                               f"is a value ({child!r}), not a table, so it has no field '{parts[k + 1]}'")
+        node = child
+    node[parts[-1]] = value
+
+
+def _check_consistency(problem: Problem, source_of: Any, compare_given: bool = True,
+                       design_given: bool = True) -> None:
+    load = problem.load
+    if load.min_kg > load.rated_kg:
+        raise ProblemError(source_of("load.min_kg"), "load.min_kg",
+                           f"value {load.min_kg!r} exceeds load.rated_kg = {load.rated_kg!r}; "
+                           f"allowed 0 <= value <= {load.rated_kg:g} kg")
+    if not load.min_kg <= load.nominal_kg <= load.rated_kg:
+        raise ProblemError(source_of("load.nominal_kg"), "load.nominal_kg",
+                           f"value {load.nominal_kg!r} is outside the load envelope; allowed "
+                           f"{load.min_kg:g} <= value <= {load.rated_kg:g} kg")
+    for axis, half in (("x", load.floor_width_x_m / 2), ("y", load.floor_depth_y_m / 2)):
+        offset = getattr(load, f"offset_{axis}_m")
+        if abs(offset) > half:
+            raise ProblemError(source_of(f"load.offset_{axis}_m"), f"load.offset_{axis}_m",
+                               f"value {offset!r} puts the load centre off the floor; "
+                               f"allowed {-half:g} <= value <= {half:g} m")
+    sim = problem.simulation
+    act = problem.actuator
+    hold = act.sample_time_s / sim.dt_s
+    if abs(hold - round(hold)) > 1e-6 * hold or round(hold) < 1:
+        raise ProblemError(source_of("actuator.sample_time_s"), "actuator.sample_time_s",
+                           f"value {act.sample_time_s!r} is not a whole multiple of "
+                           f"simulation.dt_s = {sim.dt_s!r}")
+    des = problem.design
+    if design_given:
+        check_design_scenarios(problem, source_of)
+    for fld in dataclasses.fields(DesignVariables):
+        var = getattr(des.variables, fld.name)
+        if var.upper < var.lower:
+            path = f"design.variables.{fld.name}.upper"
+            raise ProblemError(source_of(path), path, f"value {var.upper!r} is below lower = "
+                               f"{var.lower!r}; allowed >= {var.lower:g}")
+    if compare_given:
+        check_compare(problem, source_of)
+    mpc = problem.control.mpc
+    if mpc.stroke_check_steps > mpc.horizon:
+        raise ProblemError(source_of("control.mpc.stroke_check_steps"),
+                           "control.mpc.stroke_check_steps",
+                           f"value {mpc.stroke_check_steps!r} exceeds control.mpc.horizon = "
+                           f"{mpc.horizon!r}; allowed 1 <= value <= {mpc.horizon}")
+    if 0 < mpc.prediction_step_s < act.sample_time_s:
+        raise ProblemError(source_of("control.mpc.prediction_step_s"),
+                           "control.mpc.prediction_step_s",
+                           f"value {mpc.prediction_step_s!r} is shorter than "
+                           f"actuator.sample_time_s = {act.sample_time_s!r}; allowed 0 or "
+                           f">= {act.sample_time_s:g} s")
+    ratio = sim.duration_s / sim.dt_s
+    if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
+        raise ProblemError(source_of("simulation.dt_s"), "simulation.dt_s",
+                           f"value {sim.dt_s!r} does not divide simulation.duration_s = "
+                           f"{sim.duration_s!r} into whole steps")
+    if sim.n_steps > 20_000_000:
+        raise ProblemError(source_of("simulation.dt_s"), "simulation.dt_s",
+                           f"value {sim.dt_s!r} gives {sim.n_steps} steps; allowed <= 2e7 steps")
+    for name, sc in problem.scenarios.items():
+        base = f"scenarios.{name}"
+        end = sc.start_s + getattr(sc, "duration_s", 0.0) if not isinstance(sc, RideScenario) else 0.0
+        if end > sim.duration_s:
+            field = f"{base}.start_s"
+            raise ProblemError(source_of(field), field,
+                               f"the excitation ends at {end:g} s, after the simulation "
+                               f"(simulation.duration_s = {sim.duration_s:g} s); allowed "
+                               f"start_s + duration_s <= {sim.duration_s:g} s")
+        if isinstance(sc, RideScenario) and sc.max_wavelength_m <= sc.min_wavelength_m:
+            field = f"{base}.max_wavelength_m"
+            raise ProblemError(source_of(field), field,
+                               f"value {sc.max_wavelength_m!r} must exceed min_wavelength_m = "
+                               f"{sc.min_wavelength_m!r}; allowed > {sc.min_wavelength_m:g} m")
+
+
+def check_design_scenarios(problem: Problem, source_of: Any = None) -> None:
+    """Check that ``[design]``'s scenario names exist with the right kind (at load time when
+    the file has a ``[design]`` table; otherwise when a design is run).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    source_of : Any
+        Maps a dotted field to the file or ``--set`` argument it came from (default: the
+        problem's file).
+    """
+    source_of = source_of or (lambda _path: problem.source)
+    des = problem.design
+    for field_name, kind in (("pulse_scenario", PulseScenario), ("step_scenario", StepScenario),
+                             ("ride_scenario", RideScenario)):
+        name = getattr(des, field_name)
+        if not isinstance(problem.scenarios.get(name), kind):
+            raise ProblemError(source_of(f"design.{field_name}"), f"design.{field_name}",
+                               f"value {name!r} is not a {kind.__name__.removesuffix('Scenario').lower()}"
+                               f" scenario of this file; choose one of "
+                               f"{', '.join(n for n, s in problem.scenarios.items() if isinstance(s, kind))}")
+
+
+def check_compare(problem: Problem, source_of: Any = None) -> None:
+    """Check ``[compare]`` against the file's scenarios and time step (at load time when the
+    file has a ``[compare]`` table; otherwise when a comparison is run, so that a file
+    without the default scenario names still loads).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    source_of : Any
+        Maps a dotted field to the file or ``--set`` argument it came from (default: the
+        problem's file).
+    """
+    source_of = source_of or (lambda _path: problem.source)
+    sim = problem.simulation
+    for k, name in enumerate(problem.compare.scenarios):
+        if name not in problem.scenarios:
+            field = f"compare.scenarios[{k}]"
+            raise ProblemError(source_of("compare.scenarios"), field,
+                               f"value {name!r} is not a scenario of this file; choose from "
+                               f"{', '.join(problem.scenarios)}")
+        sc = problem.scenarios[name]
+        end = sc.start_s + getattr(sc, "duration_s", 0.0) if not isinstance(sc, RideScenario) \
+            else 0.0
+        if end > problem.compare.duration_s:
+            raise ProblemError(source_of("compare.duration_s"), "compare.duration_s",
+                               f"value {problem.compare.duration_s!r} ends the comparison "
+                               f"before scenario {name!r} is over ({end:g} s); allowed "
+                               f">= {end:g} s")
+    steps = problem.compare.duration_s / sim.dt_s
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        raise ProblemError(source_of("compare.duration_s"), "compare.duration_s",
+                           f"value {problem.compare.duration_s!r} is not a whole number of "
+                           f"simulation.dt_s = {sim.dt_s!r} steps")
+
+
+def parse_problem(data: Mapping[str, Any], source: str = "<string>",
+                  overrides: Sequence[str] = ()) -> Problem:
+    """Validate an already-parsed TOML document (plus overrides) into a :class:`Problem`.
+
+    Parameters
+    ----------
+    data : mapping
+        The TOML document as a dict.
+    source : str
+        Name of the file, for messages.
+    overrides : sequence of str
+        ``PATH=VALUE`` strings applied on top of ``data`` (see :func:`parse_override`).
+    """
+    doc = _deep_copy(data)
+    set_by: dict[str, str] = {}
+    for text in overrides:
+        path, value = parse_override(text)
+        _apply_override(doc, path, value, f"{source} (--set {text})")
+        set_by[path] = f"{source} (--set {text})"
+
+    def source_of(path: str) -> str:
+        for candidate, arg in set_by.items():
+            if path == candidate or path.startswith(candidate + ".") or \
+                    candidate.startswith(path + "."):
+                return arg
+        return source
+
+    allowed_top = {"name", "description", "car", "shoes", "load", "simulation", "scenarios",
+                   "actuator", "sensors", "control", "design", "compare"}
+    for key in doc:
+        if key not in allowed_top:
+            raise ProblemError(source_of(key), key,
+                               f"unknown field (value {doc[key]!r}); the top level allows: "
+                               f"{', '.join(sorted(allowed_top))}")
+    for key in ("name", "car", "shoes", "load", "simulation", "scenarios"):
+        if key not in doc:
+            raise ProblemError(source_of(key), key, "missing required field")
+    for key in ("name", "description"):
+        if key in doc and not isinstance(doc[key], str):
+            raise ProblemError(source_of(key), key,
+                               f"value {doc[key]!r} has the wrong type; expected a string")
+    sections = {}
+    for key, cls in (("car", CarSpec), ("shoes", ShoeSpec), ("load", LoadSpec),
+                     ("simulation", SimulationSpec)):
+        if not isinstance(doc[key], Mapping):
+            raise ProblemError(source_of(key), key,
+                               f"value {doc[key]!r} has the wrong type; expected a table [{key}]")
+        sections[key] = parse_dataclass(cls, doc[key], key, source_of)
+    for key, cls in (("actuator", ActuatorSpec), ("sensors", SensorSpec),
+                     ("control", ControlSpec), ("design", DesignSpec),
+                     ("compare", CompareSpec)):
+        if key in doc:  # optional sections: defaults from docs/DEFAULTS.md
+            if not isinstance(doc[key], Mapping):
+                raise ProblemError(source_of(key), key,
+                                   f"value {doc[key]!r} has the wrong type; expected a table [{key}]")
+            sections[key] = parse_dataclass(cls, doc[key], key, source_of)
+    raw_scenarios = doc["scenarios"]
+    if not isinstance(raw_scenarios, Mapping) or not raw_scenarios:
+        raise ProblemError(source_of("scenarios"), "scenarios",
+                           "expected at least one table [scenarios.NAME]")
+    scenarios: dict[str, Scenario] = {}
+    for name, table in raw_scenarios.items():
+        path = f"scenarios.{name}"
+        if not isinstance(table, Mapping):
+            raise ProblemError(source_of(path), path,
+                               f"value {table!r} has the wrong type; expected a table")
+        kind = table.get("kind")
+        if kind not in SCENARIO_KINDS:
+            raise ProblemError(source_of(f"{path}.kind"), f"{path}.kind",
+                               f"value {kind!r} is not allowed; choose one of "
+                               f"{', '.join(repr(k) for k in SCENARIO_KINDS)}")
+        scenarios[name] = parse_dataclass(SCENARIO_KINDS[kind], table, path, source_of)
+    problem = Problem(name=doc["name"], description=doc.get("description", ""),
+                      scenarios=scenarios, source=source, **sections)
+    _check_consistency(problem, source_of, compare_given="compare" in doc,
+                       design_given="design" in doc)
+    return problem
+
+
+def _deep_copy(data: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: _deep_copy(v) if isinstance(v, Mapping) else
+            (list(v) if isinstance(v, list) else v) for k, v in data.items()}
+
+
+def load_problem(path: str | Path, overrides: Sequence[str] = ()) -> Problem:
+    """Read, override and validate a problem file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The TOML problem file.
+    overrides : sequence of str
+        ``PATH=VALUE`` strings, e.g. ``["shoes.ke_x=5e4"]`` (dotted path = TOML path).
+
+    Returns
+    -------
+    Problem
+
+    Raises
+    ------
+    ProblemError
+        If the file cannot be read, is not valid TOML, or any field is missing,
+        unknown, mistyped, non-finite or out of range.
+    """
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ProblemError(source, "(file)", f"cannot read the file: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ProblemError(source, "(file)", f"is not UTF-8 text: {exc.reason}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ProblemError(source, "(TOML syntax)", f"malformed TOML: {exc}") from None
+    return parse_problem(data, source=source, overrides=overrides)
+
+

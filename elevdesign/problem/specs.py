@@ -1,0 +1,508 @@
+"""The typed, frozen description of one elevator car study: every section of a problem file.
+
+Every value is SI; the unit of each field is in its name or in its ``spec`` (and in the
+file's comments). Each field's default and allowed range live here and nowhere else
+(docs/PROBLEM_FILE.md is generated from these classes). Reading and validating a file is
+:mod:`elevdesign.problem.loader`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import ModelError, ProblemError
+from .choices import AXIS_CHOICES, MPC_ESTIMATORS, QP_SOLVERS
+from .schema import spec
+
+__all__ = [
+    "ActuatorSpec", "SensorSpec", "PDSpec", "SkyhookSpec", "ControlSpec", "DesignSpec",
+    "DesignVariable", "DesignVariables", "DesignWeights",
+    "CarSpec", "ShoeOverride", "ShoeSpec", "LoadSpec", "SimulationSpec", "PulseScenario",
+    "StepScenario", "RideScenario", "Scenario", "Problem", "SCENARIO_KINDS", "MPCSpec",
+    "CompareSpec", "resolve_load", "OVERLOAD_FACTOR",
+]
+
+_SHOE_IDS = (1, 2, 3, 4)
+
+
+@dataclass(frozen=True)
+class CarSpec:
+    """The empty car (car + frame as one rigid body), about its own centre of mass."""
+
+    mass_kg: float = spec("kg", low=0, high=1e5, low_open=True, doc="car + frame mass, empty")
+    Jx_kg_m2: float = spec("kg m^2", low=0, high=1e6, low_open=True,
+                           doc="inertia about the x axis (pitch)")
+    Jy_kg_m2: float = spec("kg m^2", low=0, high=1e6, low_open=True,
+                           doc="inertia about the y axis (tilt)")
+    Jz_kg_m2: float = spec("kg m^2", low=0, high=1e6, low_open=True,
+                           doc="inertia about the vertical z axis (yaw)")
+    a_m: float = spec("m", low=0, high=20, low_open=True,
+                      doc="height of the top shoes above the empty car's centre of mass")
+    b_m: float = spec("m", low=0, high=20, low_open=True,
+                      doc="depth of the bottom shoes below the empty car's centre of mass")
+    d_m: float = spec("m", low=0, high=10, low_open=True,
+                      doc="half distance between the rails (x) from the car centreline")
+
+
+def _stiffness(doc: str, default: Any = dataclasses.MISSING) -> Any:
+    return spec("N/m", low=0, high=1e9, low_open=True, doc=doc, default=default)
+
+
+def _damping(doc: str, default: Any = dataclasses.MISSING) -> Any:
+    return spec("N s/m", low=0, high=1e7, doc=doc, default=default)
+
+
+@dataclass(frozen=True)
+class ShoeOverride:
+    """Per-shoe values that replace the common ones in :class:`ShoeSpec` (any subset)."""
+
+    ke_x: float | None = _stiffness("shoe spring, x", default=None)
+    ke_y: float | None = _stiffness("shoe spring, y", default=None)
+    ce_x: float | None = _damping("shoe damper, x", default=None)
+    ce_y: float | None = _damping("shoe damper, y", default=None)
+    kr_x: float | None = _stiffness("roller tyre stiffness, x", default=None)
+    kr_y: float | None = _stiffness("roller tyre stiffness, y", default=None)
+    cr_x: float | None = _damping("roller tyre damping, x", default=None)
+    cr_y: float | None = _damping("roller tyre damping, y", default=None)
+    roller_mass_kg: float | None = spec("kg", low=0, high=1e3, low_open=True,
+                                        doc="roller mass", default=None)
+
+
+@dataclass(frozen=True)
+class ShoeSpec:
+    """Guide shoes: spring/damper car-to-roller, tyre roller-to-rail, per axis."""
+
+    ke_x: float = _stiffness("shoe spring (passive shock absorber), x")
+    ke_y: float = _stiffness("shoe spring (passive shock absorber), y")
+    ce_x: float = _damping("shoe damper, x")
+    ce_y: float = _damping("shoe damper, y")
+    kr_x: float = _stiffness("roller tyre stiffness, x")
+    kr_y: float = _stiffness("roller tyre stiffness, y")
+    cr_x: float = _damping("roller tyre damping, x")
+    cr_y: float = _damping("roller tyre damping, y")
+    roller_mass_kg: float = spec("kg", low=0, high=1e3, low_open=True, doc="roller (guide wheel) mass")
+    shoe1: ShoeOverride | None = None
+    shoe2: ShoeOverride | None = None
+    shoe3: ShoeOverride | None = None
+    shoe4: ShoeOverride | None = None
+
+    def value(self, name: str, shoe: int) -> float:
+        """Value of ``name`` (e.g. ``"ke_x"``) at ``shoe`` (1-4), override first.
+
+        Parameters
+        ----------
+        name : str
+            Field name, e.g. ``"ke_x"``.
+        shoe : int
+            Shoe 1-4.
+        """
+        override = getattr(self, f"shoe{shoe}")
+        if override is not None and getattr(override, name) is not None:
+            return float(getattr(override, name))
+        return float(getattr(self, name))
+
+
+@dataclass(frozen=True)
+class LoadSpec:
+    """Passenger load envelope and how the load sits in the car (DEFAULTS.md)."""
+
+    rated_kg: float = spec("kg", low=0, high=1e5, low_open=True, doc="rated load")
+    min_kg: float = spec("kg", low=0, high=1e5, doc="lightest load of the envelope")
+    nominal_kg: float = spec("kg", low=0, high=1e5,
+                             doc="load used when a command is given no --load")
+    floor_width_x_m: float = spec("m", low=0, high=10, low_open=True, doc="car floor width (x)")
+    floor_depth_y_m: float = spec("m", low=0, high=10, low_open=True, doc="car floor depth (y)")
+    cg_height_above_floor_m: float = spec("m", low=0, high=5, low_open=True,
+                                          doc="height of the load's centre of mass above the floor")
+    floor_height_above_bottom_shoes_m: float = spec(
+        "m", low=-10, high=10, doc="floor height relative to the bottom shoes", default=0.0)
+    offset_x_m: float = spec("m", low=-5, high=5, default=0.0,
+                             doc="load centre offset from the floor centre, x")
+    offset_y_m: float = spec("m", low=-5, high=5, default=0.0,
+                             doc="load centre offset from the floor centre, y")
+
+    def envelope(self, n: int) -> np.ndarray:
+        """``n`` loads spread evenly over the envelope, both ends included, kg.
+
+        Parameters
+        ----------
+        n : int
+            Number of loads (1: the lightest load only).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``min_kg .. rated_kg``, shape (n,).
+        """
+        return np.array([self.min_kg]) if n == 1 else np.linspace(self.min_kg, self.rated_kg, n)
+
+    def at_fractions(self, fractions: Sequence[float]) -> tuple[float, ...]:
+        """Loads at ``fractions`` of the envelope (0: ``min_kg``, 1: ``rated_kg``), kg.
+
+        Parameters
+        ----------
+        fractions : sequence of float
+            Positions in the envelope, each in [0, 1].
+
+        Returns
+        -------
+        tuple of float
+            One load per fraction, kg.
+        """
+        lo, hi = self.min_kg, self.rated_kg
+        return tuple(float(lo + f * (hi - lo)) for f in fractions)
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    """Time grid of simulations."""
+
+    duration_s: float = spec("s", low=0, high=3600, low_open=True, doc="simulated time")
+    dt_s: float = spec("s", low=0, high=0.1, low_open=True,
+                       doc="sample time of the exact (zero-order-hold) discretisation")
+
+    @property
+    def n_steps(self) -> int:
+        """Number of sample intervals in the simulation."""
+        return int(round(self.duration_s / self.dt_s))
+
+
+_AXIS = AXIS_CHOICES
+
+
+@dataclass(frozen=True)
+class ActuatorSpec:
+    """The active shock absorber: a linear motor beside the passive spring at one shoe."""
+
+    shoe: int = spec(low=1, high=4, default=1, doc="active shoe (1-4); paper: one of four")
+    axes: str = spec(choices=_AXIS, default="xy", doc="axes the motor acts in")
+    force_limit_N: float = spec("N", low=0, low_open=True, high=1e6, default=300.0,
+                                doc="force limit per axis (saturation)")
+    lag_s: float = spec("s", low=0, high=1.0, default=0.002,
+                        doc="first-order current-loop time constant (0 = none)")
+    sample_time_s: float = spec("s", low=0, low_open=True, high=0.1, default=0.001,
+                                doc="controller sample time (sample-and-hold)")
+    stroke_limit_m: float = spec("m", low=0, low_open=True, high=1.0, default=0.01,
+                                 doc="usable relative car-to-roller travel, +/-")
+
+    @property
+    def locations(self) -> tuple[tuple[str, int], ...]:
+        """(axis, shoe) pairs where the motor acts."""
+        return tuple((ax, self.shoe) for ax in ("x", "y") if ax in self.axes)
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """What the controller measures, and how well (default: ideal sensors)."""
+
+    displacement_noise_m: float = spec("m", low=0, high=0.1, default=0.0,
+                                       doc="RMS white noise on displacement signals")
+    velocity_noise_m_s: float = spec("m/s", low=0, high=10, default=0.0,
+                                     doc="RMS white noise on velocity signals")
+    acceleration_noise_m_s2: float = spec("m/s^2", low=0, high=100, default=0.0,
+                                          doc="RMS white noise on acceleration signals")
+    delay_s: float = spec("s", low=0, high=1.0, default=0.0, doc="measurement delay")
+    seed: int = spec(low=0, high=2**32 - 1, default=0, doc="seed of the sensor noise")
+    derive_velocity: bool = spec(default=False,
+                                 doc="velocities by differencing displacements (no velocity sensor)")
+
+
+@dataclass(frozen=True)
+class PDSpec:
+    """Gains of the paper's PD + disturbance-compensation law (docs/MODEL.md)."""
+
+    kp_x_N_m: float = spec("N/m", low=0, high=1e8, default=4.0e4, doc="PD stiffness gain, x")
+    kp_y_N_m: float = spec("N/m", low=0, high=1e8, default=4.0e4, doc="PD stiffness gain, y")
+    kd_x_N_s_m: float = spec("N s/m", low=0, high=1e7, default=4000.0, doc="PD damping gain, x")
+    kd_y_N_s_m: float = spec("N s/m", low=0, high=1e7, default=4000.0, doc="PD damping gain, y")
+    compensation_gain: float = spec(low=0, high=2, default=1.0,
+                                    doc="fraction of the passive force compensated")
+
+
+@dataclass(frozen=True)
+class SkyhookSpec:
+    """Sky-hook damping gains."""
+
+    c_x_N_s_m: float = spec("N s/m", low=0, high=1e7, default=5000.0, doc="sky-hook damping, x")
+    c_y_N_s_m: float = spec("N s/m", low=0, high=1e7, default=5000.0, doc="sky-hook damping, y")
+
+
+@dataclass(frozen=True)
+class DesignVariable:
+    """Bounds of one design variable; ``fixed`` keeps it at the problem's current value."""
+
+    lower: float = spec(low=0, high=1e9, doc="lower bound (unit of the variable)")
+    upper: float = spec(low=0, high=1e9, doc="upper bound (unit of the variable)")
+    fixed: bool = spec(default=False, doc="keep at the problem's value")
+
+
+def _var(lower: float, upper: float, doc: str) -> Any:
+    return dataclasses.field(default=DesignVariable(lower, upper), metadata={"doc": doc})
+
+
+@dataclass(frozen=True)
+class DesignVariables:
+    """The design variables: passive shoe (per axis, common to the four shoes) and gains."""
+
+    ke_x: DesignVariable = _var(1.0e4, 1.5e5, "shoe spring x, N/m")
+    ke_y: DesignVariable = _var(1.0e4, 1.5e5, "shoe spring y, N/m")
+    ce_x: DesignVariable = _var(50.0, 5000.0, "shoe damper x, N s/m")
+    ce_y: DesignVariable = _var(50.0, 5000.0, "shoe damper y, N s/m")
+    kp_x: DesignVariable = _var(0.0, 2.0e5, "PD stiffness gain x, N/m")
+    kp_y: DesignVariable = _var(0.0, 2.0e5, "PD stiffness gain y, N/m")
+    kd_x: DesignVariable = _var(0.0, 2.0e4, "PD damping gain x, N s/m")
+    kd_y: DesignVariable = _var(0.0, 2.0e4, "PD damping gain y, N s/m")
+    compensation_gain: DesignVariable = _var(0.0, 1.0, "compensation gain, -")
+
+
+@dataclass(frozen=True)
+class DesignWeights:
+    """Weights of the objective terms; each term is normalised by its value for the
+    problem's own (baseline) design at the nominal load, so weights are dimensionless."""
+
+    ride_acc: float = spec(low=0, high=1e6, default=1.0,
+                           doc="Wd-weighted floor acceleration RMS under the ride spectrum (H2)")
+    pulse_peak: float = spec(low=0, high=1e6, default=1.0, doc="peak |x|, |y| under the pulse")
+    pulse_iae: float = spec(low=0, high=1e6, default=1.0, doc="IAE of x, y under the pulse")
+    step_peak: float = spec(low=0, high=1e6, default=0.0, doc="peak |x|, |y| under the step")
+    step_iae: float = spec(low=0, high=1e6, default=0.0,
+                           doc="IAE of x, y about their final value under the step")
+    settling: float = spec(low=0, high=1e6, default=0.0,
+                           doc="settling proxy: ITAE (integral of t |x|) under the pulse")
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """Robust design settings (``elevdesign design``)."""
+
+    loads: int = spec(low=1, high=50, default=3, doc="design loads spread over the envelope")
+    verification_loads: int = spec(low=2, high=1000, default=21,
+                                   doc="loads of the exact re-simulation of each optimum")
+    dt_s: float = spec("s", low=0, low_open=True, high=0.1, default=0.02,
+                       doc="sample time of the discretised trajectories in the optimiser")
+    pulse_scenario: str = spec(default="pulse_xy", doc="scenario of the pulse terms")
+    step_scenario: str = spec(default="step_xy", doc="scenario of the step terms")
+    ride_scenario: str = spec(default="ride_10", doc="scenario whose rail spectrum is used")
+    multistart: int = spec(low=1, high=20, default=2, doc="optimiser starts")
+    seed: int = spec(low=0, high=2**32 - 1, default=0, doc="seed of the extra starts")
+    max_iterations: int = spec(low=1, high=10000, default=300, doc="IPOPT iteration limit")
+    smooth_max_sharpness: float = spec(low=1, high=1e5, default=200.0,
+                                       doc="log-sum-exp sharpness on normalised signals")
+    grid_points: int = spec(low=2, high=20, default=4,
+                            doc="values per free variable of the brute-force check")
+    max_rms_force_N: float = spec("N", low=0, low_open=True, high=1e6, default=100.0,
+                                  doc="RMS motor force limit under the ride spectrum")
+    constraint_margin: float = spec(low=0.5, high=1.0, default=0.95,
+                                    doc="the optimiser keeps strokes and forces below this "
+                                        "fraction of their limits (its 20 ms trajectories miss "
+                                        "peaks between samples); verification uses the full limit")
+    min_damping_ratio: float = spec(low=0, high=1, default=0.0,
+                                    doc="lowest damping ratio allowed for any mode (0: off)")
+    lowest_frequency_min_hz: float = spec("Hz", low=0, high=100, default=0.0,
+                                          doc="lowest natural frequency must be above this")
+    lowest_frequency_max_hz: float = spec("Hz", low=0, high=1000, default=1000.0,
+                                          doc="lowest natural frequency must be below this")
+    variables: DesignVariables = DesignVariables()
+    weights: DesignWeights = DesignWeights()
+
+
+@dataclass(frozen=True)
+class MPCSpec:
+    """Linear MPC of the active shoe (docs/ACTIVE_SHOE.md); the same weights define the
+    comparison's cost and the clairvoyant bound."""
+
+    horizon: int = spec(low=1, high=200, default=20, doc="prediction steps")
+    prediction_step_s: float = spec("s", low=0, high=1.0, default=0.0,
+                                    doc="prediction step (0: the controller sample time); "
+                                        "longer = move blocking, a longer horizon in time")
+    floor_acceleration_weight: float = spec("s^4/m^2", low=0, high=1e12, default=1e3,
+                                            doc="weight of each floor acceleration (x, y) squared")
+    displacement_weight: float = spec("1/m^2", low=0, high=1e14, default=1e8,
+                                      doc="weight of each car displacement (x, y) squared")
+    force_weight: float = spec("1/N^2", low=0, high=1e6, default=1e-4,
+                               doc="weight of each motor force squared")
+    stroke_penalty: float = spec("1/m", low=0, high=1e12, default=1e6,
+                                 doc="exact (L1) penalty on stroke beyond actuator.stroke_limit_m")
+    stroke_check_steps: int = spec(low=1, high=200, default=4,
+                                   doc="prediction steps at which the soft stroke limit is imposed")
+    force_rate_limit_N_s: float = spec("N/s", low=0, high=1e9, default=0.0,
+                                       doc="hard limit on the force rate (0: none)")
+    solver: str = spec(choices=QP_SOLVERS, default="daqp",
+                       doc="QP solver (through CasADi's conic interface)")
+    estimator: str = spec(choices=MPC_ESTIMATORS, default="kalman",
+                          doc="state from the car's sensors (Kalman filter) or the full state "
+                              "(for mpc_controller; compare runs both)")
+    disturbance_model: bool = spec(default=True,
+                                   doc="the filter estimates the rail offsets and the MPC "
+                                       "predicts with them")
+    rail_time_constant_s: float = spec("s", low=0, low_open=True, high=1e4, default=1.0,
+                                       doc="leak of the filter's rail states")
+    rail_step_m: float = spec("m", low=0, low_open=True, high=0.1, default=2e-4,
+                              doc="filter's rail process noise per sample")
+
+
+@dataclass(frozen=True)
+class ControlSpec:
+    """Controller settings."""
+
+    pd: PDSpec = PDSpec()
+    skyhook: SkyhookSpec = SkyhookSpec()
+    mpc: MPCSpec = MPCSpec()
+
+
+@dataclass(frozen=True)
+class CompareSpec:
+    """Controller comparison settings (``elevdesign compare``)."""
+
+    scenarios: tuple[str, ...] = spec(default=("pulse_xy", "pulse_xy_shoe4", "step_xy",
+                                               "ride_10"),
+                                      doc="scenarios compared (names in this file)")
+    load_fractions: tuple[float, ...] = spec(low=0, high=1, default=(0.0, 0.5, 1.0),
+                                             doc="loads, as fractions of the envelope "
+                                                 "(0: load.min_kg, 1: load.rated_kg)")
+    duration_s: float = spec("s", low=0, low_open=True, high=600, default=4.0,
+                             doc="length of each compared run (the clairvoyant QP grows with it)")
+
+
+@dataclass(frozen=True)
+class PulseScenario:
+    """Rail-displacement pulse at one or more shoes."""
+
+    kind: str = spec(choices=("pulse",), doc="scenario kind")
+    shape: str = spec(choices=("rectangular", "half_sine"), doc="pulse shape")
+    axis: str = spec(choices=_AXIS, doc="axis (or both) the rail moves in")
+    shoes: tuple[int, ...] = spec(item_choices=_SHOE_IDS, doc="excited shoes (1-4)")
+    amplitude_m: float = spec("m", low=-0.1, high=0.1, doc="rail displacement amplitude")
+    start_s: float = spec("s", low=0, doc="start time")
+    duration_s: float = spec("s", low=0, low_open=True, high=100, doc="pulse duration")
+
+
+@dataclass(frozen=True)
+class StepScenario:
+    """Rail-displacement step at one or more shoes."""
+
+    kind: str = spec(choices=("step",), doc="scenario kind")
+    axis: str = spec(choices=_AXIS, doc="axis (or both) the rail moves in")
+    shoes: tuple[int, ...] = spec(item_choices=_SHOE_IDS, doc="excited shoes (1-4)")
+    amplitude_m: float = spec("m", low=-0.1, high=0.1, doc="rail step height")
+    start_s: float = spec("s", low=0, doc="step time")
+
+
+@dataclass(frozen=True)
+class RideScenario:
+    """A run along rails with random irregularity and joint steps.
+
+    Left and right rails, each in x and y, are independent random profiles with the
+    one-sided spatial PSD ``S(n) = psd_level_m3 * (n / psd_reference_cycles_per_m)
+    ** -psd_exponent`` for ``1/max_wavelength_m <= n <= 1/min_wavelength_m``
+    (n in cycles/m, S in m^2/(cycle/m) = m^3), plus a random offset per rail section
+    (normal, RMS ``joint_offset_rms_m``), i.e. steps at the joints. The bottom shoes
+    see the top shoes' profile delayed by (a + b) / speed.
+    """
+
+    kind: str = spec(choices=("ride",), doc="scenario kind")
+    speed_m_s: float = spec("m/s", low=0, high=30, low_open=True, doc="running speed")
+    seed: int = spec(low=0, high=2**32 - 1, doc="seed of the random profile")
+    psd_level_m3: float = spec("m^3", low=0, high=1e-3,
+                               doc="rail-profile PSD at the reference spatial frequency")
+    psd_reference_cycles_per_m: float = spec("1/m", low=0, low_open=True, high=100,
+                                             doc="reference spatial frequency of the PSD")
+    psd_exponent: float = spec(low=0, high=6, doc="power-law exponent of the PSD")
+    min_wavelength_m: float = spec("m", low=0, low_open=True, high=1e3,
+                                   doc="shortest wavelength in the profile")
+    max_wavelength_m: float = spec("m", low=0, low_open=True, high=1e4,
+                                   doc="longest wavelength in the profile")
+    section_length_m: float = spec("m", low=0, low_open=True, high=100,
+                                   doc="rail section length (joint spacing)")
+    joint_offset_rms_m: float = spec("m", low=0, high=0.01,
+                                     doc="RMS offset of each rail section (joint steps)")
+
+
+Scenario = PulseScenario | StepScenario | RideScenario
+SCENARIO_KINDS: dict[str, type] = {"pulse": PulseScenario, "step": StepScenario,
+                                   "ride": RideScenario}
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A validated problem file.
+
+    Attributes
+    ----------
+    name : str
+        Short name of the study.
+    car, shoes, load, simulation
+        See :class:`CarSpec`, :class:`ShoeSpec`, :class:`LoadSpec`, :class:`SimulationSpec`.
+    scenarios : dict of str to Scenario
+        Named excitation scenarios.
+    description : str
+        Free text.
+    source : str
+        The file the problem was read from (``"<string>"`` if parsed from text).
+    """
+
+    name: str
+    car: CarSpec
+    shoes: ShoeSpec
+    load: LoadSpec
+    simulation: SimulationSpec
+    scenarios: Mapping[str, Scenario]
+    actuator: ActuatorSpec = ActuatorSpec()
+    sensors: SensorSpec = SensorSpec()
+    control: ControlSpec = ControlSpec()
+    design: DesignSpec = DesignSpec()
+    compare: CompareSpec = CompareSpec()
+    description: str = ""
+    source: str = "<string>"
+
+    def scenario(self, name: str) -> Scenario:
+        """The scenario called ``name``; :class:`ProblemError` listing the choices if absent.
+
+        Parameters
+        ----------
+        name : str
+            Scenario name, a key of ``scenarios``.
+        """
+        if name not in self.scenarios:
+            raise ProblemError(self.source, f"scenarios.{name}",
+                               f"no such scenario; the file defines: {', '.join(self.scenarios)}")
+        return self.scenarios[name]
+
+
+#: loads above the rated load are allowed up to this factor (static overload tests use 1.25)
+OVERLOAD_FACTOR = 1.25
+
+
+def resolve_load(problem: Problem, load_kg: float | None) -> float:
+    """The load a job uses: ``load_kg`` if given (checked), else ``load.nominal_kg``.
+
+    Parameters
+    ----------
+    problem : Problem
+        Its load envelope bounds the value.
+    load_kg : float or None
+        Requested passenger load, kg (None: the problem's nominal load).
+
+    Returns
+    -------
+    float
+        The load, kg.
+
+    Raises
+    ------
+    ModelError
+        If ``load_kg`` is not within 0 .. ``OVERLOAD_FACTOR`` x the rated load.
+    """
+    if load_kg is None:
+        return problem.load.nominal_kg
+    limit = OVERLOAD_FACTOR * problem.load.rated_kg
+    if not (0.0 <= load_kg <= limit):
+        raise ModelError(f"--load {load_kg!r} (passenger load, kg): allowed 0 <= load <= {limit:g} kg "
+                         f"({OVERLOAD_FACTOR:g} x the rated load {problem.load.rated_kg:g} kg "
+                         f"of {problem.source})")
+    return float(load_kg)

@@ -1,0 +1,15 @@
+"""Everything written for people: figures (one plotting module, matplotlib) and the files of every
+job (SPEC.md, REPORT.md, CERTIFICATE.md, CSV, JSON), each written atomically.
+"""
+
+from .._lazy import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "plotting": ['Trace', 'plot_six_panel', 'plot_sweep', 'plot_floor_acceleration', 'plot_objective_vs_load',
+                 'plot_controller_traces', 'plot_cost_ratios', 'plot_certificate'],
+    "scenario": ['write_scenario_run'],
+    "design": ['write_design', 'render_spec'],
+    "compare": ['write_comparison', 'render_comparison'],
+    "reproduce": ['write_reproduction', 'render_report'],
+    "certificate": ['write_certificate', 'render_certificate'],
+})

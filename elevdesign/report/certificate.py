@@ -1,0 +1,127 @@
+"""The certificate's files: ``certificate.json``, ``CERTIFICATE.md`` and ``certificate.png``."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic_io import write_json_atomic, write_text_atomic
+from ..certify.job import CertifyReport
+from ..certify.lmi import Certificate
+from ..problem.choices import CERTIFIED_OUTPUTS
+from .plotting import plot_certificate
+
+__all__ = ["write_certificate", "render_certificate"]
+
+
+def _outcome_line(name: str, c: Certificate, unit: str) -> str:
+    if c.certified:
+        what = "robustly stable" if c.kind == "stability" else f"bound {c.bound:.5g} {unit}"
+        return f"- **{name}: CERTIFIED** -- {what} ({c.solver}, {c.solve_time_s:.1f} s)"
+    if c.outcome == "not_certified":
+        return (f"- **{name}: NOT CERTIFIED** -- {c.status} (not a proof of instability unless "
+                f"it says unstable). {c.what_to_try}")
+    return f"- **{name}: SOLVER FAILURE** -- {c.status}. What to try: {c.what_to_try}"
+
+
+def render_certificate(r: CertifyReport) -> str:
+    """CERTIFICATE.md text.
+
+    Parameters
+    ----------
+    r : CertifyReport
+        The job's result.
+    """
+    unit = "mm/mm" if r.output == "displacement" else "(m/s^2)/mm"
+    lines = [f"# Certificate: {r.controller} on {r.problem}", "",
+             f"From `{r.source}`; {r.wall_time_s:.1f} s. Every fixed load from "
+             f"{r.load_min_kg:g} to {r.load_max_kg:g} kg; input: rail displacement at the 8 "
+             f"shoe/axis positions (mm); output: {CERTIFIED_OUTPUTS[r.output]}. Linear model: "
+             "no force limit, controller treated as continuous."
+             + (f" Every shoe's ke within +/-{100 * r.ke_tolerance:g} % and ce within "
+                f"+/-{100 * r.ce_tolerance:g} % of the problem's (the truth check takes the "
+                "worst of the factors 1 - t, 1, 1 + t at each load)."
+                if (r.ke_tolerance or r.ce_tolerance) else ""), "",
+             "## Outcome", ""]
+    names = {"stability": "Robust stability", "hinf": "H-infinity", "h2": "H2"}
+    for key in ("stability", "hinf", "h2"):
+        lines.append(_outcome_line(names[key], r.certificates[key], unit))
+    lines += ["", "## Truth check (python-control, "
+              f"{len(r.truth_loads_kg)} loads incl. between the vertices)", "",
+              "| norm | certified bound | worst true norm | at load [kg] | bound >= truth | "
+              "tightness (bound / truth) |", "|---|---|---|---|---|---|"]
+    for key in ("hinf", "h2"):
+        t = r.truth(key)
+        b = "--" if t["bound"] is None else f"{t['bound']:.5g}"
+        holds = "--" if t["holds"] is None else ("yes" if t["holds"] else "**NO**")
+        tight = "--" if t["tightness"] is None else f"{t['tightness']:.4f}"
+        lines.append(f"| {names[key]} [{unit}] | {b} | {t['worst_true']:.5g} | "
+                     f"{t['at_load_kg']:.0f} | {holds} | {tight} |")
+    worst_load = r.truth_loads_kg[int(np.argmax(r.true_hinf))]
+    lines += ["", f"Worst vertex: the {r.worst_vertex} car (true H-infinity "
+              f"{r.true_hinf[0]:.4g} empty, {r.true_hinf[-1]:.4g} full); worst load overall "
+              f"{worst_load:.0f} kg"
+              + (" -- between the vertices, which the certificate covers too." if
+                 r.load_min_kg < worst_load < r.load_max_kg else "."), "",
+              "## Enclosure of the load", "",
+              "In body-fixed coordinates the model is affine in the load (only the mass matrix "
+              "changes), so the envelope is exactly the segment between its two ends: "
+              f"checked at {r.enclosure_loads} loads, largest relative deviation "
+              f"{r.enclosure_error:.1e}.", "", "![bound and truth against load](certificate.png)",
+             "", "## Solver", "",
+              "| certificate | outcome | solver status | time [s] | a-posteriori largest "
+              "eigenvalue | LMI condition number | data condition number |",
+              "|---|---|---|---|---|---|---|"]
+    for key, c in r.certificates.items():
+        ev = "--" if c.check_max_eigenvalue is None else f"{c.check_max_eigenvalue:.3g}"
+        lc = "--" if c.lmi_condition_number is None else f"{c.lmi_condition_number:.3g}"
+        lines.append(f"| {key} | {c.outcome} | {c.status} | {c.solve_time_s:.2f} | {ev} | {lc} | "
+                     f"{c.data_condition_number:.3g} |")
+    lines += ["", f"Lyapunov function: {r.lyapunov} in the load (V = (E x)' P(s) (E x)); strict "
+              "LMIs with margin 1e-6 (scaled units); a certificate is reported only if the "
+              "solver says optimal and the eigenvalues of the returned matrices confirm it.", ""]
+    if r.synthesis:
+        s = r.synthesis
+        lines += ["## Robust gain synthesis", "",
+                  f"P-K iteration from {s['start']}: guaranteed bound "
+                  + " -> ".join(f"{v:.5g}" for v in s["bound_history"])
+                  + f" ({s['iterations']} rounds, {s['time_s']:.1f} s, stopped: "
+                  f"{s['stopped_because']}).",
+                  f"True worst-case H-infinity over the truth loads: robust "
+                  f"{s['robust_true_worst_hinf']:.5g} vs the paper's PD "
+                  f"{s['pd_true_worst_hinf']:.5g} ({s['change_vs_pd_pct']:+.2f} %).",
+                  f"Force bound: {s['force_bound_N']:.4g} N for any rail input of energy "
+                  f"{s['disturbance_energy_mm2_s']:.3g} mm^2 s (the design pulse's) -- "
+                  f"{s['force_bound_note']}; "
+                  + ("imposed during the synthesis" if s["force_bound_imposed"] else
+                     "NOT imposed: the starting gain's own bound already exceeds the "
+                     "force limit (the Lyapunov-level bound is very conservative)")
+                  + ". The gain is in certificate.json "
+                  "(`gain_N_per_state`, on the body-fixed state).", ""]
+    return "\n".join(lines) + "\n"
+
+
+def write_certificate(report: CertifyReport, out_dir: str | os.PathLike[str]) -> list[Path]:
+    """Write certificate.json, CERTIFICATE.md and certificate.png (atomically); returns the
+    paths.
+
+    Parameters
+    ----------
+    report : CertifyReport
+        The job's result.
+    out_dir : str or path-like
+        Output folder (created if missing); every file is written atomically.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "certificate.json", report.to_dict())
+    write_text_atomic(out / "CERTIFICATE.md", render_certificate(report))
+    unit = "mm/mm" if report.output == "displacement" else "(m/s^2)/mm"
+    panels = [("H-infinity norm", report.true_hinf, report.certificates["hinf"].bound, unit),
+              ("H2 norm", report.true_h2, report.certificates["h2"].bound, unit)]
+    plot_certificate(report.truth_loads_kg, panels, out / "certificate.png",
+                     title=f"{report.controller} on {report.problem}: {report.output} channel -- "
+                           "bound for every load vs the true norm at 21 loads")
+    return [out / "certificate.json", out / "CERTIFICATE.md", out / "certificate.png"]

@@ -1,0 +1,174 @@
+"""SPEC.md, spec.json and the objective-vs-load figure of ``elevdesign design``."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from ..atomic_io import write_json_atomic, write_text_atomic
+from ..design.job import GAINS, PASSIVE, DesignReport
+from ..units import MG_M_S2
+from .plotting import plot_objective_vs_load
+
+__all__ = ["write_design", "render_spec"]
+
+_LABELS = {"baseline": "baseline (problem file)", "robust_passive": "robust passive",
+           "nominal_passive": "passive optimised at the empty car only",
+           "sequential_active": "active, gains after the passive shoe (sequential)",
+           "codesign_active": "active, co-designed"}
+_UNITS = {"ke_x": "N/m", "ke_y": "N/m", "ce_x": "N s/m", "ce_y": "N s/m", "kp_x": "N/m",
+          "kp_y": "N/m", "kd_x": "N s/m", "kd_y": "N s/m", "compensation_gain": "-"}
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.4g}"
+
+
+def render_spec(r: DesignReport) -> str:
+    """SPEC.md text.
+
+    Parameters
+    ----------
+    r : DesignReport
+        The job's result.
+    """
+    base = r.outcomes["baseline"].worst.objective
+    rob = r.outcomes["robust_passive"]
+    nom = r.outcomes["nominal_passive"]
+    lines = [f"# Design specification: {r.problem}", "",
+             f"From `{r.source}`; {r.wall_time_s:.0f} s on 2 cores. Objective: the worst case over "
+             "the passenger-load envelope of "
+             + " + ".join(f"{w:g} x {k}" for k, w in r.weights.items() if w > 0)
+             + ", each term normalised by the baseline design at the nominal load (so the "
+             "baseline scores the sum of the weights there). Designed at loads "
+             f"{', '.join(f'{v:.0f}' for v in r.design_loads_kg)} kg; every optimum re-checked "
+             f"with exact metrics at {len(r.verification_loads_kg)} loads "
+             f"({r.verification_loads_kg[0]:.0f}-{r.verification_loads_kg[-1]:.0f} kg).", ""]
+    if not r.all_converged:
+        lines += ["**WARNING: at least one optimisation did not converge** (see Solver); the "
+                  "designs below are the best verified points found.", ""]
+    lines += ["## Recommended passive shoe (robust passive design)", "",
+              "| variable | value | worst-case objective change for -20 % / -10 % / +10 % / +20 % |",
+              "|---|---|---|"]
+    for v in PASSIVE:
+        tol = r.tolerance[v]
+        lines.append(f"| {v} [{_UNITS[v]}] | {_fmt(rob.values[v])} | "
+                     + " / ".join(f"{tol[k]:+.1f} %" for k in ("-20%", "-10%", "+10%", "+20%"))
+                     + " |")
+    lines += ["", "The same value at all four shoes of each axis. A negative change means the "
+              "worst case would improve in that direction: the optimum then sits on a bound of "
+              "the design space ([design.variables] in the problem file).", ""]
+    lines += ["## Designs compared", "",
+              "| design | values | verified worst objective | at load [kg] | vs baseline | "
+              "optimiser |", "|---|---|---|---|---|---|"]
+    for key, o in r.outcomes.items():
+        names = PASSIVE + (GAINS if o.active else ())
+        vals = ", ".join(f"{n}={_fmt(o.values[n])}" for n in names)
+        opt = "-" if o.optimization is None else (
+            f"{o.optimization.status}, {o.optimization.iterations} it, "
+            f"{o.optimization.time_s:.0f} s")
+        lines.append(f"| {_LABELS.get(key, key)} | {vals} | {o.worst.objective:.4f} | "
+                     f"{o.worst.load_kg:.0f} | {100 * (o.worst.objective / base - 1):+.1f} % | {opt} |")
+    lines += ["", "## Checks", ""]
+    grid_ok = rob.worst.objective <= r.grid_best_objective * (1 + 1e-9)
+    lines.append(f"- Grid search ({r.grid_points} values per passive variable, exact metrics at the "
+                 f"design loads): best worst case {r.grid_best_objective:.4f}; the robust passive "
+                 f"design's verified worst case {rob.worst.objective:.4f} "
+                 f"({'no worse: pass' if grid_ok else 'WORSE than the grid: fail'}).")
+    diff = 100 * (rob.worst.objective / nom.worst.objective - 1)
+    if rob.worst.objective < nom.worst.objective * (1 - 1e-3):
+        verdict = f"the envelope design's worst case is {-diff:.1f} % better than the empty-car design's."
+    else:
+        verdict = (f"the two coincide to {abs(diff):.1f} %: the worst load is "
+                   f"{rob.worst.load_kg:.0f} kg for the robust design and "
+                   f"{nom.worst.load_kg:.0f} kg for the empty-car design, so minimising the worst "
+                   "case over the envelope is minimising at that load; the difference is the "
+                   "smoothing of the optimiser's peaks.")
+    lines.append(f"- Robust vs nominal: {verdict}")
+    for note in r.notes:
+        lines.append(f"- {note}")
+    lines.append(f"- Constraints: peak stroke <= {r.limits['stroke_limit_m'] * 1e3:g} mm at every "
+                 f"shoe; peak motor force <= {r.limits['force_limit_N']:g} N under the pulse; ride "
+                 f"RMS force <= {r.limits['max_rms_force_N']:g} N; the optimiser keeps "
+                 f"{r.limits['constraint_margin']:.0%} of each; "
+                 + (f"every damping ratio >= {r.limits['min_damping_ratio']:g}"
+                    if r.limits["min_damping_ratio"] > 0 else "no damping-ratio floor set")
+                 + "; " + (f"every natural frequency >= {r.limits['lowest_frequency_min_hz']:g} Hz"
+                           if r.limits["lowest_frequency_min_hz"] > 0
+                           else "no natural-frequency floor set")
+                 + " ([design] min_damping_ratio, lowest_frequency_min_hz in the problem file).")
+    infeasible = [(k, e.load_kg) for k, o in r.outcomes.items() for e in o.verification
+                  if not e.feasible and k != "baseline"]
+    if infeasible:
+        lines.append("- **Verification found constraint violations** (exact metrics): "
+                     + ", ".join(f"{_LABELS.get(k, k)} at {m:.0f} kg" for k, m in infeasible[:10])
+                     + ("..." if len(infeasible) > 10 else ""))
+    else:
+        lines.append("- Every optimised design meets every constraint at every verification load "
+                     "(exact metrics).")
+    lines += ["", "## Per-load verification (exact metrics)", "",
+              "| load [kg] | " + " | ".join(f"{_LABELS.get(k, k)}: objective" for k in r.outcomes)
+              + " | robust passive: peak stroke [mm] | robust passive: ride floor RMS x / y [mg] "
+                "| feasible (each design) |",
+              "|---" * (len(r.outcomes) + 4) + "|"]
+    for k in range(len(r.verification_loads_kg)):
+        e = rob.verification[k]
+        lines.append(f"| {e.load_kg:.0f} | " + " | ".join(
+            f"{o.verification[k].objective:.4f}" for o in r.outcomes.values())
+            + f" | {e.peak_stroke_m * 1e3:.2f} | {e.terms.get('ride_acc_x', 0) / MG_M_S2:.2f} / "
+              f"{e.terms.get('ride_acc_y', 0) / MG_M_S2:.2f} | "
+            + " ".join("yes" if o.verification[k].feasible else "**no**"
+                       for o in r.outcomes.values()) + " |")
+    lines += ["", "## Modes of the recommended passive shoe", "",
+              "| empty: f [Hz] | zeta | dominant | full: f [Hz] | zeta | dominant |",
+              "|---|---|---|---|---|---|"]
+    for a, b in zip(r.modes["empty"], r.modes["full"], strict=True):
+        lines.append(f"| {a['frequency_hz']:.3f} | {a['damping_ratio']:.3f} | {a['dominant']} | "
+                     f"{b['frequency_hz']:.3f} | {b['damping_ratio']:.3f} | {b['dominant']} |")
+    if r.sizing:
+        lines += ["", "## Actuator sizing (co-designed active shoe, 1 kHz, force limit and lag)", "",
+                  "| run | motor | peak force [N] | RMS force [N] | peak power [W] | energy in / "
+                  "out [J] | time saturated [s] | peak stroke [mm] |", "|---|---|---|---|---|---|---|---|"]
+        for run, eff in r.sizing.items():
+            stroke = max(eff["peak_stroke_m"].values()) * 1e3
+            for motor, m in eff["motors"].items():
+                lines.append(f"| {run} | {motor} | {m['peak_force_N']:.0f} | {m['rms_force_N']:.1f} | "
+                             f"{m['peak_power_W']:.1f} | {m['energy_in_J']:.2f} / "
+                             f"{m['energy_out_J']:.2f} | {m['time_in_saturation_s']:.2f} | "
+                             f"{stroke:.2f} |")
+    lines += ["", "## Solver", ""]
+    for key, o in r.outcomes.items():
+        if o.optimization is None:
+            continue
+        op = o.optimization
+        state = "converged" if op.success else "NOT CONVERGED"
+        lines.append(f"- {_LABELS.get(key, key)}: IPOPT {op.status} ({state}), "
+                     f"{op.iterations} iterations, smoothed objective {op.objective:.4f}, "
+                     f"{op.time_s:.1f} s, {op.time_per_iteration_s:.2f} s per iteration, "
+                     f"{op.n_evaluations} model evaluations; starts: "
+                     + "; ".join(f"{s.status} ({s.objective:.4f}, {s.iterations} it)" for s in op.starts))
+    lines += ["", "Figure: `objective_vs_load.png`. Numbers: `spec.json`.", ""]
+    return "\n".join(lines)
+
+
+def write_design(report: DesignReport, out_dir: str | os.PathLike[str]) -> list[Path]:
+    """Write ``spec.json``, ``SPEC.md`` and ``objective_vs_load.png`` (atomically).
+
+    Parameters
+    ----------
+    report : DesignReport
+        The job's result.
+    out_dir : str or path-like
+        Output folder (created if missing); every file is written atomically.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    curves = {_LABELS.get(k, k): ([e.load_kg for e in o.verification],
+                                  [e.objective for e in o.verification])
+              for k, o in report.outcomes.items() if k != "nominal_passive"}
+    plot_objective_vs_load(curves, out / "objective_vs_load.png",
+                           f"{report.problem}: verified objective over the load envelope",
+                           report.design_loads_kg)
+    write_json_atomic(out / "spec.json", report.to_dict())
+    write_text_atomic(out / "SPEC.md", render_spec(report))
+    return [out / "spec.json", out / "SPEC.md", out / "objective_vs_load.png"]

@@ -1,0 +1,321 @@
+"""Every figure elevdesign writes. Matplotlib with the non-interactive Agg backend.
+
+Quantities are SI inside; figures show convenient scales (mm, mrad, m/s^2) and
+say the unit on every axis.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ..analysis.ride_quality import wd_filter
+from ..atomic_io import write_bytes_atomic
+from ..model.signals import signal
+from ..sim.results import SimulationResult
+from ..studies.sweeps import SweepResult
+from ..units import MG_M_S2
+
+__all__ = ["Trace", "plot_six_panel", "plot_sweep", "plot_floor_acceleration",
+           "plot_objective_vs_load", "plot_controller_traces", "plot_cost_ratios",
+           "plot_certificate", "finish_figure", "save_figure"]
+
+_PANELS = (
+    ("excitation", "(a) rail excitation at the shoes", "rail displacement [mm]", 1e3),
+    ("yaw_rad", "(b) yaw", "yaw [mrad]", 1e3),
+    ("tilt_rad", "(c) tilt", "tilt [mrad]", 1e3),
+    ("pitch_rad", "(d) pitch", "pitch [mrad]", 1e3),
+    ("x_m", "(e) car displacement x", "x [mm]", 1e3),
+    ("y_m", "(f) car displacement y", "y [mm]", 1e3),
+)
+
+
+@dataclass(frozen=True)
+class Trace:
+    """One run to draw: a result, which case/scenario, and its legend label."""
+
+    result: SimulationResult
+    label: str
+    case: int = 0
+    scenario: int = 0
+
+
+def finish_figure(fig: plt.Figure, path: str | os.PathLike[str], title: str = "") -> None:
+    """Title (if any), tight layout, then :func:`save_figure`."""
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def save_figure(fig: plt.Figure, path: str | os.PathLike[str], dpi: int = 120) -> None:
+    """Render ``fig`` to PNG and write it atomically; the figure is closed."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+    write_bytes_atomic(path, buf.getvalue())
+
+
+def plot_six_panel(traces: Sequence[Trace], path: str | os.PathLike[str],
+                   title: str = "") -> None:
+    """The paper's Fig. 4 layout: excitation, yaw, tilt, pitch, x, y against time.
+
+    The excitation panel draws every rail input that is not zero throughout
+    (of the first trace).
+
+    Parameters
+    ----------
+    traces : sequence of Trace
+        The runs to draw, one line each.
+    path : str or path-like
+        File to write (atomically).
+    title : str
+        Figure title.
+    """
+    fig, axes = plt.subplots(3, 2, figsize=(11, 9), sharex=True)
+    first = traces[0]
+    for ax, (key, panel_title, ylabel, scale) in zip(axes.ravel(), _PANELS, strict=True):
+        if key == "excitation":
+            drawn = False
+            for name in first.result.input_names:
+                if signal(name).kind != "rail":
+                    continue
+                series = first.result.signal(name, first.case, first.scenario)
+                if np.any(series != 0):
+                    ax.plot(first.result.time_s, series * scale, label=signal(name).location)
+                    drawn = True
+            if drawn:
+                ax.legend(fontsize=8, loc="upper right", ncol=2)
+        else:
+            for tr in traces:
+                ax.plot(tr.result.time_s, tr.result.signal(key, tr.case, tr.scenario) * scale,
+                        label=tr.label, lw=1.0)
+            if len(traces) > 1:
+                ax.legend(fontsize=8, loc="upper right")
+        ax.set_title(panel_title, fontsize=10)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    finish_figure(fig, path, title)
+
+
+_SWEEP_PANELS = (
+    ("max_x_m", "(a) max displacement x", "max |x| [mm]", 1e3),
+    ("max_y_m", "(b) max displacement y", "max |y| [mm]", 1e3),
+    ("max_acc_x_m_s2", "(c) peak acceleration x (centre of mass)", "max |a_x| [m/s^2]", 1.0),
+    ("max_acc_y_m_s2", "(d) peak acceleration y (centre of mass)", "max |a_y| [m/s^2]", 1.0),
+    ("iae_x_m_s", "(e) cumulative displacement x (IAE)", "IAE x [mm s]", 1e3),
+    ("iae_y_m_s", "(f) cumulative displacement y (IAE)", "IAE y [mm s]", 1e3),
+)
+
+
+def plot_sweep(sweep: SweepResult, path: str | os.PathLike[str], title: str = "",
+               reference: SweepResult | None = None) -> None:
+    """The paper's Figs 7-8 / 11-12 layout: six metrics against the swept parameter,
+    one curve per load; ``reference`` (e.g. the passive sweep) is drawn dashed.
+
+    Parameters
+    ----------
+    sweep : SweepResult
+        The sweep to draw.
+    path : str or path-like
+        File to write (atomically).
+    title : str
+        Figure title.
+    reference : SweepResult, optional
+        A second sweep drawn dashed (e.g. the passive car).
+    """
+    fig, axes = plt.subplots(3, 2, figsize=(11, 9), sharex=True)
+    is_ke = sweep.parameter == "ke_N_m"
+    xs = sweep.values / (1e4 if is_ke else 1.0)
+    xlabel = "shoe stiffness ke [1e4 N/m]" if is_ke else "shoe damping ce [N s/m]"
+    for ax, (key, panel_title, ylabel, scale) in zip(axes.ravel(), _SWEEP_PANELS, strict=True):
+        for k, load in enumerate(sweep.loads_kg):
+            line, = ax.plot(xs, sweep.metrics[key][k] * scale, "o-", ms=3,
+                            label=f"{load:.0f} kg")
+            if reference is not None:
+                ax.plot(xs, reference.metrics[key][k] * scale, "--", color=line.get_color(),
+                        lw=0.8)
+        ax.set_title(panel_title, fontsize=10)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        if not is_ke:
+            ax.set_xscale("log")
+    axes[0, 0].legend(title="load", fontsize=8, loc="best")
+    for ax in axes[-1]:
+        ax.set_xlabel(xlabel)
+    if title:
+        fig.suptitle(title + ("  (dashed: passive)" if reference is not None else ""))
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def plot_floor_acceleration(traces: Sequence[Trace], path: str | os.PathLike[str],
+                            title: str = "") -> None:
+    """Wd-weighted floor acceleration in x and y (mg) against time, one line per trace.
+
+    Parameters
+    ----------
+    traces : sequence of Trace
+        The runs to draw, one line each.
+    path : str or path-like
+        File to write (atomically).
+    title : str
+        Figure title.
+    """
+    fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
+    for ax, axis in zip(axes, ("x", "y"), strict=True):
+        for tr in traces:
+            t = tr.result.time_s
+            a = tr.result.signal(f"acc_floor_{axis}_m_s2", tr.case, tr.scenario)
+            ax.plot(t, wd_filter(a, float(t[1] - t[0])) / MG_M_S2, lw=0.8, label=tr.label)
+        ax.set_ylabel(f"Wd-weighted floor acc. {axis} [mg]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[-1].set_xlabel("time [s]")
+    finish_figure(fig, path, title)
+
+
+def plot_objective_vs_load(curves: dict[str, tuple[Sequence[float], Sequence[float]]],
+                           path: str | os.PathLike[str], title: str = "",
+                           design_loads: Sequence[float] = ()) -> None:
+    """Verified objective against passenger load, one line per design.
+
+    Parameters
+    ----------
+    curves : dict[str, tuple[sequence of float, sequence of float]]
+        Label -> (loads in kg, verified worst objective).
+    path : str or path-like
+        File to write (atomically).
+    title : str
+        Figure title.
+    design_loads : sequence of float
+        Loads the optimiser saw, kg (marked).
+    """
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    styles = ["o-", "s--", "^:", "d-.", "x-"]  # distinct, so coinciding designs stay visible
+    for k, (label, (loads, values)) in enumerate(curves.items()):
+        ax.plot(loads, values, styles[k % len(styles)], ms=4, mfc="none", label=label)
+    for load in design_loads:
+        ax.axvline(load, color="0.8", lw=0.8, zorder=0)
+    ax.set_xlabel("passenger load [kg]  (grey: design loads)")
+    ax.set_ylabel("objective [-] (baseline at nominal load = sum of weights)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title)
+    save_figure(fig, path)
+
+
+def plot_controller_traces(traces: Sequence[Trace], path: str | os.PathLike[str],
+                           title: str = "", force_names: Sequence[str] = ("force_x1_N",
+                                                                          "force_y1_N")) -> None:
+    """Car displacement x, y (mm) and the applied motor force commands (N) against time,
+    one line per controller.
+
+    Parameters
+    ----------
+    traces : sequence of Trace
+        The runs to draw, one line each.
+    path : str or path-like
+        File to write (atomically).
+    title : str
+        Figure title.
+    force_names : sequence of str
+        Force inputs to draw (the first two).
+    """
+    fig, axes = plt.subplots(2, 2, figsize=(12, 6.5), sharex=True)
+    panels = [("x_m", "car displacement x [mm]", 1e3), ("y_m", "car displacement y [mm]", 1e3)]
+    panels += [(n, f"motor force command {signal(n).location} [N]", 1.0) for n in force_names[:2]]
+    for ax, (name, label, scale) in zip(axes.ravel(), panels, strict=False):
+        for k, tr in enumerate(traces):
+            if signal(name).kind == "force" and name not in tr.result.input_names:
+                continue
+            y = tr.result.signal(name, tr.case, tr.scenario)
+            ax.plot(tr.result.time_s, y * scale, lw=1.6 if k == 0 else 0.9,
+                    ls="--" if tr.label.startswith("clairvoyant") else "-", label=tr.label)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="upper right")
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    finish_figure(fig, path, title)
+
+
+def plot_cost_ratios(ratios: dict[str, dict[str, dict[float, float]]],
+                     path: str | os.PathLike[str], title: str = "") -> None:
+    """Cost / clairvoyant bound per controller (bars: loads), one panel per scenario.
+
+    ``ratios[scenario][controller label][load_kg]`` is the ratio (>= 1).
+
+    Parameters
+    ----------
+    ratios : dict[str, dict[str, dict of float to float]]
+        Controller -> scenario -> load (kg) -> cost over the clairvoyant bound.
+    path : str or path-like
+        File to write (atomically).
+    title : str
+        Figure title.
+    """
+    n = len(ratios)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 5), sharey=True, squeeze=False)
+    for ax, (scenario, by_ctrl) in zip(axes[0], ratios.items(), strict=True):
+        labels = list(by_ctrl)
+        loads = sorted({load for v in by_ctrl.values() for load in v})
+        width = 0.8 / max(len(loads), 1)
+        for j, load in enumerate(loads):
+            vals = [by_ctrl[c].get(load, np.nan) for c in labels]
+            ax.bar(np.arange(len(labels)) + (j - (len(loads) - 1) / 2) * width, vals, width,
+                   label=f"{load:g} kg")
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.set_yscale("log")
+        ax.set_xticks(np.arange(len(labels)))
+        ax.set_xticklabels(labels, rotation=60, ha="right", fontsize=7)
+        ax.set_title(scenario, fontsize=9)
+        ax.grid(True, axis="y", which="both", alpha=0.3)
+    axes[0, 0].set_ylabel("cost / clairvoyant bound [-] (log; 1 = physically best)")
+    axes[0, 0].legend(fontsize=7, title="load")
+    finish_figure(fig, path, title)
+
+
+def plot_certificate(loads_kg: Sequence[float], panels: Sequence[tuple[str, Sequence[float],
+                                                                    float | None, str]],
+                     path: str | os.PathLike[str], title: str = "") -> None:
+    """True norm against load (python-control) with the certified bound over the envelope.
+
+    ``panels``: ``(label, true values, bound or None, unit)`` per norm.
+
+    Parameters
+    ----------
+    loads_kg : sequence of float
+        Passenger loads, kg.
+    panels : Sequence[tuple[str, sequence of float, float or None, str]]
+        (title, true norm at each load, certified bound or None, unit) per panel.
+    path : str or path-like
+        File to write (atomically).
+    title : str
+        Figure title.
+    """
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), squeeze=False)
+    for ax, (label, values, bound, unit) in zip(axes[0], panels, strict=True):
+        ax.plot(loads_kg, values, "o-", ms=4, label="true norm (python-control)")
+        if bound is not None:
+            ax.axhline(bound, color="C3", lw=1.5, label=f"certified bound {bound:.4g}")
+        else:
+            ax.text(0.5, 0.9, "no certificate", transform=ax.transAxes, ha="center",
+                    color="C3")
+        ax.set_xlabel("passenger load [kg]")
+        ax.set_ylabel(f"{label} [{unit}]")
+        ax.set_ylim(bottom=0)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+    finish_figure(fig, path, title)
