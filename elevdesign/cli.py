@@ -51,6 +51,12 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--load", type=float, default=None, metavar="KG",
                      help="passenger load in kg (default: load.nominal_kg of the problem)")
 
+    sta = sub.add_parser("static", help="quasi-static load cases (eccentric load, sill loading, "
+                                        "misalignment, side force): stroke and force at every "
+                                        "shoe, STATIC.md + static.json")
+    _add_problem_args(sta)
+    sta.add_argument("--out", default=None, metavar="DIR", help="output folder (default: print only)")
+
     rep = sub.add_parser("reproduce", help="the paper's study on our model: figures + REPORT.md")
     rep.add_argument("problem", nargs="?", default=None,
                      help="problem file (default: the bundled problems/paper.toml)")
@@ -114,6 +120,15 @@ def _run(args: argparse.Namespace) -> int:
                   f"max p-p = {rq.max_peak_to_peak_mg:.2f} mg (Wd-weighted)")
         for path in paths:
             print(f"wrote {path}")
+        return 0
+    if args.command == "static":
+        from .analysis.static import static_load_cases
+        from .report.static import static_table, write_static
+        report = static_load_cases(problem)
+        print("\n".join(static_table(report)))
+        if args.out:
+            for path in write_static(report, args.out):
+                print(f"wrote {path}")
         return 0
     if args.command == "reproduce":
         from .report.reproduce import write_reproduction

@@ -78,7 +78,10 @@ def test_sample_and_hold_equals_discrete_closed_loop():
             fk = ctrl.gain @ (Cm @ x)
         xs.append(x)
         x = sysd.Ad @ x + sysd.Bd @ np.r_[exc.rail_m[k], fk]
-    np.testing.assert_allclose(res.states[0, 0], np.array(xs), rtol=0, atol=1e-15)
+    # round-off level: 1e-13 of the largest state (the states reach ~0.1; the simulator
+    # sums the same products in another order)
+    xs = np.array(xs)
+    np.testing.assert_allclose(res.states[0, 0], xs, rtol=0, atol=1e-13 * np.abs(xs).max())
 
 
 def test_batched_closed_loop_equals_single_runs():

@@ -120,3 +120,27 @@ def test_optimiser_recovers_h2_optimal_damping_of_one_dof():
     assert c_opt == pytest.approx(np.sqrt(k * m), rel=0.01)
     wn = np.sqrt(k / m)
     assert res.best.objective == pytest.approx(wn * (0.5 + 1 / 2.0), rel=1e-4)
+
+
+def test_ride_covariance_agrees_with_a_kronecker_solve(paper, monkeypatch):
+    # The verification's ride covariance (balanced Bartels-Stewart) against the plain
+    # Kronecker-product linear solve of A P + P A' = Q, on the stiff ride system of the full
+    # car (condition number ~1e9): scipy's unbalanced solve missed by 3e-6 here.
+    import elevdesign.design.verify as verify
+
+    seen = {}
+    real = verify._lyapunov
+
+    def spy(A, Q):
+        seen["A"], seen["Q"] = A, Q
+        return real(A, Q)
+
+    monkeypatch.setattr(verify, "_lyapunov", spy)
+    verify.exact_terms(paper, variable_values(paper), [1600.0], False)
+    A, Q = seen["A"], seen["Q"]
+    n = A.shape[0]
+    kron = np.kron(np.eye(n), A) + np.kron(A, np.eye(n))
+    P_ref = np.linalg.solve(kron, Q.reshape(-1)).reshape(n, n)
+    P = real(A, Q)
+    assert np.linalg.cond(A) > 1e8
+    np.testing.assert_allclose(P, P_ref, rtol=0, atol=1e-11 * np.abs(P_ref).max())

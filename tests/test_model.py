@@ -107,7 +107,9 @@ def test_translation_mode_matches_series_spring_formula(paper):
     # frequency of the symmetric car is close to sqrt(4 ke kr / (ke + kr) / m) / 2 pi once
     # the tilt coupling (a != b) is removed by setting a = b and the dampers are removed
     # (with ce the series spring-damper is no longer a plain spring).
-    problem = short_problem(extra=("car.a_m=2.3", "car.b_m=2.3", "shoes.ce_x=0", "shoes.ce_y=0"))
+    # Gravity off: the rope hitch couples x to tilt (its own closed forms are tested below).
+    problem = short_problem(extra=("car.a_m=2.3", "car.b_m=2.3", "shoes.ce_x=0", "shoes.ce_y=0",
+                                   "suspension.gravity_m_s2=0"))
     plant = build_plant(problem, 0.0, roller_mass1_kg=1e-3, roller_mass2_kg=1e-3,
                         roller_mass3_kg=1e-3, roller_mass4_kg=1e-3)
     ke, kr, m = 4e4, 1e5, 2384.0

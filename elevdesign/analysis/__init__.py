@@ -1,5 +1,5 @@
 """Analysis of results and plants: signal metrics, ISO 2631-1 Wd ride quality (A95), actuator
-effort, modal analysis.
+effort, modal analysis, quasi-static load cases (eccentric loads, sill loading, misalignment).
 """
 
 from .._lazy import lazy_exports
@@ -9,4 +9,5 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "ride_quality": ['RideQuality', 'ride_quality', 'wd_filter', 'wd_gain', 'wd_zpk'],
     "effort": ['MotorEffort', 'EffortMetrics', 'effort_metrics'],
     "modal": ['Mode', 'modal_analysis'],
+    "static": ['StaticResult', 'StaticReport', 'static_response', 'static_load_cases'],
 })

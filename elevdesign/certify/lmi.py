@@ -2,13 +2,15 @@
 
 The system (scaled so that its entries are of order 1..100)::
 
-    E(s) x' = A x + B w,     E(s) = E0 + s E1,  s in [0, 1]
+    E(s) x' = A(s) x + B w,  E(s) = E0 + s E1,  A(s) = A + s A1,  s in [0, 1]
     z = C x + S a,           a = the rates of the rows ``acc_rows``' states (accelerations)
 
 Lyapunov function ``V = (E x)' P(s) (E x)`` -- a quadratic form in positions and momenta with
 ``P(s) = P0 + s P1`` (``lyapunov="affine"``; ``"common"``: ``P1 = 0``). With ``xi = E x``,
 ``xi' = A x + B w``, so ``V' = 2 (E x)' P(s) (A x + B w)``: every condition below is a matrix
-polynomial in ``s`` of degree <= 2. Accelerations enter through Finsler's lemma: ``a`` obeys
+polynomial in ``s`` of degree <= 2, or <= 3 when ``A`` depends on the load too (gravity: the
+hitch's stiffness grows with the suspended mass, ``A1 != 0``). Accelerations enter through
+Finsler's lemma: ``a`` obeys
 ``E_aa(s) a = A_a x + B_a w`` (the momentum rows), so ``q' Phi q < 0`` on that subspace iff
 ``Phi + He(G Lambda(s)) < 0`` for some ``G`` (kept constant in ``s``: conservative, see
 docs/CERTIFICATES.md). A condition
@@ -16,7 +18,12 @@ docs/CERTIFICATES.md). A condition
 ``F(s) = (1 - s) F(0) + s F(1) - s (1 - s) F2 <= (1 - s) F(0) + s F(1) + tau / 4`` when
 ``F2 >= -tau I`` (relaxed multi-convexity, ``tau >= 0`` a variable, so the problem stays
 strictly feasible); the a-posteriori check uses the same inequality with the eigenvalues of
-the returned matrices.
+the returned matrices. For degree 3 (``A1 != 0``) the condition is imposed on the four
+Bernstein coefficients of ``F(s)`` on [0, 1] (``F(s)`` is their convex combination, so all
+four ``< -margin I`` gives ``F(s) < -margin I`` on the segment). The condition is
+multi-affine in ``(s_E, s_P, s_A)`` (each of ``E``, ``P``, ``A`` at its own ``s``), so the
+k-th coefficient is the mean of its values at the cube's corners with k coordinates at 1: a
+positive average, no cancellation. The a-posteriori check uses the same coefficients.
 
 - H-infinity: ``V' + |z|^2 - mu |w|^2 < 0``  =>  ``||G||_inf <= sqrt(mu)`` at every ``s``.
 - H2 (observability form, ``w = 0``): ``V' + |z|^2 < 0`` and ``trace(B' P(s) B) <= nu``
@@ -60,6 +67,7 @@ class AffineSystem:
     ``E[acc_rows][:, acc_rows] a = A[acc_rows] x + B[acc_rows] w``, and ``E[acc_rows]`` has no
     other columns). ``S`` may be None (no acceleration output). ``A_vertices``: further vertices
     of a polytope of ``A`` (the certificate covers every ``A`` in their hull with ``A``).
+    ``A1``: the load slope of every vertex, ``A(s) = A_v + s A1`` (None: ``A`` constant).
     """
 
     E0: np.ndarray
@@ -70,6 +78,23 @@ class AffineSystem:
     S: np.ndarray | None = None
     acc_rows: np.ndarray | None = None
     A_vertices: tuple[np.ndarray, ...] = ()
+    A1: np.ndarray | None = None
+
+    def A_at(self, A: Any, s: float) -> Any:
+        """Vertex ``A`` (array or expression) at load fraction ``s``.
+
+        Parameters
+        ----------
+        A : numpy.ndarray or cvxpy expression
+            One vertex of the ``A`` polytope at ``s = 0``.
+        s : float
+            Position in the load envelope, 0 (empty) to 1 (rated).
+
+        Returns
+        -------
+        numpy.ndarray or cvxpy expression
+        """
+        return A if self.A1 is None or s == 0.0 else A + s * self.A1
 
     @property
     def all_A(self) -> tuple[np.ndarray, ...]:
@@ -102,7 +127,7 @@ class AffineSystem:
             Position in the load envelope, 0 (empty) to 1 (rated).
         """
         E = self.E(s)
-        Ax = np.linalg.solve(E, self.A)
+        Ax = np.linalg.solve(E, self.A_at(self.A, s))
         Bx = np.linalg.solve(E, self.B)
         C, D = self.C.copy(), np.zeros((self.C.shape[0], self.B.shape[1]))
         if self.S is not None:
@@ -190,7 +215,7 @@ def _unstable_at(sys: AffineSystem, samples: int = 21) -> tuple[float, int] | No
     (vertex 0: ``A``, then ``A_vertices``)."""
     for s in np.linspace(0.0, 1.0, samples):
         for v, A in enumerate(sys.all_A):
-            if np.linalg.eigvals(np.linalg.solve(sys.E(s), A)).real.max() >= 0:
+            if np.linalg.eigvals(np.linalg.solve(sys.E(s), sys.A_at(A, s))).real.max() >= 0:
                 return float(s), v
     return None
 
@@ -209,18 +234,25 @@ class _Pieces:
         self.na = 0 if sys.S is None else len(sys.acc_rows)
         self.Zx, self.Za = sys.C, sys.S        # z = Zx x + Za a
 
-    def lam(self, s: float, A: np.ndarray | None = None) -> np.ndarray:
-        """``Lambda(s) = [-A_a, -B_a, E_aa(s)]`` (in the variables of ``kind``)."""
+    def lam(self, s: float, A: np.ndarray | None = None,
+            corner: tuple[float, float, float] | None = None) -> np.ndarray:
+        """``Lambda(s) = [-A_a, -B_a, E_aa(s)]`` (in the variables of ``kind``); ``corner``
+        = ``(s_E, s_P, s_A)`` evaluates each factor at its own ``s``."""
+        s_e, _, s_a = corner or (s, s, s)
         r = self.sys.acc_rows
         A = self.sys.A if A is None or not isinstance(A, np.ndarray) else A
-        E = self.sys.E(s)[np.ix_(r, r)]
+        A = self.sys.A_at(A, s_a)
+        E = self.sys.E(s_e)[np.ix_(r, r)]
         cols = [-A[r]] + ([-self.sys.B[r]] if self.kind == "hinf" else []) + [E]
         return np.hstack(cols)
 
     def matrix(self, P: Any, mu: Any, G: Any, s: float, quadratic_only: bool = False,
-               A: Any = None) -> Any:
+               A: Any = None, corner: tuple[float, float, float] | None = None) -> Any:
         """The condition's matrix at ``s`` (or only its ``s^2`` coefficient); ``A`` replaces
-        the system's (e.g. a closed loop with a gain variable)."""
+        the system's (e.g. a closed loop with a gain variable). ``corner = (s_E, s_P, s_A)``
+        evaluates ``E``, ``P`` and ``A`` each at its own ``s``: the matrix is multi-affine in
+        the three, and its values at the corners give the Bernstein coefficients of ``F(s)``."""
+        s_e, s_p, s_a = corner or (s, s, s)
         sys, n, nw, na = self.sys, self.n, self.nw, self.na
         A = sys.A if A is None else A
         P0, P1 = P
@@ -231,9 +263,9 @@ class _Pieces:
             EPB = E.T @ Pm @ sys.B
             zero_z = True
         else:
-            E = sys.E(s)
-            Pm = P0 + s * P1
-            EPA = E.T @ Pm @ A
+            E = sys.E(s_e)
+            Pm = P0 + s_p * P1
+            EPA = E.T @ Pm @ sys.A_at(A, s_a)
             EPB = E.T @ Pm @ sys.B
             zero_z = False
         blocks_x = EPA + EPA.T
@@ -266,7 +298,7 @@ class _Pieces:
                 lam1[:, -na:] = self.sys.E1[np.ix_(r, r)]
                 GL = G1 @ lam1
             else:
-                GL = (G0 + s * G1) @ self.lam(s, A)
+                GL = (G0 + s_p * G1) @ self.lam(s, A, corner)
             mat.add_full(GL + GL.T)
         return mat.build()
 
@@ -343,6 +375,56 @@ _TRY = {
 }
 
 
+#: corners (s_E, s_P, s_A) of the unit cube with k coordinates at 1, k = 0..3: the mean of a
+#: multi-affine matrix over them is the k-th Bernstein coefficient of its diagonal cubic
+_CORNERS = tuple(tuple(c for c in itertools.product((0.0, 1.0), repeat=3) if sum(c) == k)
+                 for k in range(4))
+
+
+def _bernstein(pieces: _Pieces, P: Any, mu: Any, G: Any, A: Any) -> list[Any]:
+    """The four Bernstein coefficient matrices of the cubic condition ``F(s)`` on [0, 1]
+    (positive averages of corner values: no cancellation)."""
+    return [sum(_sym(pieces.matrix(P, mu, G, 0.0, A=A, corner=c)) for c in group) / len(group)
+            for group in _CORNERS]
+
+
+def _segment_constraints(pieces: _Pieces, P: Any, mu: Any, G: Any, A: Any, level: Any,
+                         tau: Any, dim_q: int, convexity: bool = True) -> list[Any]:
+    """cvxpy constraints giving ``F(s) + level I < 0`` for every ``s`` in [0, 1]: relaxed
+    multi-convexity for degree 2 (``tau``; ``convexity`` False when the ``s^2`` coefficient
+    is zero, a common Lyapunov matrix), Bernstein coefficients for degree 3."""
+    eye = np.eye(dim_q)
+    if pieces.sys.A1 is None:
+        cons = [_sym(pieces.matrix(P, mu, G, s, A=A)) + (level + tau / 4) * eye << 0
+                for s in (0.0, 1.0)]
+        if convexity:
+            cons.append(_sym(pieces.matrix(P, mu, G, 0.0, quadratic_only=True, A=A))
+                        + tau * eye >> 0)
+        return cons
+    return [b + level * eye << 0 for b in _bernstein(pieces, P, mu, G, A)]
+
+
+def _segment_worst(pieces: _Pieces, P: tuple[np.ndarray, np.ndarray], G: Any, mu: Any,
+                   A: np.ndarray) -> tuple[float, list[float]]:
+    """Numeric bound on the largest eigenvalue of ``F(s)`` over [0, 1] (the same relaxation
+    as :func:`_segment_constraints`), and the condition numbers of the matrices checked."""
+    if pieces.sys.A1 is None:
+        lam, conds = [], []
+        for s in (0.0, 1.0):
+            ev = np.linalg.eigvalsh(_sym(pieces.matrix(P, mu, G, s, A=A)))
+            lam.append(ev.max())
+            conds.append(np.abs(ev).max() / max(np.abs(ev).min(), 1e-300))
+        quad = np.linalg.eigvalsh(_sym(pieces.matrix(P, mu, G, 0.0, quadratic_only=True,
+                                                     A=A))).min()
+        return max(lam) + max(0.0, -quad) / 4.0, conds
+    worst, conds = -np.inf, []
+    for b in _bernstein(pieces, P, mu, G, A):
+        ev = np.linalg.eigvalsh(b)
+        worst = max(worst, ev.max())
+        conds.append(np.abs(ev).max() / max(np.abs(ev).min(), 1e-300))
+    return worst, conds
+
+
 def _certify(sys: AffineSystem, kind: str, lyapunov: str, solver: str, margin: float,
              center_mu: float | None = None) -> Certificate:
     if lyapunov not in ("affine", "common"):
@@ -374,19 +456,16 @@ def _certify(sys: AffineSystem, kind: str, lyapunov: str, solver: str, margin: f
     G = (cp.Variable((dim_g, na)), np.zeros((dim_g, na))) if na else None
     # multi-convexity, relaxed so the problem stays strictly feasible: F2 >= -tau I and the
     # vertices below -(margin + tau / 4) I give F(s) < -margin I on the whole segment
-    tau = cp.Variable(nonneg=True) if lyapunov == "affine" else cp.Constant(0.0)
+    tau = cp.Variable(nonneg=True) if lyapunov == "affine" and sys.A1 is None \
+        else cp.Constant(0.0)
     cons = []
+    for A in sys.all_A:
+        cons += _segment_constraints(pieces, (P0, P1), mu, G, A, margin + slack, tau, dim_q,
+                                     convexity=lyapunov == "affine")
     for s in (0.0, 1.0):
-        for A in sys.all_A:
-            M = pieces.matrix((P0, P1), mu, G, s, A=A)
-            cons.append(_sym(M) + (margin + tau / 4 + slack) * np.eye(dim_q) << 0)
         cons.append(P0 + s * P1 >> margin * np.eye(n))
         if kind == "h2":
             cons.append(cp.trace(sys.B.T @ (P0 + s * P1) @ sys.B) <= nu)
-    if lyapunov == "affine":
-        for A in sys.all_A:
-            cons.append(_sym(pieces.matrix((P0, P1), mu, G, 0.0, quadratic_only=True, A=A))
-                        + tau * np.eye(dim_q) >> 0)
     objective = mu if kind == "hinf" else (nu if kind == "h2" else cp.Constant(0.0))
     if center_mu is not None:      # the most strictly feasible P at a fixed bound
         cons.append(slack <= 10.0)
@@ -433,15 +512,10 @@ def _worst(pieces: _Pieces, P: tuple[np.ndarray, np.ndarray], G: np.ndarray | No
            mu: float | None) -> tuple[float, float]:
     """(largest eigenvalue bound over s in [0, 1], condition number of the vertex LMIs)."""
     worst, conds = -np.inf, []
-    for A in pieces.sys.all_A:          # each vertex of A: its own multi-convexity bound
-        lam = []
-        for s in (0.0, 1.0):
-            ev = np.linalg.eigvalsh(_sym(pieces.matrix(P, mu, G, s, A=A)))
-            lam.append(ev.max())
-            conds.append(np.abs(ev).max() / max(np.abs(ev).min(), 1e-300))
-        quad = np.linalg.eigvalsh(_sym(pieces.matrix(P, mu, G, 0.0, quadratic_only=True,
-                                                     A=A))).min()
-        worst = max(worst, max(lam) + max(0.0, -quad) / 4.0)
+    for A in pieces.sys.all_A:          # each vertex of A: its own bound over the segment
+        w, c = _segment_worst(pieces, P, G, mu, A)
+        worst = max(worst, w)
+        conds += c
     return worst, max(conds)
 
 
@@ -491,6 +565,8 @@ def split_blocks(sys: AffineSystem) -> list[AffineSystem]:
     link = (sys.E0 != 0) | (sys.E1 != 0)
     for A in sys.all_A:
         link = link | (A != 0)
+    if sys.A1 is not None:
+        link = link | (sys.A1 != 0)
     link = link | link.T
     extra = [np.flatnonzero(col) for col in (sys.B != 0).T]
     rows = sys.C != 0
@@ -520,7 +596,8 @@ def split_blocks(sys: AffineSystem) -> list[AffineSystem]:
         blocks.append(AffineSystem(sys.E0[np.ix_(st, st)], sys.E1[np.ix_(st, st)],
                                    sys.A[np.ix_(st, st)], sys.B[np.ix_(st, ins)],
                                    sys.C[np.ix_(outs, st)], S, acc,
-                                   tuple(A[np.ix_(st, st)] for A in sys.A_vertices)))
+                                   tuple(A[np.ix_(st, st)] for A in sys.A_vertices),
+                                   None if sys.A1 is None else sys.A1[np.ix_(st, st)]))
     return blocks
 
 
@@ -558,7 +635,8 @@ def _regularised(sys: AffineSystem, eps: float) -> AffineSystem:
     compensation hides from the car -- makes the H2 LMI degenerate)."""
     C = np.vstack([sys.C, eps * np.eye(sys.n)])
     S = None if sys.S is None else np.vstack([sys.S, np.zeros((sys.n, sys.S.shape[1]))])
-    return AffineSystem(sys.E0, sys.E1, sys.A, sys.B, C, S, sys.acc_rows, sys.A_vertices)
+    return AffineSystem(sys.E0, sys.E1, sys.A, sys.B, C, S, sys.acc_rows, sys.A_vertices,
+                        sys.A1)
 
 
 def _one_block(sys: AffineSystem, kind: str, lyapunov: str, solver: str, margin: float
@@ -657,7 +735,7 @@ def stability_certificate(sys: AffineSystem, lyapunov: str = "affine",
         answer).
     """
     bare = AffineSystem(sys.E0, sys.E1, sys.A, sys.B * 0, np.zeros((0, sys.n)),
-                        A_vertices=sys.A_vertices)
+                        A_vertices=sys.A_vertices, A1=sys.A1)
     return _by_blocks(bare, "stability", lyapunov, solver, margin, split)
 
 
@@ -679,12 +757,7 @@ def gain_step(sys: AffineSystem, B_u: np.ndarray, cert: Certificate, solver: str
     tau = cp.Variable(nonneg=True)
     A = sys.A - B_u @ dK
     dim_q = pieces.size()
-    cons = []
-    for s in (0.0, 1.0):
-        cons.append(_sym(pieces.matrix(P, mu, G, s, A=A)) + (margin + tau / 4) * np.eye(dim_q)
-                    << 0)
-    cons.append(_sym(pieces.matrix(P, mu, G, 0.0, quadratic_only=True, A=A))
-                + tau * np.eye(dim_q) >> 0)
+    cons = _segment_constraints(pieces, P, mu, G, A, margin, tau, dim_q)
     if gain_norm_limit is not None:
         cons.append(cp.norm(dK, "fro") <= gain_norm_limit)
     if force is not None:

@@ -139,7 +139,26 @@ def _scales(desc: LoadDescriptor) -> tuple[np.ndarray, np.ndarray]:
 def affine_system(desc: LoadDescriptor, A_cl: np.ndarray, output: str,
                   A_vertices: tuple[np.ndarray, ...] = ()) -> AffineSystem:
     """The scaled certificate system of a closed loop for an output channel (``A_vertices``:
-    further closed-loop ``A`` of the same descriptor, e.g. ke/ce tolerance corners)."""
+    further closed-loop ``A`` of the same descriptor, e.g. ke/ce tolerance corners).
+
+    Parameters
+    ----------
+    desc : LoadDescriptor
+        The car in body-fixed coordinates, affine in the load.
+    A_cl : numpy.ndarray
+        Closed-loop ``A`` at the empty end of the envelope (the controller adds a
+        load-independent term to ``desc.A``, so at the full end it is ``A_cl + desc.A1``).
+    output : str
+        Performance channel (see :data:`~elevdesign.problem.choices.CERTIFIED_OUTPUTS`).
+    A_vertices : tuple of numpy.ndarray
+        Further closed-loop ``A`` at the empty end.
+
+    Returns
+    -------
+    AffineSystem
+        With ``A1 = desc.A1`` (scaled) when gravity makes ``A`` depend on the load: every
+        vertex moves by the same ``s A1`` (the controller's terms do not depend on the load).
+    """
     if output not in CERTIFIED_OUTPUTS:
         raise ModelError(f"output {output!r}: choose one of {', '.join(CERTIFIED_OUTPUTS)}")
     S, R = _scales(desc)
@@ -147,14 +166,15 @@ def affine_system(desc: LoadDescriptor, A_cl: np.ndarray, output: str,
     E0, E1 = Rd @ desc.E0 @ Sd, Rd @ desc.E1 @ Sd
     A = Rd @ A_cl @ Sd
     extra = tuple(Rd @ Av @ Sd for Av in A_vertices)
+    A1 = Rd @ desc.A1 @ Sd if np.any(desc.A1) else None
     B = Rd @ desc.B_w * _RAIL_MM
     if output == "displacement":
         names = [f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4)]
         C = 1e3 * desc.signal_rows(names) @ Sd
-        return AffineSystem(E0, E1, A, B, C, A_vertices=extra)
+        return AffineSystem(E0, E1, A, B, C, A_vertices=extra, A1=A1)
     rows = np.arange(_NQ, 2 * _NQ)
     Sacc = desc.floor_acceleration @ np.diag(S[rows])
-    return AffineSystem(E0, E1, A, B, np.zeros((2, desc.n_states)), Sacc, rows, extra)
+    return AffineSystem(E0, E1, A, B, np.zeros((2, desc.n_states)), Sacc, rows, extra, A1)
 
 
 def tolerance_corners(ke_tolerance: float, ce_tolerance: float) -> list[tuple[float, float]]:

@@ -25,6 +25,7 @@ from ..analysis.metrics import signal_metrics
 from ..analysis.ride_quality import wd_zpk
 from ..control.factory import active_axes, actuator_model, pd_controller
 from ..control.laws import PDCompensationController
+from ..errors import ModelError
 from ..model.car_model import AXES, SHOES
 from ..model.plant import Plant, build_plants, car_parameters, uniform_shoe_parameters
 from ..problem.specs import PDSpec, Problem
@@ -77,6 +78,39 @@ def design_pd_controller(problem: Problem, values: np.ndarray) -> PDCompensation
                          ce_N_s_m=[v[f"ce_{ax}"] for ax in axes], gains=gains)
 
 
+#: largest backward error accepted from the Lyapunov solve (residual relative to |A||P| + |Q|,
+#: in the balanced coordinates)
+LYAPUNOV_RESIDUAL = 1e-12
+
+
+def _lyapunov(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """``P`` with ``A P + P A' = Q``, solved in balanced coordinates.
+
+    The ride system is stiff and badly scaled (the rail shaping's corner against the Wd
+    low-pass, the rollers and, in a closed loop, the motor lag: condition numbers up to
+    ~1e13), and scipy's Bartels-Stewart on it is backward stable but loses up to 5 digits
+    forward (the ride RMS moved by 1e-5 relative; measured against a Kronecker solve).
+    A diagonal similarity (scipy's ``matrix_balance``, no permutation) brings the condition
+    number to ~1e4; the solution there agrees with the Kronecker solve to 1e-13. One step of
+    iterative refinement follows; a backward error above :data:`LYAPUNOV_RESIDUAL` is refused
+    rather than reported.
+    """
+    _, (scale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    Ab = A / scale[:, None] * scale[None, :]
+    Qb = Q / scale[:, None] / scale[None, :]
+    P = scipy.linalg.solve_continuous_lyapunov(Ab, Qb)
+    R = Qb - (Ab @ P + P @ Ab.T)
+    P = P + scipy.linalg.solve_continuous_lyapunov(Ab, R)
+    P = 0.5 * (P + P.T)
+    backward = float(np.abs(Qb - (Ab @ P + P @ Ab.T)).max()
+                     / (2 * np.abs(Ab).max() * np.abs(P).max() + np.abs(Qb).max()))
+    if not np.isfinite(backward) or backward > LYAPUNOV_RESIDUAL:
+        raise ModelError(f"the ride covariance (continuous Lyapunov equation) did not solve "
+                         f"accurately: backward error {backward:.1e} > {LYAPUNOV_RESIDUAL:g}; "
+                         "the closed loop is nearly unstable or badly scaled")
+    return P * scale[:, None] * scale[None, :]
+
+
 def _ride_h2(plant: Plant, problem: Problem, gain: np.ndarray | None,
              meas_idx: list[int], lag_s: float
              ) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
@@ -117,7 +151,7 @@ def _ride_h2(plant: Plant, problem: Problem, gain: np.ndarray | None,
         big[s0:s0 + nw, :nz] = Bw @ acc[k][None, :]
     G = np.zeros((N, N))
     G[nz:nz + rail.size, nz:nz + rail.size] = q * np.eye(rail.size)
-    P = scipy.linalg.solve_continuous_lyapunov(big, -G)
+    P = _lyapunov(big, -G)
     out = {}
     for k, ax in enumerate(AXES):
         s0 = nz + rail.size + k * nw

@@ -25,7 +25,20 @@ Elements per shoe and axis: spring ``ke`` and damper ``ce`` between car point an
 roller; roller tyre ``kr`` (and damping ``cr``) between roller and rail. The rail
 displacement at the shoe is the excitation. An actuator force ``f`` acts between
 car point and roller, positive pushing the car in +axis and the roller in -axis.
-Gravity and the hoisting ropes are not modelled (as in the paper).
+
+Gravity and the ropes (not in the paper): the car hangs from its ropes at a hitch point
+``r_h`` (relative to the combined centre of mass); the ropes of free length ``L`` are
+inextensible and their upper end fixed, so the hitch rises ``|u_h|^2 / (2 L)`` when it moves
+``u_h`` sideways, and the centre of mass sits ``c = -r_h`` from the hitch. The gravity
+potential ``V_g = m g (|u_h|^2 / (2 L) + (phi x c)_z + (phi x (phi x c))_z / 2)`` (second
+order in the small rotations) gives the pendulum stiffness ``m g / L`` in translation, the
+restoring stiffness ``m g h`` in pitch and tilt (``h``: hitch height above the centre of
+mass), and -- when the centre of mass is not below the hitch (an eccentric load) -- a
+constant moment, the linear term ``F_0`` of the equations (see
+:mod:`elevdesign.model.lagrange`). Body loads ``b = (F_x, F_y, M_x, M_y, M_z)`` (N, N m) act
+on the car at its centre of mass, for quasi-static load cases. The dynamic equations are
+about the static equilibrium; roller masses, rope mass and travelling cables are left out of
+the gravity terms.
 """
 
 from __future__ import annotations
@@ -53,7 +66,7 @@ from .signals import (
 
 __all__ = [
     "SHOES", "AXES", "COORDINATES", "PARAMETER_NAMES", "RAIL_INPUTS", "FORCE_INPUTS",
-    "OUTPUT_NAMES", "STATE_NAMES", "RotationSigns", "CarModel", "build_car_model",
+    "OUTPUT_NAMES", "STATE_NAMES", "BODY_LOADS", "RotationSigns", "CarModel", "build_car_model",
     "per_shoe_parameter",
 ]
 
@@ -64,6 +77,9 @@ SHOE_LAYOUT: dict[int, tuple[str, int]] = {1: ("top", -1), 2: ("bottom", -1),
 COORDINATES: tuple[str, ...] = tuple(c.name for c in COORDINATE_SIGNALS)
 _BODY = ("mass_kg", "Jxx_kg_m2", "Jyy_kg_m2", "Jzz_kg_m2", "Jxy_kg_m2", "Jxz_kg_m2",
          "Jyz_kg_m2", "cg_x_m", "cg_y_m", "a_m", "b_m", "d_m")
+#: gravity and suspension: hitch x, y relative to the car centreline, z above the combined
+#: centre of mass; free rope length
+_SUSPENSION = ("gravity_m_s2", "hitch_x_m", "hitch_y_m", "hitch_z_m", "rope_length_m")
 _PER_SHOE = ("roller_mass_kg",)
 _PER_SHOE_AXIS = ("ke_N_m", "ce_N_s_m", "kr_N_m", "cr_N_s_m")
 
@@ -99,7 +115,11 @@ PARAMETER_NAMES: tuple[str, ...] = (
     _BODY
     + tuple(per_shoe_parameter("roller_mass_kg", i) for i in SHOES)
     + tuple(per_shoe_parameter(k, i, ax) for k in _PER_SHOE_AXIS for ax in AXES for i in SHOES)
+    + _SUSPENSION
 )
+#: body loads on the car at its centre of mass (quasi-static cases)
+BODY_LOADS: tuple[str, ...] = ("force_x_N", "force_y_N", "moment_x_N_m", "moment_y_N_m",
+                               "moment_z_N_m")
 RAIL_INPUTS: tuple[str, ...] = tuple(at_shoe("rail", ax, i).name for ax in AXES for i in SHOES)
 FORCE_INPUTS: tuple[str, ...] = tuple(at_shoe("force", ax, i).name for ax in AXES for i in SHOES)
 STATE_NAMES: tuple[str, ...] = COORDINATES + tuple(velocity_state(c).name
@@ -146,7 +166,11 @@ class CarModel:
         ``params -> (M, C, K, B_w, B_wd, B_f)``.
     energy_function : casadi.Function
         ``(q, qd, w, wd, params) -> (T, V, 2 D)``: kinetic and potential energy (J)
-        and dissipated power (W), evaluated from the energy expressions themselves.
+        and dissipated power (W), evaluated from the energy expressions themselves (``V``
+        of the motion about the static equilibrium: without the linear term ``-F_0 q``).
+    static_function : casadi.Function
+        ``params -> (K, B_w, B_b, F_0)``: the static equilibrium ``K q = F_0 + B_w w + B_b b``
+        (rail offsets ``w``, m; body loads ``b`` in :data:`BODY_LOADS` order).
     """
 
     system: EnergySystem
@@ -155,11 +179,17 @@ class CarModel:
     state_space_function: ca.Function
     matrices_function: ca.Function
     energy_function: ca.Function
+    static_function: ca.Function
 
 
 def _cross_xy(phi: ca.SX, r: tuple[ca.SX, ca.SX, ca.SX]) -> tuple[ca.SX, ca.SX]:
     """x and y components of phi x r."""
     return phi[1] * r[2] - phi[2] * r[1], phi[2] * r[0] - phi[0] * r[2]
+
+
+def _cross(a: tuple, b: tuple) -> tuple:
+    """a x b for 3-tuples."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 @lru_cache(maxsize=8)
@@ -244,8 +274,23 @@ def build_car_model(signs: RotationSigns = RotationSigns()) -> CarModel:
             velocities[(ax, i)] = ud[ax]
             accelerations[(ax, i)] = udd[ax]
 
+    # Gravity on the car hung from its ropes (module docstring): the rise of the centre of
+    # mass to second order in the hitch's sideways motion and the rotations
+    r_h = (par["hitch_x_m"] - par["cg_x_m"], par["hitch_y_m"] - par["cg_y_m"], par["hitch_z_m"])
+    c = tuple(-v for v in r_h)
+    phi = rotation(q)
+    phi_t = (phi[0], phi[1], phi[2])
+    hitch_x, hitch_y = point(q, r_h)
+    rise = ((hitch_x ** 2 + hitch_y ** 2) / (2 * par["rope_length_m"])
+            + _cross(phi_t, c)[2] + 0.5 * _cross(phi_t, _cross(phi_t, c))[2])
+    potential += par["mass_kg"] * par["gravity_m_s2"] * rise
+
+    b = ca.SX.sym("b", len(BODY_LOADS))
+    body_work = b[0] * q[0] + b[1] * q[1] + ca.dot(b[2:5], phi)
+
     system = EnergySystem(q=q, qd=qd, w=w, wd=wd, f=f, params=p, kinetic=kinetic,
-                          potential=potential, dissipation=dissipation, virtual_work=virtual_work)
+                          potential=potential, dissipation=dissipation, virtual_work=virtual_work,
+                          body=b, body_work=body_work)
     matrices = second_order_matrices(system)
 
     floor = (-par["cg_x_m"], -par["cg_y_m"], -par["b_m"])
@@ -267,9 +312,13 @@ def build_car_model(signs: RotationSigns = RotationSigns()) -> CarModel:
         [matrices.M, matrices.C, matrices.K, matrices.B_w, matrices.B_wd, matrices.B_f],
         ["params"], ["M", "C", "K", "B_w", "B_wd", "B_f"])
     energy_function = ca.Function("car_energy", [q, qd, w, wd, p],
-                                  [kinetic, potential, 2 * dissipation],
+                                  [kinetic, potential + ca.dot(matrices.F_0, q), 2 * dissipation],
                                   ["q", "qd", "w", "wd", "params"],
                                   ["kinetic_J", "potential_J", "dissipated_power_W"])
+    static_function = ca.Function("car_static", [p],
+                                  [matrices.K, matrices.B_w, matrices.B_b, matrices.F_0],
+                                  ["params"], ["K", "B_w", "B_b", "F_0"])
     return CarModel(system=system, matrices=matrices, state_space=ss,
                     state_space_function=state_space_function,
-                    matrices_function=matrices_function, energy_function=energy_function)
+                    matrices_function=matrices_function, energy_function=energy_function,
+                    static_function=static_function)

@@ -6,11 +6,15 @@ fixed in the car body -- the displacements of five car points at the shoes (plus
 rollers) -- kinetic energy is additive in the load (a uniform box of fixed size whose mass
 scales), the springs, dampers, rails and motors act at body-fixed points, and so
 
-    E(l) x' = A x + B_w w + B_u u,   E(l) = diag(I, M_f(l), I),   M_f(l) affine in l,
+    E(l) x' = A(l) x + B_w w + B_u u,   E(l) = diag(I, M_f(l), I),   M_f(l) affine in l,
 
-with ``A``, ``B_w``, ``B_u`` and every output map independent of the load ``l``. The load
-envelope is then *exactly* the segment between ``E(l_min)`` and ``E(l_max)``: the two-vertex
-polytope of this system contains the real parameter curve with no over-approximation.
+with ``B_w``, ``B_u`` and every output map independent of the load ``l``, and ``A(l) = A +
+s A1`` affine too: with gravity the hitch's restoring stiffness ``m g h`` and the pendulum
+``m g / L`` grow with the suspended mass (``m h`` and ``m`` are affine in the load), so only
+the stiffness block of ``A`` moves (``A1 = 0`` without gravity). The load envelope is then
+*exactly* the segment between the two ends. The certificates treat ``A`` as a polytope with
+vertices ``A`` and ``A + A1`` for every ``E(s)``: a superset of the segment, so still a
+guarantee (exact without gravity).
 :func:`load_descriptor` builds it from the model's own matrices and *checks* the claim at
 many loads (the deviation is reported; above 1e-8 relative it refuses).
 
@@ -49,9 +53,9 @@ class LoadDescriptor:
 
     Attributes
     ----------
-    E0, E1, A, B_w, B_u : numpy.ndarray
-        Descriptor matrices (SI, unscaled), ``s = (l - load_min_kg) / (load_max_kg -
-        load_min_kg)``.
+    E0, E1, A, A1, B_w, B_u : numpy.ndarray
+        Descriptor matrices (SI, unscaled), ``E(s) = E0 + s E1``, ``A(s) = A + s A1``,
+        ``s = (l - load_min_kg) / (load_max_kg - load_min_kg)``.
     state_names, force_names : tuple of str
         Names of ``x`` and ``u``.
     load_min_kg, load_max_kg : float
@@ -70,6 +74,7 @@ class LoadDescriptor:
     E0: np.ndarray
     E1: np.ndarray
     A: np.ndarray
+    A1: np.ndarray
     B_w: np.ndarray
     B_u: np.ndarray
     state_names: tuple[str, ...]
@@ -145,7 +150,8 @@ class LoadDescriptor:
             Passenger load, kg.
         """
         E = self.E(load_kg)
-        return tuple(np.linalg.solve(E, M) for M in (self.A, self.B_w, self.B_u))
+        A = self.A + self.fraction(load_kg) * self.A1
+        return tuple(np.linalg.solve(E, M) for M in (A, self.B_w, self.B_u))
 
 
 def _point_transform(plant: Plant, points: tuple[str, ...]) -> np.ndarray:
@@ -239,7 +245,7 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
     err = 0.0
     for j, f in enumerate(fixed):
         s = (loads[j] - lo) / (hi - lo)
-        ref = {"M": first["M"] + s * (last["M"] - first["M"])}
+        ref = {key: first[key] + s * (last[key] - first[key]) for key in ("M", "K")}
         for key in ("M", "K", "C", "Bw", "Bf", "rows", "acc"):
             target = ref.get(key, first[key])
             if target.size == 0:
@@ -280,6 +286,10 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
     A[:_NQ, _NQ:2 * _NQ] = I
     A[_NQ:2 * _NQ, :_NQ] = -first["K"]
     A[_NQ:2 * _NQ, _NQ:2 * _NQ] = -first["C"]
+    A1 = np.zeros((n, n))
+    dK = last["K"] - first["K"]           # the load's stiffness (gravity); round-off dust -> 0
+    dK[np.abs(dK) < 1e-12 * np.abs(first["K"]).max()] = 0.0
+    A1[_NQ:2 * _NQ, :_NQ] = -dK
     B_w = np.vstack([Z[:, :8] * 0, first["Bw"], np.zeros((n_motor, 8))])
     B_u = np.zeros((n, nf))
     if n_motor:
@@ -300,7 +310,7 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
         signals[motor_force_names((fname,))[0]] = row
     state_names = plants[0].state_names + motor_force_names(force_names[:n_motor])
     return LoadDescriptor(
-        E0=E_of(first["M"]), E1=E_of(last["M"]) - E_of(first["M"]), A=A, B_w=B_w, B_u=B_u,
+        E0=E_of(first["M"]), E1=E_of(last["M"]) - E_of(first["M"]), A=A, A1=A1, B_w=B_w, B_u=B_u,
         state_names=state_names, force_names=force_names, load_min_kg=float(lo),
         load_max_kg=float(hi), signals=signals, floor_acceleration=first["acc"],
         enclosure_error=err, check_loads_kg=tuple(float(v) for v in loads), point_rows=points)

@@ -1,13 +1,18 @@
 """Linear equations of motion from energy, in CasADi.
 
 Given kinetic energy ``T(q̇)``, potential energy ``V(q, w)``, Rayleigh dissipation
-``D(q̇, ẇ)`` and the virtual work ``W(q, f)`` of applied forces, all quadratic or
-bilinear in their arguments, Lagrange's equations give
+``D(q̇, ẇ)`` and the virtual work ``W(q, f, b)`` of applied forces ``f`` and body loads
+``b``, quadratic or bilinear in their arguments (the potential may also have a term linear
+in ``q``: gravity acting on a centre of mass that is not below the suspension point),
+Lagrange's equations give
 
-    M q̈ + C q̇ + K q = B_w w + B_wd ẇ + B_f f
+    M q̈ + C q̇ + K q = B_w w + B_wd ẇ + B_f f + B_b b + F_0
 
 with M = ∂²T/∂q̇², C = ∂²D/∂q̇², K = ∂²V/∂q², B_w = -∂²V/∂q∂w,
-B_wd = -∂²D/∂q̇∂ẇ and B_f = ∂²W/∂q∂f. Nothing is typed by hand: the matrices are
+B_wd = -∂²D/∂q̇∂ẇ, B_f = ∂²W/∂q∂f, B_b = ∂²W/∂q∂b and the constant generalised force
+F_0 = -∂V/∂q at q = w = 0. ``F_0`` and ``B_b`` act in the static equilibrium
+``K q = F_0 + B_w w + B_b b`` (quasi-static load cases); the dynamic state space is about
+that equilibrium. Nothing is typed by hand: the matrices are
 CasADi hessians/jacobians and stay symbolic in every parameter.
 
 To keep the first-order form free of input derivatives when dampers connect to
@@ -53,6 +58,10 @@ class EnergySystem:
         Rayleigh dissipation function D(q̇, ẇ), W (half the dissipated power).
     virtual_work : casadi.SX
         Work of the applied forces W(q, f) = Σ f_j · (displacement of its point), J.
+    body : casadi.SX, optional
+        Body loads (column, n_b): forces and moments on the body, for static cases.
+    body_work : casadi.SX, optional
+        Their virtual work W_b(q, b), J (bilinear).
     """
 
     q: ca.SX
@@ -65,11 +74,14 @@ class EnergySystem:
     potential: ca.SX
     dissipation: ca.SX
     virtual_work: ca.SX
+    body: ca.SX | None = None
+    body_work: ca.SX | None = None
 
 
 @dataclass(frozen=True)
 class SecondOrderMatrices:
-    """``M q̈ + C q̇ + K q = B_w w + B_wd ẇ + B_f f``, each entry ``SX`` in ``params``."""
+    """``M q̈ + C q̇ + K q = B_w w + B_wd ẇ + B_f f + B_b b + F_0``, each entry ``SX`` in
+    ``params`` (``B_b`` has no columns and ``F_0`` is zero when the system has none)."""
 
     M: ca.SX
     C: ca.SX
@@ -77,6 +89,8 @@ class SecondOrderMatrices:
     B_w: ca.SX
     B_wd: ca.SX
     B_f: ca.SX
+    B_b: ca.SX | None = None
+    F_0: ca.SX | None = None
 
 
 @dataclass(frozen=True)
@@ -125,9 +139,19 @@ def second_order_matrices(system: EnergySystem) -> SecondOrderMatrices:
     B_w = -ca.jacobian(ca.gradient(system.potential, system.q), system.w)
     B_wd = -ca.jacobian(ca.gradient(system.dissipation, system.qd), system.wd)
     B_f = ca.jacobian(ca.gradient(system.virtual_work, system.q), system.f)
+    n = system.q.numel()
+    if system.body is not None and system.body_work is not None:
+        B_b = ca.jacobian(ca.gradient(system.body_work, system.q), system.body)
+        if ca.depends_on(B_b, system.body) or ca.depends_on(B_b, system.q):
+            raise ModelError("B_b depends on q or b: the body loads' work is not bilinear")
+    else:
+        B_b = ca.SX.zeros(n, 0)
+    F_0 = -ca.gradient(system.potential, system.q)
     out = {}
-    for name, mat in (("M", M), ("C", C), ("K", K), ("B_w", B_w), ("B_wd", B_wd), ("B_f", B_f)):
-        _require_constant(mat, system, name)
+    for name, mat in (("M", M), ("C", C), ("K", K), ("B_w", B_w), ("B_wd", B_wd), ("B_f", B_f),
+                      ("B_b", B_b), ("F_0", F_0)):
+        if name != "F_0":
+            _require_constant(mat, system, name)
         out[name] = _zero_at_origin(mat, system)
     return SecondOrderMatrices(**out)
 

@@ -107,6 +107,11 @@ def car_parameters(problem: Problem, load_kg: float | None = None, *,
     props = mass_properties(problem.car, problem.load, load, offset_x_m, offset_y_m).as_dict()
     params: dict[str, float] = {k: float(v) for k, v in props.items() if k in PARAMETER_NAMES}
     params["d_m"] = problem.car.d_m
+    sus = problem.suspension
+    params["gravity_m_s2"] = sus.gravity_m_s2
+    params["hitch_x_m"], params["hitch_y_m"] = sus.hitch_x_m, sus.hitch_y_m
+    params["hitch_z_m"] = sus.hitch_height(problem.car) - props["cg_z_m"]
+    params["rope_length_m"] = sus.rope_length_m
     shoes = problem.shoes
     for i in SHOES:
         params[per_shoe_parameter("roller_mass_kg", i)] = shoes.value("roller_mass_kg", i)

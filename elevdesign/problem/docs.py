@@ -10,6 +10,11 @@ from .schema import describe_fields
 from .specs import (
     ActuatorSpec,
     CarSpec,
+    EccentricLoadCase,
+    RailOffsetCase,
+    SillLoadCase,
+    SteadyForceCase,
+    SuspensionSpec,
     CompareSpec,
     ControlSpec,
     DesignSpec,
@@ -39,7 +44,8 @@ Top level: `name` (string, required), `description` (string, optional), and the 
 
 _OUTRO = """Cross-field checks: `load.min_kg <= load.nominal_kg <= load.rated_kg`; the load offset keeps
 the load centre on the floor; `simulation.dt_s` divides `simulation.duration_s`; a pulse or step
-ends inside the simulated time; `max_wavelength_m > min_wavelength_m`.
+ends inside the simulated time; `max_wavelength_m > min_wavelength_m`; an eccentric load's
+centroid and a sill point lie on the floor.
 """
 
 
@@ -52,7 +58,12 @@ def _table(title: str, cls: type, path: str) -> list[str]:
 
 
 def problem_file_reference() -> str:
-    """Markdown reference of every problem-file field."""
+    """Markdown reference of every problem-file field.
+
+    Returns
+    -------
+    str
+    """
     lines = [_INTRO]
     lines += _table("`[car]`", CarSpec, "car")
     lines += _table("`[shoes]`", ShoeSpec, "shoes")
@@ -61,8 +72,9 @@ def problem_file_reference() -> str:
     lines += _table("`[shoes.shoeN]`", ShoeOverride, "shoes.shoeN")
     lines += _table("`[load]`", LoadSpec, "load")
     lines += _table("`[simulation]`", SimulationSpec, "simulation")
-    lines += ["The next three tables are optional; a missing table or field takes the default "
+    lines += ["The next four tables are optional; a missing table or field takes the default "
               "(docs/DEFAULTS.md).", ""]
+    lines += _table("`[suspension]`", SuspensionSpec, "suspension")
     lines += _table("`[actuator]`", ActuatorSpec, "actuator")
     lines += _table("`[sensors]`", SensorSpec, "sensors")
     lines += _table("`[control.pd]`, `[control.skyhook]` and `[control.mpc]`", ControlSpec,
@@ -78,6 +90,11 @@ def problem_file_reference() -> str:
     lines += _table('scenario of `kind = "pulse"`', PulseScenario, "scenarios.NAME")
     lines += _table('scenario of `kind = "step"`', StepScenario, "scenarios.NAME")
     lines += _table('scenario of `kind = "ride"`', RideScenario, "scenarios.NAME")
+    lines += ["Quasi-static load cases (`elevdesign static`; the design's stroke budget) are "
+              "scenarios of the four kinds below; they are not excitations in time.", ""]
+    for kind, cls in (("eccentric_load", EccentricLoadCase), ("sill_load", SillLoadCase),
+                      ("rail_offset", RailOffsetCase), ("steady_force", SteadyForceCase)):
+        lines += _table(f'scenario of `kind = "{kind}"`', cls, "scenarios.NAME")
     lines += [_OUTRO]
     return "\n".join(lines)
 

@@ -18,12 +18,14 @@ from ..errors import ProblemError
 from .schema import parse_dataclass
 from .specs import (
     SCENARIO_KINDS,
+    STATIC_KINDS,
     ActuatorSpec,
     CarSpec,
     CompareSpec,
     ControlSpec,
     DesignSpec,
     DesignVariables,
+    EccentricLoadCase,
     LoadSpec,
     Problem,
     PulseScenario,
@@ -31,8 +33,10 @@ from .specs import (
     Scenario,
     SensorSpec,
     ShoeSpec,
+    SillLoadCase,
     SimulationSpec,
     StepScenario,
+    SuspensionSpec,
 )
 
 __all__ = ["load_problem", "parse_problem", "parse_override", "check_design_scenarios",
@@ -136,6 +140,9 @@ def _check_consistency(problem: Problem, source_of: Any, compare_given: bool = T
                            f"value {sim.dt_s!r} gives {sim.n_steps} steps; allowed <= 2e7 steps")
     for name, sc in problem.scenarios.items():
         base = f"scenarios.{name}"
+        if isinstance(sc, STATIC_KINDS):
+            _check_static_case(problem, name, sc, source_of)
+            continue
         end = sc.start_s + getattr(sc, "duration_s", 0.0) if not isinstance(sc, RideScenario) else 0.0
         if end > sim.duration_s:
             field = f"{base}.start_s"
@@ -148,6 +155,20 @@ def _check_consistency(problem: Problem, source_of: Any, compare_given: bool = T
             raise ProblemError(source_of(field), field,
                                f"value {sc.max_wavelength_m!r} must exceed min_wavelength_m = "
                                f"{sc.min_wavelength_m!r}; allowed > {sc.min_wavelength_m:g} m")
+
+
+def _check_static_case(problem: Problem, name: str, sc: Any, source_of: Any) -> None:
+    """A static case's load centroid or sill point must lie on the floor."""
+    half = {"x": problem.load.floor_width_x_m / 2, "y": problem.load.floor_depth_y_m / 2}
+    fields = {EccentricLoadCase: (("offset_x_m", "x"), ("offset_y_m", "y")),
+              SillLoadCase: (("sill_x_m", "x"), ("sill_y_m", "y"))}.get(type(sc), ())
+    for fld, axis in fields:
+        value, lim = getattr(sc, fld), half[axis]
+        if abs(value) > lim * (1 + 1e-12):
+            path = f"scenarios.{name}.{fld}"
+            raise ProblemError(source_of(path), path,
+                               f"value {value!r} is off the floor; allowed {-lim:g} <= value "
+                               f"<= {lim:g} m (load.floor_*_m / 2)")
 
 
 def check_design_scenarios(problem: Problem, source_of: Any = None) -> None:
@@ -238,7 +259,7 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
         return source
 
     allowed_top = {"name", "description", "car", "shoes", "load", "simulation", "scenarios",
-                   "actuator", "sensors", "control", "design", "compare"}
+                   "actuator", "suspension", "sensors", "control", "design", "compare"}
     for key in doc:
         if key not in allowed_top:
             raise ProblemError(source_of(key), key,
@@ -258,7 +279,8 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
             raise ProblemError(source_of(key), key,
                                f"value {doc[key]!r} has the wrong type; expected a table [{key}]")
         sections[key] = parse_dataclass(cls, doc[key], key, source_of)
-    for key, cls in (("actuator", ActuatorSpec), ("sensors", SensorSpec),
+    for key, cls in (("actuator", ActuatorSpec), ("suspension", SuspensionSpec),
+                     ("sensors", SensorSpec),
                      ("control", ControlSpec), ("design", DesignSpec),
                      ("compare", CompareSpec)):
         if key in doc:  # optional sections: defaults from docs/DEFAULTS.md

@@ -62,7 +62,7 @@ class Range:
 def spec(unit: str = "", *, low: float | None = None, high: float | None = None,
          low_open: bool = False, high_open: bool = False, doc: str = "",
          choices: tuple[str, ...] | None = None, default: Any = dataclasses.MISSING,
-         item_choices: tuple[Any, ...] | None = None) -> Any:
+         item_choices: tuple[Any, ...] | None = None, none_means: str | None = None) -> Any:
     """Declare a validated dataclass field.
 
     Parameters
@@ -79,9 +79,13 @@ def spec(unit: str = "", *, low: float | None = None, high: float | None = None,
         Makes the field optional in the file.
     item_choices : tuple, optional
         Allowed items of a list field.
+    none_means : str, optional
+        What a default of None stands for, in the generated reference.
     """
     meta = {"unit": unit, "range": Range(low, high, low_open, high_open), "doc": doc,
             "choices": choices, "item_choices": item_choices}
+    if none_means is not None:
+        meta["none_means"] = none_means
     if default is dataclasses.MISSING:
         return dataclasses.field(metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -259,7 +263,7 @@ def describe_fields(cls: type, path: str = "", defaults: Any = None
         if own_default is dataclasses.MISSING:
             default = "required"
         elif own_default is None:
-            default = "common value"
+            default = meta.get("none_means", "common value")
         else:
             default = repr(own_default).lower() if tp is bool else \
                 repr(list(own_default)) if isinstance(own_default, tuple) else f"{own_default!r}"

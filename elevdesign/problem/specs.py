@@ -24,7 +24,8 @@ __all__ = [
     "DesignVariable", "DesignVariables", "DesignWeights",
     "CarSpec", "ShoeOverride", "ShoeSpec", "LoadSpec", "SimulationSpec", "PulseScenario",
     "StepScenario", "RideScenario", "Scenario", "Problem", "SCENARIO_KINDS", "MPCSpec",
-    "CompareSpec", "resolve_load", "OVERLOAD_FACTOR",
+    "CompareSpec", "SuspensionSpec", "resolve_load", "OVERLOAD_FACTOR", "EccentricLoadCase",
+    "SillLoadCase", "RailOffsetCase", "SteadyForceCase", "StaticCase", "STATIC_KINDS",
 ]
 
 _SHOE_IDS = (1, 2, 3, 4)
@@ -156,6 +157,40 @@ class LoadSpec:
         """
         lo, hi = self.min_kg, self.rated_kg
         return tuple(float(lo + f * (hi - lo)) for f in fractions)
+
+
+@dataclass(frozen=True)
+class SuspensionSpec:
+    """Gravity and the ropes the car hangs from (not in the paper; docs/MODEL.md)."""
+
+    gravity_m_s2: float = spec("m/s^2", low=0, high=20, default=9.80665,
+                               doc="gravitational acceleration (0: no gravity or rope terms, "
+                                   "the paper's model)")
+    hitch_x_m: float = spec("m", low=-5, high=5, default=0.0,
+                            doc="rope hitch offset from the car centreline, x")
+    hitch_y_m: float = spec("m", low=-5, high=5, default=0.0,
+                            doc="rope hitch offset from the car centreline, y")
+    hitch_height_m: float | None = spec(
+        "m", low=-20, high=50, default=None, none_means="car.a_m",
+        doc="rope hitch height above the empty car's centre of mass (default car.a_m: the "
+            "crosshead at the top-shoe level)")
+    rope_length_m: float = spec("m", low=0.5, high=2000, default=200.0,
+                                doc="free rope length from the hitch to the sheave (changes "
+                                    "with the car's position in the shaft)")
+
+    def hitch_height(self, car: CarSpec) -> float:
+        """Hitch height above the empty car's centre of mass, m.
+
+        Parameters
+        ----------
+        car : CarSpec
+            The empty car (its top-shoe height is the default).
+
+        Returns
+        -------
+        float
+        """
+        return car.a_m if self.hitch_height_m is None else float(self.hitch_height_m)
 
 
 @dataclass(frozen=True)
@@ -423,9 +458,71 @@ class RideScenario:
                                      doc="RMS offset of each rail section (joint steps)")
 
 
-Scenario = PulseScenario | StepScenario | RideScenario
+@dataclass(frozen=True)
+class EccentricLoadCase:
+    """Quasi-static: the load placed off the floor centre (the car hangs tilted until the
+    shoes and the hitch balance the moment). EN 81-50's guide-rail load cases are commonly
+    stated with the rated load over three quarters of the floor: its centroid at 1/8 of the
+    floor width or depth from the centre (docs/DEFAULTS.md)."""
+
+    kind: str = spec(choices=("eccentric_load",), doc="scenario kind")
+    offset_x_m: float = spec("m", low=-5, high=5, doc="load centroid offset from the floor "
+                                                       "centre, x")
+    offset_y_m: float = spec("m", low=-5, high=5, doc="load centroid offset from the floor "
+                                                       "centre, y")
+    load_fraction: float = spec(low=0, high=1.25, default=1.0,
+                                doc="load as a fraction of load.rated_kg")
+
+
+@dataclass(frozen=True)
+class SillLoadCase:
+    """Quasi-static: a vertical force on the door sill while loading or unloading (0.4 g x
+    rated load for passenger lifts, as EN 81-20 is commonly stated; docs/DEFAULTS.md), at
+    every load of the envelope."""
+
+    kind: str = spec(choices=("sill_load",), doc="scenario kind")
+    sill_y_m: float = spec("m", low=-5, high=5,
+                           doc="the sill edge: y from the floor centre (the door side)")
+    force_fraction: float = spec(low=0, high=2, default=0.4,
+                                 doc="downward force on the sill, fraction of the rated "
+                                     "load's weight (load.rated_kg x g)")
+    sill_x_m: float = spec("m", low=-5, high=5, default=0.0,
+                           doc="where the force acts along the sill: x from the floor centre")
+
+
+@dataclass(frozen=True)
+class RailOffsetCase:
+    """Quasi-static: a steady rail misalignment at some shoes (rails not plumb or a joint
+    offset met at standstill), at every load of the envelope."""
+
+    kind: str = spec(choices=("rail_offset",), doc="scenario kind")
+    axis: str = spec(choices=_AXIS, doc="axis (or both) of the offset")
+    shoes: tuple[int, ...] = spec(item_choices=_SHOE_IDS, doc="shoes whose rail is offset (1-4)")
+    offset_m: float = spec("m", low=-0.05, high=0.05, doc="rail offset")
+
+
+@dataclass(frozen=True)
+class SteadyForceCase:
+    """Quasi-static: a steady lateral force on the car (e.g. the aerodynamic side force of
+    running at speed in an asymmetric shaft), at every load of the envelope."""
+
+    kind: str = spec(choices=("steady_force",), doc="scenario kind")
+    height_above_floor_m: float = spec("m", low=-10, high=20,
+                                       doc="height of its line of action above the car floor "
+                                           "(centre of pressure)")
+    force_x_N: float = spec("N", low=-1e5, high=1e5, default=0.0, doc="force, x")
+    force_y_N: float = spec("N", low=-1e5, high=1e5, default=0.0, doc="force, y")
+
+
+StaticCase = EccentricLoadCase | SillLoadCase | RailOffsetCase | SteadyForceCase
+Scenario = PulseScenario | StepScenario | RideScenario | StaticCase
 SCENARIO_KINDS: dict[str, type] = {"pulse": PulseScenario, "step": StepScenario,
-                                   "ride": RideScenario}
+                                   "ride": RideScenario, "eccentric_load": EccentricLoadCase,
+                                   "sill_load": SillLoadCase, "rail_offset": RailOffsetCase,
+                                   "steady_force": SteadyForceCase}
+#: the quasi-static scenario kinds (``elevdesign static``; not simulated in time)
+STATIC_KINDS: tuple[type, ...] = (EccentricLoadCase, SillLoadCase, RailOffsetCase,
+                                  SteadyForceCase)
 
 
 @dataclass(frozen=True)
@@ -453,6 +550,7 @@ class Problem:
     simulation: SimulationSpec
     scenarios: Mapping[str, Scenario]
     actuator: ActuatorSpec = ActuatorSpec()
+    suspension: SuspensionSpec = SuspensionSpec()
     sensors: SensorSpec = SensorSpec()
     control: ControlSpec = ControlSpec()
     design: DesignSpec = DesignSpec()

@@ -6,10 +6,11 @@ from .._lazy import lazy_exports
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "plotting": ['Trace', 'plot_six_panel', 'plot_sweep', 'plot_floor_acceleration', 'plot_objective_vs_load',
-                 'plot_controller_traces', 'plot_cost_ratios', 'plot_certificate'],
+                 'plot_controller_traces', 'plot_cost_ratios', 'plot_certificate', 'plot_static_strokes'],
     "scenario": ['write_scenario_run'],
     "design": ['write_design', 'render_spec'],
     "compare": ['write_comparison', 'render_comparison'],
     "reproduce": ['write_reproduction', 'render_report'],
     "certificate": ['write_certificate', 'render_certificate'],
+    "static": ['write_static', 'render_static'],
 })

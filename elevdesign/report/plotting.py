@@ -26,7 +26,7 @@ from ..units import MG_M_S2
 
 __all__ = ["Trace", "plot_six_panel", "plot_sweep", "plot_floor_acceleration",
            "plot_objective_vs_load", "plot_controller_traces", "plot_cost_ratios",
-           "plot_certificate", "finish_figure", "save_figure"]
+           "plot_certificate", "plot_static_strokes", "finish_figure", "save_figure"]
 
 _PANELS = (
     ("excitation", "(a) rail excitation at the shoes", "rail displacement [mm]", 1e3),
@@ -318,4 +318,39 @@ def plot_certificate(loads_kg: Sequence[float], panels: Sequence[tuple[str, Sequ
         ax.set_ylim(bottom=0)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="lower right")
+    finish_figure(fig, path, title)
+
+
+def plot_static_strokes(strokes_mm: dict[str, dict[str, float]], limit_mm: float,
+                        path: str | os.PathLike[str], title: str = "") -> None:
+    """Static stroke at every shoe and axis for each quasi-static case (its worst load),
+    against the stroke limit.
+
+    Parameters
+    ----------
+    strokes_mm : dict of str to dict of str to float
+        Case label -> location (``"x1"``.. ``"y4"``) -> stroke, mm.
+    limit_mm : float
+        The stroke limit, mm (drawn at +/-).
+    path : str or path-like
+        File to write (atomically).
+    title : str
+        Figure title.
+    """
+    cases = list(strokes_mm)
+    locs = list(next(iter(strokes_mm.values()))) if cases else []
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.2 * len(cases) + 3), 4.8))
+    width = 0.8 / max(len(locs), 1)
+    for j, loc in enumerate(locs):
+        vals = [strokes_mm[c][loc] for c in cases]
+        ax.bar(np.arange(len(cases)) + (j - (len(locs) - 1) / 2) * width, vals, width,
+               label=f"shoe {loc[1:]}, {loc[0]}")
+    for sign in (1, -1):
+        ax.axhline(sign * limit_mm, color="r", ls="--", lw=1.0,
+                   label="stroke limit" if sign > 0 else None)
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xticks(np.arange(len(cases)), cases, rotation=20, ha="right")
+    ax.set_ylabel("static stroke [mm]")
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(ncol=5, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.22))
     finish_figure(fig, path, title)

@@ -14,10 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ModelError
+from ..errors import ModelError, ProblemError
 from ..model.car_model import RAIL_INPUTS
 from ..problem.loader import check_design_scenarios
 from ..problem.specs import (
+    STATIC_KINDS,
     Problem,
     PulseScenario,
     RideScenario,
@@ -218,6 +219,11 @@ def excitation_for(problem: Problem, name: str) -> Excitation:
         Scenario name in the problem file.
     """
     scenario: Scenario = problem.scenario(name)
+    if isinstance(scenario, STATIC_KINDS):
+        raise ProblemError(problem.source, f"scenarios.{name}.kind",
+                           f"value {scenario.kind!r} is a quasi-static load case, not an "
+                           "excitation in time: use `elevdesign static` (or the design's "
+                           "stroke budget); choose a pulse, step or ride scenario here")
     t = time_grid(problem.simulation)
     if isinstance(scenario, PulseScenario):
         return pulse(t, scenario.shoes, scenario.axis, scenario.amplitude_m, scenario.start_s,
