@@ -10,22 +10,22 @@ from .schema import describe_fields
 from .specs import (
     ActuatorSpec,
     CarSpec,
-    EccentricLoadCase,
-    RailOffsetCase,
-    SillLoadCase,
-    SteadyForceCase,
-    SuspensionSpec,
     CompareSpec,
     ControlSpec,
     DesignSpec,
+    EccentricLoadCase,
     LoadSpec,
     PulseScenario,
+    RailOffsetCase,
     RideScenario,
     SensorSpec,
     ShoeOverride,
     ShoeSpec,
+    SillLoadCase,
     SimulationSpec,
+    SteadyForceCase,
     StepScenario,
+    SuspensionSpec,
 )
 
 __all__ = ["problem_file_reference"]
