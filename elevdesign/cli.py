@@ -70,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     des.add_argument("--out", required=True, metavar="DIR", help="output folder")
     des.add_argument("--passive-only", action="store_true",
                      help="skip the active-shoe designs (faster)")
+    des.add_argument("--pareto", action="store_true",
+                     help="also sweep the stroke limit (6-20 mm): the robust passive design's "
+                          "Pareto front, pareto.png and a table in SPEC.md")
 
     cmp = sub.add_parser("compare", help="every controller vs the clairvoyant bound: REPORT.md, "
                                          "comparison.csv/json, figures")
@@ -146,7 +149,9 @@ def _run(args: argparse.Namespace) -> int:
     if args.command == "design":
         from .design.job import run_design
         from .report.design import write_design
-        report = run_design(problem, include_active=not args.passive_only)
+        report = run_design(problem, include_active=not args.passive_only, pareto=args.pareto,
+                            progress=lambda m: print(f"elevdesign design: {m}", file=sys.stderr,
+                                                     flush=True))
         paths = write_design(report, args.out)
         rob = report.outcomes["robust_passive"]
         print("robust passive shoe: " + ", ".join(f"{k} = {rob.values[k]:.4g}" for k in

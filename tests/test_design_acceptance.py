@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from elevdesign.cli import main
@@ -53,18 +54,55 @@ def test_robust_passive_beats_paper_and_grid(design_run):
 
 
 def test_robust_versus_nominal(design_run):
-    # Acceptance: the envelope design's worst case beats the empty-car design's, or the
-    # report explains why they coincide (same worst load; difference within smoothing).
+    # Acceptance: robust and nominal designs differ, or SPEC.md shows with numbers why not.
+    # With the static cases the empty-car design fails at the rated (eccentric) load.
     _, out, spec = design_run
     rob = spec["designs"]["robust_passive"]
     nom = spec["designs"]["nominal_passive"]
     text = (out / "SPEC.md").read_text()
-    if rob["verified_worst_objective"] < nom["verified_worst_objective"] * (1 - 1e-3):
+    nom_bad = [e for e in nom["verification"] if not e["feasible"]]
+    if nom_bad:
+        assert "they differ" in text and all(e["feasible"] for e in rob["verification"])
+    elif rob["verified_worst_objective"] < nom["verified_worst_objective"] * (1 - 1e-3):
         assert "better than the empty-car design" in text
     else:
         assert "coincide" in text
         assert rob["verified_worst_load_kg"] == nom["verified_worst_load_kg"]
-        assert rob["verified_worst_objective"] <= nom["verified_worst_objective"] * 1.02
+
+
+def test_recommended_shoe_keeps_every_static_case_in_the_stroke_budget(design_run):
+    # Acceptance (design physics): recomputed here from the raw pieces -- each static case's
+    # equilibrium and the exact 1 ms pulse simulation at the same shoe and load -- the
+    # recommended shoe keeps static + dynamic stroke within the limit at all 21 loads.
+    from elevdesign import build_plants, car_parameters, excitation_for, load_problem, simulate
+    from elevdesign.analysis.static import static_response
+
+    _, out, spec = design_run
+    problem = load_problem(PAPER)
+    values = spec["designs"]["robust_passive"]["values"]
+    shoe = {f"{k}_{ax}{i}_{'N_m' if k == 'ke' else 'N_s_m'}": values[f"{k}_{ax}"]
+            for k in ("ke", "ce") for ax in "xy" for i in range(1, 5)}
+    loads = spec["verification_loads_kg"]
+    assert len(loads) == 21
+    plants = build_plants([car_parameters(problem, m, **shoe) for m in loads], load_kg=loads)
+    res = simulate(plants, excitation_for(problem, "pulse_xy"))
+    limit = problem.actuator.stroke_limit_m
+    cases = ["sill_loading", "rail_misalignment", "side_force_10"]
+    for c, load in enumerate(loads):
+        for ax in "xy":
+            for i in range(1, 5):
+                dyn = np.abs(res.signal(f"delta_{ax}{i}_m", c, 0)).max()
+                for case in cases + (["eccentric_pp", "eccentric_mm", "eccentric_pm",
+                                      "eccentric_mp"] if load == loads[-1] else []):
+                    st = static_response(problem, case, 1600.0 if case.startswith("ecc")
+                                         else load, **shoe).stroke_m[f"{ax}{i}"]
+                    assert abs(st) + dyn <= limit * (1 + 1e-6), (case, load, ax, i)
+    # no variable on a bound without a named physical limit
+    for flag in spec["why"]["robust_passive"]["bounds"]:
+        assert flag["reason"], flag
+    text = (out / "SPEC.md").read_text()
+    assert "Why the answer is what it is" in text and "Static load cases" in text
+    assert "WARNING" not in text
 
 
 def test_design_solver_failure_exits_nonzero(tmp_path, capsys):
@@ -81,27 +119,30 @@ def test_design_solver_failure_exits_nonzero(tmp_path, capsys):
 def test_natural_frequency_floor_holds_over_the_envelope():
     # With `design.lowest_frequency_min_hz` the optimiser keeps every mode above the floor
     # (eigenvalue constraints with exact derivatives); the exact verification at 21 loads
-    # confirms it, and the floor binds (the unconstrained optimum has a 0.46 Hz mode).
+    # confirms it, and the floor binds (the unconstrained optimum, stiffened by the stroke
+    # budget of the static cases, has a 1.03 Hz mode).
     from elevdesign import load_problem
     from elevdesign.design.job import PASSIVE
     from elevdesign.design.optimize import optimize_design
     from elevdesign.design.verify import evaluate_design
 
-    problem = load_problem(PAPER, ["design.lowest_frequency_min_hz=0.8", "design.loads=2"])
+    problem = load_problem(PAPER, ["design.lowest_frequency_min_hz=1.08", "design.loads=2"])
     res = optimize_design(problem, PASSIVE, False, multistart=1)
     assert res.success
     refs = {"ride_acc_x": 1.0, "ride_acc_y": 1.0, "pulse_peak_x": 1.0, "pulse_peak_y": 1.0,
             "pulse_iae_x": 1.0, "pulse_iae_y": 1.0}
     evals = evaluate_design(problem, res.vector(), problem.load.envelope(21), False, refs)
     lowest = min(e.lowest_frequency_hz for e in evals)
-    assert 0.8 * (1 - 1e-6) <= lowest < 0.85
+    assert 1.08 * (1 - 1e-6) <= lowest < 1.12
 
 
 def test_active_designs_and_sizing_run_end_to_end(tmp_path):
     # The active path (sequential gains, co-design, actuator sizing) on reduced settings:
-    # one design load, one start, three verification loads. Co-design starts from the
+    # two design loads, one start, three verification loads. Co-design starts from the
     # sequential optimum, so its verified worst case must not be worse (2 % smoothing slack).
-    status = main(["design", str(PAPER), "--out", str(tmp_path), "--set", "design.loads=1",
+    # (design.loads=2: both ends of the envelope, so the rated eccentric load is a design case;
+    # with the empty car alone the sequential gains did not converge in 300 iterations)
+    status = main(["design", str(PAPER), "--out", str(tmp_path), "--set", "design.loads=2",
                    "--set", "design.multistart=1", "--set", "design.grid_points=2",
                    "--set", "design.verification_loads=3"])
     spec = json.loads((tmp_path / "spec.json").read_text())

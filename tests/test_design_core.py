@@ -144,3 +144,32 @@ def test_ride_covariance_agrees_with_a_kronecker_solve(paper, monkeypatch):
     P = real(A, Q)
     assert np.linalg.cond(A) > 1e8
     np.testing.assert_allclose(P, P_ref, rtol=0, atol=1e-11 * np.abs(P_ref).max())
+
+
+def test_joint_step_shaping_matches_the_simulated_rail_joints():
+    # Independent check of the ride model's joint component: the ride excitation generator
+    # (random level per 5 m section) with the profile switched off, its Welch spectrum at
+    # 2-20 Hz against the leaky integrator's 2 q / (omega^2 + a^2) (one-sided), and its
+    # variance against q / (2 a).
+    from dataclasses import replace
+
+    from scipy.signal import welch
+
+    from elevdesign import load_problem
+    from elevdesign.design.model import ride_shaping
+    from elevdesign.sim.excitation import ride
+
+    from .conftest import PAPER
+
+    problem = load_problem(PAPER, ["scenarios.ride_10.psd_level_m3=0",
+                                   "simulation.duration_s=600", "simulation.dt_s=0.005",
+                                   "actuator.sample_time_s=0.005"])
+    sc = problem.scenario("ride_10")
+    (_, _), (a, q) = ride_shaping(problem)
+    t = np.arange(0, 600.0, 0.005)
+    rails = np.concatenate([ride(t, replace(sc, seed=k), 4.6).rail_m for k in range(4)])
+    f, S = welch(rails[:, 0] - rails[:, 0].mean(), fs=200.0, nperseg=4096)
+    band = (f > 2) & (f < 20)
+    model = 2 * q / ((2 * np.pi * f[band]) ** 2 + a ** 2)
+    assert np.median(S[band] / model) == pytest.approx(1.0, abs=0.2)
+    assert rails[:, 0].var() == pytest.approx(q / (2 * a), rel=0.25)

@@ -48,7 +48,7 @@ from ..problem.specs import (
 from ..units import G_M_S2
 
 __all__ = ["StaticResult", "StaticReport", "static_response", "static_load_cases",
-           "static_case_names", "static_loads"]
+           "static_case_names", "static_loads", "static_case_inputs"]
 
 
 @dataclass(frozen=True)
@@ -185,10 +185,25 @@ def static_loads(problem: Problem, case: str, loads: Sequence[float]) -> list[fl
     return [float(v) for v in loads]
 
 
-def _case_inputs(problem: Problem, sc: Any, load_kg: float
-                 ) -> tuple[dict[str, float], np.ndarray, np.ndarray, np.ndarray | None]:
-    """(model parameters, rail offsets w, wrench b at the centre of mass, sill point relative
-    to the centre of mass or None)."""
+def static_case_inputs(problem: Problem, sc: Any, load_kg: float
+                       ) -> tuple[dict[str, float], np.ndarray, np.ndarray, np.ndarray | None]:
+    """What a static case puts on the car at one load.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    sc : StaticCase
+        The case (a scenario of a quasi-static kind).
+    load_kg : float
+        Passenger load, kg.
+
+    Returns
+    -------
+    tuple
+        (model parameters by name, rail offsets ``w`` (8, m), wrench ``b`` at the centre of
+        mass (5, N and N m), sill point relative to the centre of mass (m) or None).
+    """
     offsets = (sc.offset_x_m, sc.offset_y_m) if isinstance(sc, EccentricLoadCase) else (None, None)
     params = car_parameters(problem, load_kg, offset_x_m=offsets[0], offset_y_m=offsets[1])
     props = mass_properties(problem.car, problem.load, load_kg, *offsets)
@@ -238,7 +253,7 @@ def static_response(problem: Problem, case: str, load_kg: float, **replace_value
     sc = problem.scenario(case)
     if not isinstance(sc, STATIC_KINDS):
         raise ModelError(f"scenario {case!r} (kind {sc.kind!r}) is not a quasi-static case")
-    params, w, b, sill = _case_inputs(problem, sc, load_kg)
+    params, w, b, sill = static_case_inputs(problem, sc, load_kg)
     params.update({k: float(v) for k, v in replace_values.items()})
     pvec = ca.DM([params[n] for n in PARAMETER_NAMES])
     K, Bw, Bb, F0 = (np.asarray(m) for m in build_car_model().static_function(pvec))

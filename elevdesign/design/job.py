@@ -18,20 +18,24 @@ from __future__ import annotations
 
 import itertools
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from ..analysis.effort import effort_metrics
 from ..analysis.modal import modal_analysis
+from ..analysis.static import StaticReport, static_load_cases
 from ..control.factory import actuator_model
 from ..model.plant import build_plant
 from ..problem.loader import check_design_scenarios
 from ..problem.specs import Problem
 from ..sim.closed_loop import simulate_closed_loop
 from ..sim.excitation import excitation_for
-from .model import VARIABLES, design_function, parameter_vector, variable_values
+from .model import GAINS, PASSIVE, VARIABLES, design_function, parameter_vector, variable_values
 from .optimize import OptimizationResult, optimize_design
+from .pareto import ParetoPoint, pareto_front
+from .sensitivity import Sensitivities, sensitivities
 from .verify import (
     LoadEvaluation,
     design_pd_controller,
@@ -43,8 +47,6 @@ from .verify import (
 
 __all__ = ["DesignOutcome", "DesignReport", "run_design", "PASSIVE", "GAINS"]
 
-PASSIVE = ("ke_x", "ke_y", "ce_x", "ce_y")
-GAINS = ("kp_x", "kp_y", "kd_x", "kd_y", "compensation_gain")
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,9 @@ class DesignReport:
     wall_time_s: float = 0.0
     all_converged: bool = True
     notes: list[str] = field(default_factory=list)
+    static: StaticReport | None = None
+    why: dict[str, Sensitivities] = field(default_factory=dict)
+    pareto: list[ParetoPoint] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready dict (``spec.json``)."""
@@ -114,7 +119,10 @@ class DesignReport:
                 "tolerance_band": self.tolerance, "modes": self.modes, "sizing": self.sizing,
                 "limits": self.limits,
                 "wall_time_s": self.wall_time_s, "all_converged": self.all_converged,
-                "notes": self.notes}
+                "notes": self.notes,
+                "static_load_cases": None if self.static is None else self.static.to_dict(),
+                "why": {k: v.to_dict() for k, v in self.why.items()},
+                "pareto": [p.to_dict() for p in self.pareto]}
 
 
 def _grid(problem: Problem, refs: dict[str, float], loads: np.ndarray
@@ -182,7 +190,8 @@ def _sizing(problem: Problem, values: np.ndarray, loads: np.ndarray) -> dict[str
 
 
 def run_design(problem: Problem, *, include_active: bool = True,
-               include_grid: bool = True) -> DesignReport:
+               include_grid: bool = True, pareto: bool = False,
+               progress: Callable[[str], None] | None = None) -> DesignReport:
     """Run the whole design study (see the module docstring).
 
     Parameters
@@ -193,7 +202,12 @@ def run_design(problem: Problem, *, include_active: bool = True,
         Also design the active gains (sequential) and the co-design.
     include_grid : bool
         Also run the brute-force grid check of the passive optimum.
+    pareto : bool
+        Also sweep the stroke limit (:func:`~elevdesign.design.pareto.pareto_front`).
+    progress : callable, optional
+        Called with a line at each stage.
     """
+    say = progress or (lambda _msg: None)
     t0 = time.perf_counter()
     check_design_scenarios(problem)
     spec = problem.design
@@ -221,6 +235,7 @@ def run_design(problem: Problem, *, include_active: bool = True,
                                                              refs))
 
     verify("baseline", base, False, None)
+    say("robust passive design over the load envelope")
     robust = optimize_design(problem, PASSIVE, False, loads=loads, label="robust passive",
                              refs=smooth_refs, function=passive_fn)
     verify("robust_passive", robust.vector(), False, robust)
@@ -229,6 +244,7 @@ def run_design(problem: Problem, *, include_active: bool = True,
                               function=passive_fn)
     verify("nominal_passive", nominal.vector(), False, nominal)
     if include_active:
+        say("active designs: sequential gains, then the co-design")
         seq = optimize_design(problem, GAINS, True, loads=loads, start=robust.vector(),
                               label="sequential active (gains after the passive shoe)",
                               refs=active_refs, function=active_fn)
@@ -237,8 +253,17 @@ def run_design(problem: Problem, *, include_active: bool = True,
                              label="co-design (passive and gains together)", refs=active_refs,
                              function=active_fn)
         verify("codesign_active", co.vector(), True, co)
+    say("checks: grid search, tolerances, modes, static load cases")
     grid_best, grid_vals = (_grid(problem, refs, loads) if include_grid else (np.nan, {}))
     rec = robust.vector()
+    static = static_load_cases(problem, vloads, **design_shoe_parameters(rec))
+    why = {"robust_passive": sensitivities(problem, robust)}
+    if include_active:
+        why["codesign_active"] = sensitivities(problem, co)
+    front = []
+    if pareto:
+        say("Pareto front: robust passive design over a sweep of stroke limits")
+        front = pareto_front(problem, refs, smooth_refs, progress=say)
     tolerance = _tolerance(problem, rec, refs, vloads)
     modes = _modes(problem, rec)
     sizing = (_sizing(problem, np.array([outcomes["codesign_active"].values[v] for v in VARIABLES]),
@@ -246,11 +271,13 @@ def run_design(problem: Problem, *, include_active: bool = True,
               if include_active else {})
     opts = [o.optimization for o in outcomes.values() if o.optimization is not None]
     notes = []
-    base_stroke = max(e.peak_stroke_m for e in outcomes["baseline"].verification)
-    if base_stroke > problem.actuator.stroke_limit_m:
-        notes.append(f"The baseline design exceeds the stroke limit: peak |delta| "
-                     f"{base_stroke * 1e3:.1f} mm > {problem.actuator.stroke_limit_m * 1e3:.0f} mm "
-                     "under the pulse.")
+    worst_base = max(outcomes["baseline"].verification, key=lambda e: e.budget_stroke_m)
+    if worst_base.budget_stroke_m > problem.actuator.stroke_limit_m:
+        notes.append(f"The baseline design exceeds the stroke budget: static + dynamic stroke "
+                     f"{worst_base.budget_stroke_m * 1e3:.1f} mm > "
+                     f"{problem.actuator.stroke_limit_m * 1e3:.0f} mm "
+                     f"({worst_base.budget_binding}, {worst_base.load_kg:.0f} kg; the pulse "
+                     f"alone {worst_base.peak_stroke_m * 1e3:.1f} mm).")
     return DesignReport(problem=problem.name, source=problem.source,
                         weights={k: float(getattr(spec.weights, k)) for k in
                                  ("ride_acc", "pulse_peak", "pulse_iae", "step_peak",
@@ -264,7 +291,9 @@ def run_design(problem: Problem, *, include_active: bool = True,
                                 "force_limit_N": problem.actuator.force_limit_N,
                                 "max_rms_force_N": spec.max_rms_force_N,
                                 "constraint_margin": spec.constraint_margin,
+                                "roller_preload_N": problem.shoes.roller_preload_N,
                                 "min_damping_ratio": spec.min_damping_ratio,
                                 "lowest_frequency_min_hz": spec.lowest_frequency_min_hz},
                         wall_time_s=time.perf_counter() - t0,
-                        all_converged=all(o.success for o in opts), notes=notes)
+                        all_converged=all(o.success for o in opts), notes=notes,
+                        static=static, why=why, pareto=front)

@@ -11,14 +11,16 @@ Terms (each a smooth function with exact derivatives):
 - ``ride_acc_{x,y}``: RMS of the Wd-weighted floor acceleration when every rail input is an
   independent band-limited random walk with the ride scenario's spectrum
   (``S(f) = S0 v / f^2`` above ``f_c = v / max_wavelength``: a leaky integrator of white
-  noise). Exact H2 via the sampled covariance (:mod:`elevdesign.design.casadi_linalg`). The
-  top/bottom-shoe delay correlation and the joint steps are not in this term (the time-domain
-  verification has them).
+  noise) plus the joint steps as a second leaky integrator (:func:`ride_shaping`). Exact H2
+  via the sampled covariance (:mod:`elevdesign.design.casadi_linalg`). The top/bottom-shoe
+  delay correlation is not in this term (rails independent at every shoe).
 - ``pulse_peak``, ``pulse_iae``, ``step_peak``, ``step_iae``, ``settling`` from trajectories
   of the exact zero-order-hold discretisation at ``design.dt_s``: peaks by log-sum-exp of
   ``sqrt(y^2 + eps^2)``, integrals by sums. Step terms are about the final value.
-- constraints: smooth peak stroke ``|delta|`` at every shoe (pulse and step), smooth peak motor
-  force under the pulse, RMS motor force under the ride spectrum.
+- constraints: smooth peak stroke ``|delta|`` at every shoe and axis (pulse and step), smooth
+  peak motor force under the pulse, RMS motor force under the ride spectrum.
+- static strokes (:func:`static_stroke_function`): the quasi-static load cases' equilibrium,
+  symbolic in the variables, for the stroke budget ``|static| + dynamic <= limit`` per shoe.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from scipy import signal as sps
 from ..analysis.ride_quality import wd_zpk
 from ..model.car_model import (
     AXES,
+    BODY_LOADS,
     FORCE_INPUTS,
     OUTPUT_NAMES,
     PARAMETER_NAMES,
@@ -46,9 +49,13 @@ from ..sim.excitation import excitation_for
 from .casadi_linalg import sampled_noise, squarings_for, stationary_covariance, zoh
 
 __all__ = ["VARIABLES", "DesignTerms", "design_terms", "variable_values", "ride_shaping",
-           "parameter_vector", "design_function"]
+           "parameter_vector", "design_function", "static_stroke_function", "STROKE_LOCATIONS",
+           "trajectory_kinds", "PASSIVE", "GAINS"]
 
 VARIABLES = ("ke_x", "ke_y", "ce_x", "ce_y", "kp_x", "kp_y", "kd_x", "kd_y", "compensation_gain")
+#: the passive shoe's variables and the active shoe's gains
+PASSIVE = ("ke_x", "ke_y", "ce_x", "ce_y")
+GAINS = ("kp_x", "kp_y", "kd_x", "kd_y", "compensation_gain")
 _DOUBLINGS = 30
 _RIDE_DT = 0.1
 
@@ -69,15 +76,38 @@ class DesignTerms:
     closed_loop: ca.MX
 
 
-def ride_shaping(problem: Problem) -> tuple[float, float]:
-    """(corner rad/s, white-noise intensity m^2/s) of the leaky-integrator rail model."""
+def ride_shaping(problem: Problem) -> list[tuple[float, float]]:
+    """The ride's rail model at every shoe as independent leaky integrators of white noise,
+    ``w' = -a w + xi``, ``E[xi xi] = q delta``: ``[(a rad/s, q m^2/s), ...]``, their outputs
+    added.
+
+    1. the rail profile (spectrum ``S0 (n/n0)^-2`` above ``1 / max_wavelength``);
+    2. the joint steps (when ``joint_offset_rms_m > 0``): a level of RMS ``sigma`` redrawn
+       every section of length ``L``, met at speed ``v``: steps of variance ``2 sigma^2`` at a
+       rate ``v / L``, whose high-frequency spectrum ``2 sigma^2 (v / L) / omega^2`` (what a
+       damper transmits) and variance ``sigma^2`` the leaky integrator with ``a = v / L``,
+       ``q = 2 sigma^2 v / L`` reproduces.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (``design.ride_scenario`` gives the rail).
+
+    Returns
+    -------
+    list of (float, float)
+    """
     sc = problem.scenario(problem.design.ride_scenario)
     v = sc.speed_m_s
     corner = 2 * np.pi * v / sc.max_wavelength_m
     # one-sided S(f) = S0 n0^e v^(e-1) f^-e with e = 2; w' = -a w + xi, E[xi xi] = q delta:
     # one-sided PSD of w = 2 q / ((2 pi f)^2 + a^2) -> q = 2 pi^2 S0 n0^2 v for e = 2
     s0 = sc.psd_level_m3 * sc.psd_reference_cycles_per_m ** sc.psd_exponent
-    return corner, 2 * np.pi ** 2 * s0 * v
+    parts = [(corner, 2 * np.pi ** 2 * s0 * v)]
+    if sc.joint_offset_rms_m > 0:
+        rate = v / sc.section_length_m
+        parts.append((rate, 2 * sc.joint_offset_rms_m ** 2 * rate))
+    return parts
 
 
 def _wd_state_space() -> tuple[np.ndarray, ...]:
@@ -105,6 +135,26 @@ def _smooth_max(values: ca.MX, sharpness: float) -> ca.MX:
     """log-sum-exp of a row of (normalised, positive) values."""
     m = ca.mmax(values)
     return m + ca.log(ca.sum2(ca.exp(sharpness * (values - m)))) / sharpness
+
+
+def trajectory_kinds(problem: Problem) -> list[tuple[str, str]]:
+    """``(kind, scenario name)`` of the design's time trajectories: the pulse, and the step
+    when a step term has a weight.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+
+    Returns
+    -------
+    list of (str, str)
+    """
+    w = problem.design.weights
+    kinds = [("pulse", problem.design.pulse_scenario)]
+    if w.step_peak > 0 or w.step_iae > 0:
+        kinds.append(("step", problem.design.step_scenario))
+    return kinds
 
 
 def parameter_vector(problem: Problem, load_kg: float) -> np.ndarray:
@@ -179,20 +229,25 @@ def design_terms(problem: Problem, p_base: ca.MX, theta: ca.MX, active: bool,
 
     # --- ride: rail shaping (leaky integrators) -> car -> Wd filters on floor acc x, y,
     # block by block (independent rails, so the variances add)
-    corner, q = ride_shaping(problem)
+    shaping = ride_shaping(problem)
     Aw, Bw_, Cw, Dw = _wd_state_space()
     nw = Aw.shape[0]
     var = {ax: 0 for ax in AXES}
     var_f = {ax: 0 for ax in axes}
     for b, rails_b in zip(blocks, rails_of, strict=True):
         bl, rl = b.tolist(), rails_b.tolist()
-        nb, nr = b.size, rails_b.size
+        nb, nr = b.size, rails_b.size * len(shaping)     # rail states of every component
         acc_axes = [ax for ax in AXES if np.any(C0[out[f"acc_floor_{ax}_m_s2"], b] != 0)]
         big_n = nb + nr + nw * len(acc_axes)
         M = ca.MX.zeros(big_n, big_n)
         M[:nb, :nb] = A_cl[bl, bl]
-        M[:nb, nb:nb + nr] = B_w[bl, rl]
-        M[nb:nb + nr, nb:nb + nr] = -corner * ca.MX.eye(nr)
+        G = ca.MX.zeros(big_n, big_n)
+        for c, (corner, q) in enumerate(shaping):
+            r0 = nb + c * rails_b.size
+            r1 = r0 + rails_b.size
+            M[:nb, r0:r1] = B_w[bl, rl]
+            M[r0:r1, r0:r1] = -corner * ca.MX.eye(rails_b.size)
+            G[r0:r1, r0:r1] = q * ca.MX.eye(rails_b.size)
         rows = {}
         for k, ax in enumerate(acc_axes):
             s0 = nb + nr + k * nw
@@ -203,8 +258,6 @@ def design_terms(problem: Problem, p_base: ca.MX, theta: ca.MX, active: bool,
             c_row[0, s0:s0 + nw] = Cw
             c_row[0, :nb] = Dw[0, 0] * acc_row
             rows[ax] = c_row
-        G = ca.MX.zeros(big_n, big_n)
-        G[nb:nb + nr, nb:nb + nr] = q * ca.MX.eye(nr)
         # Van Loan needs e^{-A dt} too: keep |lambda| dt small for the fastest mode (the lag,
         # the Wd low-pass), judged at the baseline with a margin for the optimiser's moves.
         M0 = np.asarray(ca.Function("m0", [theta, p_base], [M])(theta0, p0))
@@ -227,10 +280,7 @@ def design_terms(problem: Problem, p_base: ca.MX, theta: ca.MX, active: bool,
     # --- pulse and step trajectories (exact ZOH at design.dt_s), block by block
     dt = problem.design.dt_s
     sharp = problem.design.smooth_max_sharpness
-    w = problem.design.weights
-    kinds = [("pulse", problem.design.pulse_scenario)]
-    if w.step_peak > 0 or w.step_iae > 0:
-        kinds.append(("step", problem.design.step_scenario))
+    kinds = trajectory_kinds(problem)
     sel = [out["x_m"], out["y_m"]] + [out[f"delta_{ax}{i}_m"] for ax in AXES for i in SHOES]
     C_sel = C_out[sel, :]
     if active:
@@ -268,7 +318,8 @@ def design_terms(problem: Problem, p_base: ca.MX, theta: ca.MX, active: bool,
             if kind == "pulse":
                 terms[f"settling_{ax}"] = ca.sum2(mag * ca.DM(t).T) * dt * ref
         stroke = _smooth_abs(Y[2:10, :] / 1e-2, 1e-3)
-        cons[f"{kind}_stroke_m"] = _smooth_max(ca.vec(stroke.T).T, sharp) * 1e-2
+        for r, (ax, i) in enumerate(STROKE_LOCATIONS):  # per shoe: the budget adds statics
+            cons[f"{kind}_stroke_{ax}{i}_m"] = _smooth_max(stroke[r, :], sharp) * 1e-2
         if active and kind == "pulse":
             for k, ax in enumerate(axes):
                 f = _smooth_abs(Y[10 + k, :] / 100.0, 1e-3)
@@ -308,6 +359,36 @@ def _decoupled_blocks(problem: Problem, theta: ca.MX, p_base: ca.MX, A_cl: ca.MX
         return [all_states], [np.flatnonzero(np.any(pat_b, axis=0))]
     keep = [k for k, r in enumerate(rails) if r.size]  # blocks no rail drives stay at zero
     return [blocks[k] for k in keep], [rails[k] for k in keep]
+
+
+#: the stroke constraints' (axis, shoe) order (the rows of ``delta_*`` in the trajectories)
+STROKE_LOCATIONS: tuple[tuple[str, int], ...] = tuple((ax, i) for ax in AXES for i in SHOES)
+
+
+def static_stroke_function() -> ca.Function:
+    """``S(theta, p, w, b) -> stroke (8)``: the static stroke at every shoe and axis
+    (:data:`STROKE_LOCATIONS` order) of the car with the design variables ``theta`` put into
+    the parameter vector ``p``, under rail offsets ``w`` (8, m) and a wrench ``b`` (5, N and
+    N m, :data:`~elevdesign.model.car_model.BODY_LOADS`) -- the equilibrium
+    ``K q = F_0 + B_w w + B_b b`` of :mod:`elevdesign.analysis.static`, differentiable.
+
+    Returns
+    -------
+    casadi.Function
+    """
+    model = build_car_model()
+    theta = ca.MX.sym("theta", len(VARIABLES))
+    p_base = ca.MX.sym("p", len(PARAMETER_NAMES))
+    w = ca.MX.sym("w", len(RAIL_INPUTS))
+    b = ca.MX.sym("b", len(BODY_LOADS))
+    p = _sym_parameters(p_base, theta)
+    K, Bw, Bb, F0 = model.static_function(p)
+    q = ca.solve(K, F0 + Bw @ w + Bb @ b)
+    C = model.state_space_function(p)[2]
+    n_q = K.shape[0]
+    rows = [OUTPUT_NAMES.index(at_shoe("delta", ax, i).name) for ax, i in STROKE_LOCATIONS]
+    return ca.Function("static_strokes", [theta, p_base, w, b], [C[rows, :n_q] @ q],
+                       ["theta", "p", "w", "b"], ["stroke_m"])
 
 
 def design_function(problem: Problem, active: bool) -> tuple[ca.Function, list[str], list[str]]:

@@ -5,6 +5,7 @@ The worst case over the design loads is minimised in epigraph form,
     minimise t  over (s, t)
     subject to  J(theta(s), load_j) <= t             for every design load j
                 g(theta(s), load_j) <= limit          (strokes, forces)
+                |static_i(theta(s), case, load_j)| + dynamic_i(theta(s), load_j) <= stroke limit
                 0 <= s <= 1,
 
 with ``theta = lower + s (upper - lower)`` for the free variables (the others stay at the
@@ -12,6 +13,17 @@ problem's values) and ``J`` the weighted sum of the normalised smooth terms of
 :mod:`elevdesign.design.model`. IPOPT uses exact first derivatives (CasADi AD) and a
 limited-memory Hessian. Several starts (the baseline plus seeded random points); the best
 successful one is returned, and every start's status is kept.
+
+The stroke budget: at every shoe and axis, the static stroke of each quasi-static case
+(:mod:`elevdesign.analysis.static`) plus the dynamic stroke of the pulse (and step) at the
+same load stays within the stroke limit. Cases that apply at every load are imposed at every
+design load; an eccentric load at the design load nearest its own, if its load lies within
+the design loads' range (a design for the empty car alone does not see the rated load). The
+dynamic part is that of the centred car at that load (an eccentric load moves the dynamic
+stroke by ~0.1 %; the verification combines both exactly at every verification load).
+
+The multipliers of the best start are kept (``lam_g``, ``lam_x``), with a label for every
+constraint: the sensitivity of the worst-case objective to each limit.
 """
 
 from __future__ import annotations
@@ -27,7 +39,15 @@ from ..errors import ModelError
 from ..problem.specs import Problem
 from ..solver_stats import SolverStats
 from .eigen_callback import ModalCallback
-from .model import VARIABLES, design_function, parameter_vector, variable_values
+from .model import (
+    STROKE_LOCATIONS,
+    VARIABLES,
+    design_function,
+    parameter_vector,
+    static_stroke_function,
+    trajectory_kinds,
+    variable_values,
+)
 
 __all__ = ["StartResult", "OptimizationResult", "MinmaxResult", "objective_weights",
            "optimize_design", "solve_minmax", "TERM_GROUPS"]
@@ -58,6 +78,9 @@ class StartResult:
     iterations: int
     time_s: float
     values: list[float]
+    multipliers: list[float] = field(default_factory=list)
+    bound_multipliers: list[float] = field(default_factory=list)
+    constraint_values: list[float] = field(default_factory=list)
 
     @property
     def solver_stats(self) -> SolverStats:
@@ -108,6 +131,10 @@ class OptimizationResult:
     time_s: float = 0.0
     n_evaluations: int = 0
     time_per_iteration_s: float = 0.0
+    constraint_labels: list[str] = field(default_factory=list)
+    constraint_limits: list[str] = field(default_factory=list)
+    lower: dict[str, float] = field(default_factory=dict)
+    upper: dict[str, float] = field(default_factory=dict)
 
     def vector(self) -> np.ndarray:
         """Values in :data:`~elevdesign.design.model.VARIABLES` order."""
@@ -170,7 +197,9 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
                          "(set [design.weights] in the problem file)")
     if refs is None:
         refs = np.asarray(F(base, parameter_vector(problem, problem.load.nominal_kg))[0]).ravel()
-    limits = _constraint_limits(problem, cons_names)
+    limits, limit_kinds = _constraint_limits(problem, cons_names)
+    budget = stroke_budget_cases(problem, loads)
+    S = static_stroke_function() if any(budget) else None
 
     lo = np.array([bounds[v].lower for v in free])
     hi = np.array([bounds[v].upper for v in free])
@@ -180,14 +209,28 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
         theta_entries.append(lo[free.index(v)] + s[free.index(v)] * (hi - lo)[free.index(v)]
                              if v in free else ca.MX(base[k]))
     theta = ca.vertcat(*theta_entries)
-    g_list, J_list = [], []
+    g_list, J_list, labels, kinds_of = [], [], [], []
     modal = _modal_constraints(problem, F)
-    for load in loads:
+    stroke_cap = problem.actuator.stroke_limit_m * spec.constraint_margin
+    kinds = [kind for kind, _ in trajectory_kinds(problem)]
+    for j, load in enumerate(loads):
         terms, cons, a_cl = F(theta, parameter_vector(problem, load))
         J_list.append(_aggregate(terms, term_names, weights, refs))
         g_list.append(cons / ca.DM(limits * spec.constraint_margin) - 1.0)
+        labels += [f"{n} @ {load:g} kg" for n in cons_names]
+        kinds_of += limit_kinds
+        for case, p_case, w, b in budget[j]:
+            static = S(theta, p_case, w, b)
+            for kind in kinds:
+                for r, (ax, i) in enumerate(STROKE_LOCATIONS):
+                    dyn = cons[cons_names.index(f"{kind}_stroke_{ax}{i}_m")]
+                    g_list.append((ca.sqrt(static[r] ** 2 + 1e-10) + dyn) / stroke_cap - 1.0)
+                    labels.append(f"stroke budget {case} + {kind} at {ax}{i} @ {load:g} kg")
+                    kinds_of.append("stroke")
         if modal is not None:
             g_list.append(modal(a_cl))
+            labels += [f"modal constraint {k} @ {load:g} kg" for k in range(modal.size1_out(0))]
+            kinds_of += ["modal"] * modal.size1_out(0)
     s0 = np.clip((base[[VARIABLES.index(v) for v in free]] - lo) / np.where(hi > lo, hi - lo, 1),
                  0, 1)
     core = solve_minmax(s, J_list, g_list_constraints(g_list), s0,
@@ -201,13 +244,50 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
                           objective=r.objective, iterations=r.iterations, time_s=r.time_s,
                           values=[float(lo[free.index(v)] + r.values[free.index(v)]
                                         * (hi - lo)[free.index(v)]) if v in free else float(base[k])
-                                  for k, v in enumerate(VARIABLES)])
+                                  for k, v in enumerate(VARIABLES)],
+                          multipliers=r.multipliers, bound_multipliers=r.bound_multipliers,
+                          constraint_values=r.constraint_values)
               for r in core.starts]
     return OptimizationResult(label=label, values=dict(zip(VARIABLES, values, strict=True)),
                               free=free, objective=best.objective, success=best.success,
                               status=best.status, iterations=best.iterations, starts=starts,
                               time_s=core.time_s, n_evaluations=core.n_evaluations,
-                              time_per_iteration_s=core.time_s / max(core.total_iterations, 1))
+                              time_per_iteration_s=core.time_s / max(core.total_iterations, 1),
+                              constraint_labels=labels, constraint_limits=kinds_of,
+                              lower={v: float(bounds[v].lower) for v in free},
+                              upper={v: float(bounds[v].upper) for v in free})
+
+
+def stroke_budget_cases(problem: Problem, loads: Sequence[float]
+                        ) -> list[list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]]:
+    """For each design load, the static cases of its stroke budget: ``(case, parameter
+    vector, rail offsets w, wrench b)`` (see the module docstring for which load each case
+    is imposed at).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    loads : sequence of float
+        Design loads, kg.
+
+    Returns
+    -------
+    list of list of tuple
+    """
+    from ..analysis.static import static_case_inputs, static_case_names, static_loads
+    from ..model.car_model import PARAMETER_NAMES
+
+    loads = [float(v) for v in loads]
+    out: list[list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]] = [[] for _ in loads]
+    for case in static_case_names(problem):
+        for load in static_loads(problem, case, loads):
+            if not min(loads) - 1e-9 <= load <= max(loads) + 1e-9:
+                continue
+            j = int(np.argmin([abs(load - v) for v in loads]))
+            params, w, b, _ = static_case_inputs(problem, problem.scenario(case), load)
+            out[j].append((case, np.array([params[n] for n in PARAMETER_NAMES]), w, b))
+    return out
 
 
 def g_list_constraints(g_list: list[ca.MX]) -> ca.MX:
@@ -253,6 +333,9 @@ def solve_minmax(s: ca.MX, objectives: Sequence[ca.MX], constraints: ca.MX, s0: 
                      ubx=np.r_[np.ones(n), np.inf], lbg=-np.inf, ubg=0.0)
         stats = solver.stats()
         x = np.asarray(sol["x"]).ravel()
+        n_obj = len(objectives)
+        lam_g = np.asarray(sol["lam_g"]).ravel()[n_obj:]
+        g_val = np.asarray(sol["g"]).ravel()[n_obj:]
         status = str(stats.get("return_status", "unknown"))
         iters = int(stats.get("iter_count", 0))
         n_iter += iters
@@ -262,7 +345,11 @@ def solve_minmax(s: ca.MX, objectives: Sequence[ca.MX], constraints: ca.MX, s0: 
                                                       "Solved_To_Acceptable_Level"),
                                    objective=float(sol["f"]), iterations=iters,
                                    time_s=time.perf_counter() - t0,
-                                   values=[float(v) for v in x[:n]]))
+                                   values=[float(v) for v in x[:n]],
+                                   multipliers=[float(v) for v in lam_g],
+                                   bound_multipliers=[float(v) for v in
+                                                      np.asarray(sol["lam_x"]).ravel()[:n]],
+                                   constraint_values=[float(v) for v in g_val]))
     ok = [r for r in results if r.success] or results
     return MinmaxResult(best=min(ok, key=lambda r: r.objective), starts=results,
                         time_s=time.perf_counter() - t_all, n_evaluations=n_eval,
@@ -293,16 +380,21 @@ def _modal_constraints(problem: Problem, F: ca.Function):
     return f
 
 
-def _constraint_limits(problem: Problem, names: list[str]) -> np.ndarray:
+def _constraint_limits(problem: Problem, names: list[str]) -> tuple[np.ndarray, list[str]]:
+    """Each design-model constraint's limit (SI) and its kind (``stroke``, ``force``,
+    ``rms_force``), from the constraint names the design model writes."""
     act, des = problem.actuator, problem.design
-    limits = []
+    limits, kinds = [], []
     for name in names:
         if "stroke" in name:
             limits.append(act.stroke_limit_m)
+            kinds.append("stroke")
         elif name.startswith("pulse_peak_force"):
             limits.append(act.force_limit_N)
+            kinds.append("force")
         elif name.startswith("ride_rms_force"):
             limits.append(des.max_rms_force_N)
+            kinds.append("rms_force")
         else:  # pragma: no cover - guards the name tables against drift
             raise ModelError(f"no limit for design constraint {name!r}")
-    return np.array(limits)
+    return np.array(limits), kinds

@@ -23,23 +23,26 @@ from scipy import signal as sps
 
 from ..analysis.metrics import signal_metrics
 from ..analysis.ride_quality import wd_zpk
+from ..analysis.static import StaticResult, static_case_names, static_loads, static_response
 from ..control.factory import active_axes, actuator_model, pd_controller
 from ..control.laws import PDCompensationController
 from ..errors import ModelError
-from ..model.car_model import AXES, SHOES
+from ..model.car_model import AXES, SHOES, per_shoe_parameter
 from ..model.plant import Plant, build_plants, car_parameters, uniform_shoe_parameters
+from ..model.signals import at_shoe
 from ..problem.specs import PDSpec, Problem
 from ..sim.closed_loop import simulate_closed_loop
 from ..sim.excitation import excitation_for
 from ..sim.simulator import simulate
 from .eigen_callback import modal_values
-from .model import VARIABLES, ride_shaping
+from .model import VARIABLES, ride_shaping, trajectory_kinds
 from .optimize import TERM_GROUPS, objective_weights
 
 __all__ = ["LoadEvaluation", "evaluate_design", "exact_terms", "worst_case",
            "design_pd_controller", "design_shoe_parameters"]
 
-_PULSE_OUTPUTS = ["x_m", "y_m"] + [f"delta_{ax}{i}_m" for ax in AXES for i in SHOES]
+_PULSE_OUTPUTS = (["x_m", "y_m"] + [at_shoe("delta", ax, i).name for ax in AXES for i in SHOES]
+                  + [at_shoe("car", ax, i).name for ax in AXES for i in SHOES])
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,11 @@ class LoadEvaluation:
     min_damping_ratio: float
     lowest_frequency_hz: float
     feasible: bool
+    static_stroke_m: float = 0.0
+    budget_stroke_m: float = 0.0
+    budget_binding: str = ""
+    peak_roller_force_N: float = 0.0
+    roller_binding: str = ""
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready dict."""
@@ -116,7 +124,7 @@ def _ride_h2(plant: Plant, problem: Problem, gain: np.ndarray | None,
              ) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
     """Exact H2 RMS of the Wd-weighted floor accelerations and of the motor forces, and the
     closed-loop state matrix."""
-    corner, q = ride_shaping(problem)
+    shaping = ride_shaping(problem)
     rail = plant.rail_input_indices
     f_idx = plant.force_input_indices
     A, B, C, D = plant.A, plant.B, plant.C, plant.D
@@ -140,21 +148,24 @@ def _ride_h2(plant: Plant, problem: Problem, gain: np.ndarray | None,
     Aw, Bw, Cw, Dw = sps.zpk2ss(*wd_zpk())
     nw = Aw.shape[0]
     acc = [C_out[plant.output_index(f"acc_floor_{ax}_m_s2")] for ax in AXES]
-    N = nz + rail.size + 2 * nw
+    nr = rail.size * len(shaping)
+    N = nz + nr + 2 * nw
     big = np.zeros((N, N))
+    G = np.zeros((N, N))
     big[:nz, :nz] = A_cl
-    big[:nz, nz:nz + rail.size] = B_w
-    big[nz:nz + rail.size, nz:nz + rail.size] = -corner * np.eye(rail.size)
+    for c, (corner, q) in enumerate(shaping):
+        r0 = nz + c * rail.size
+        big[:nz, r0:r0 + rail.size] = B_w
+        big[r0:r0 + rail.size, r0:r0 + rail.size] = -corner * np.eye(rail.size)
+        G[r0:r0 + rail.size, r0:r0 + rail.size] = q * np.eye(rail.size)
     for k in range(2):
-        s0 = nz + rail.size + k * nw
+        s0 = nz + nr + k * nw
         big[s0:s0 + nw, s0:s0 + nw] = Aw
         big[s0:s0 + nw, :nz] = Bw @ acc[k][None, :]
-    G = np.zeros((N, N))
-    G[nz:nz + rail.size, nz:nz + rail.size] = q * np.eye(rail.size)
     P = _lyapunov(big, -G)
     out = {}
     for k, ax in enumerate(AXES):
-        s0 = nz + rail.size + k * nw
+        s0 = nz + nr + k * nw
         c = np.zeros(N)
         c[s0:s0 + nw] = Cw[0]
         c[:nz] = Dw[0, 0] * acc[k]
@@ -182,10 +193,7 @@ def exact_terms(problem: Problem, values: np.ndarray, loads: Sequence[float], ac
     """
     values = np.asarray(values, float)
     params = [car_parameters(problem, m, **design_shoe_parameters(values)) for m in loads]
-    kinds = [("pulse", problem.design.pulse_scenario)]
-    w = problem.design.weights
-    if w.step_peak > 0 or w.step_iae > 0:
-        kinds.append(("step", problem.design.step_scenario))
+    kinds = trajectory_kinds(problem)
     excs = [excitation_for(problem, name) for _, name in kinds]
     rows: list[dict[str, float]] = [{} for _ in loads]
     if active:
@@ -219,6 +227,17 @@ def exact_terms(problem: Problem, values: np.ndarray, loads: Sequence[float], ac
                     row[f"settling_{ax}"] = float(np.trapezoid(t * np.abs(y), t))
             strokes += [np.abs(res.signal(f"delta_{ax}{i}_m", c, s)).max()
                         for ax in AXES for i in SHOES]
+            for ax in AXES:
+                for i in SHOES:
+                    loc = f"{ax}{i}"
+                    delta = res.signal(at_shoe("delta", ax, i).name, c, s)
+                    tyre = (res.signal(at_shoe("car", ax, i).name, c, s) - delta
+                            - res.signal(at_shoe("rail", ax, i).name, c, s))
+                    kr = params[c][per_shoe_parameter("kr_N_m", i, ax)]
+                    row[f"dyn_stroke_{loc}"] = max(row.get(f"dyn_stroke_{loc}", 0.0),
+                                                   float(np.abs(delta).max()))
+                    row[f"dyn_roller_force_{loc}"] = max(row.get(f"dyn_roller_force_{loc}", 0.0),
+                                                         float(kr * np.abs(tyre).max()))
             if active and kind == "pulse":
                 forces += [np.abs(res.signal(f"motor_force_{ax}{sh}_N", c, s)).max()
                            for ax, sh in problem.actuator.locations]
@@ -263,8 +282,13 @@ def evaluate_design(problem: Problem, values: np.ndarray, loads: Sequence[float]
     weights = objective_weights(problem)
     act, des = problem.actuator, problem.design
     out = []
-    for load, row in zip(loads, exact_terms(problem, values, loads, active), strict=True):
-        feasible = (row["peak_stroke_m"] <= act.stroke_limit_m * (1 + 1e-9)
+    statics = _static_at_loads(problem, values, loads)
+    for load, row, cases in zip(loads, exact_terms(problem, values, loads, active), statics,
+                                strict=True):
+        budget = _budget(row, cases, problem.shoes.roller_preload_N)
+        feasible = (budget["budget_stroke_m"] <= act.stroke_limit_m * (1 + 1e-9)
+                    and budget["peak_roller_force_N"] <= problem.shoes.roller_preload_N
+                    * (1 + 1e-9)
                     and row["ride_rms_force_N"] <= des.max_rms_force_N * (1 + 1e-9)
                     and row["min_damping_ratio"] >= des.min_damping_ratio * (1 - 1e-9)
                     and des.lowest_frequency_min_hz * (1 - 1e-9) <= row["lowest_frequency_hz"]
@@ -274,8 +298,43 @@ def evaluate_design(problem: Problem, values: np.ndarray, loads: Sequence[float]
             terms={k: v for k, v in row.items() if k in refs}, peak_stroke_m=row["peak_stroke_m"],
             peak_force_N=row["peak_force_N"], ride_rms_force_N=row["ride_rms_force_N"],
             min_damping_ratio=row["min_damping_ratio"],
-            lowest_frequency_hz=row["lowest_frequency_hz"], feasible=feasible))
+            lowest_frequency_hz=row["lowest_frequency_hz"], feasible=feasible, **budget))
     return out
+
+
+def _static_at_loads(problem: Problem, values: np.ndarray, loads: Sequence[float]
+                     ) -> list[list[StaticResult]]:
+    """The static cases of each load's budget, for the design ``values``: every case that
+    applies at every load, and an eccentric load at the load nearest its own."""
+    loads = [float(v) for v in loads]
+    out: list[list[StaticResult]] = [[] for _ in loads]
+    shoe = design_shoe_parameters(values)
+    for case in static_case_names(problem):
+        for load in static_loads(problem, case, loads):
+            j = int(np.argmin([abs(load - v) for v in loads]))
+            out[j].append(static_response(problem, case, load, **shoe))
+    return out
+
+
+def _budget(row: dict[str, float], cases: Sequence[StaticResult], preload_N: float
+            ) -> dict[str, object]:
+    """Static + dynamic stroke and roller force at every shoe: the worst over the cases."""
+    worst = {"static_stroke_m": 0.0, "budget_stroke_m": 0.0, "budget_binding": "",
+             "peak_roller_force_N": 0.0, "roller_binding": ""}
+    locs = [f"{ax}{i}" for ax in AXES for i in SHOES]
+    for r in cases or [None]:
+        for loc in locs:
+            st = 0.0 if r is None else abs(r.stroke_m[loc])
+            sf = 0.0 if r is None else abs(r.shoe_force_N[loc])
+            name = "no static case" if r is None else r.case
+            worst["static_stroke_m"] = max(worst["static_stroke_m"], st)
+            total = st + row[f"dyn_stroke_{loc}"]
+            if total > worst["budget_stroke_m"]:
+                worst["budget_stroke_m"], worst["budget_binding"] = total, f"{name} at {loc}"
+            force = sf + row[f"dyn_roller_force_{loc}"]
+            if force > worst["peak_roller_force_N"]:
+                worst["peak_roller_force_N"], worst["roller_binding"] = force, f"{name} at {loc}"
+    return worst
 
 
 def worst_case(evals: Sequence[LoadEvaluation]) -> LoadEvaluation:

@@ -87,6 +87,9 @@ class ShoeSpec:
     cr_x: float = _damping("roller tyre damping, x")
     cr_y: float = _damping("roller tyre damping, y")
     roller_mass_kg: float = spec("kg", low=0, high=1e3, low_open=True, doc="roller (guide wheel) mass")
+    roller_preload_N: float = spec("N", low=0, low_open=True, high=1e6, default=2000.0,
+                                   doc="roller preload against the rail: static + dynamic "
+                                       "roller force above it lifts the roller off")
     shoe1: ShoeOverride | None = None
     shoe2: ShoeOverride | None = None
     shoe3: ShoeOverride | None = None
@@ -274,10 +277,21 @@ class DesignVariable:
     lower: float = spec(low=0, high=1e9, doc="lower bound (unit of the variable)")
     upper: float = spec(low=0, high=1e9, doc="upper bound (unit of the variable)")
     fixed: bool = spec(default=False, doc="keep at the problem's value")
+    lower_reason: str = spec(default="", doc="the physical limit the lower bound stands for "
+                                             "(empty: a bound of the search only)")
+    upper_reason: str = spec(default="", doc="the physical limit the upper bound stands for "
+                                             "(empty: a bound of the search only)")
 
 
-def _var(lower: float, upper: float, doc: str) -> Any:
-    return dataclasses.field(default=DesignVariable(lower, upper), metadata={"doc": doc})
+#: DEFAULTS.md: the damper rate a guide shoe can house
+_DAMPER_LIMIT = ("the largest damping rate of a damper that fits a guide shoe (assumption: "
+                 "compact dampers of elevator roller guides are of order 1-5 kN s/m; "
+                 "docs/DEFAULTS.md)")
+
+
+def _var(lower: float, upper: float, doc: str, upper_reason: str = "") -> Any:
+    return dataclasses.field(default=DesignVariable(lower, upper, upper_reason=upper_reason),
+                             metadata={"doc": doc})
 
 
 @dataclass(frozen=True)
@@ -286,8 +300,8 @@ class DesignVariables:
 
     ke_x: DesignVariable = _var(1.0e4, 1.5e5, "shoe spring x, N/m")
     ke_y: DesignVariable = _var(1.0e4, 1.5e5, "shoe spring y, N/m")
-    ce_x: DesignVariable = _var(50.0, 5000.0, "shoe damper x, N s/m")
-    ce_y: DesignVariable = _var(50.0, 5000.0, "shoe damper y, N s/m")
+    ce_x: DesignVariable = _var(50.0, 5000.0, "shoe damper x, N s/m", _DAMPER_LIMIT)
+    ce_y: DesignVariable = _var(50.0, 5000.0, "shoe damper y, N s/m", _DAMPER_LIMIT)
     kp_x: DesignVariable = _var(0.0, 2.0e5, "PD stiffness gain x, N/m")
     kp_y: DesignVariable = _var(0.0, 2.0e5, "PD stiffness gain y, N/m")
     kd_x: DesignVariable = _var(0.0, 2.0e4, "PD damping gain x, N s/m")

@@ -6,7 +6,8 @@ from .._lazy import lazy_exports
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "plotting": ['Trace', 'plot_six_panel', 'plot_sweep', 'plot_floor_acceleration', 'plot_objective_vs_load',
-                 'plot_controller_traces', 'plot_cost_ratios', 'plot_certificate', 'plot_static_strokes'],
+                 'plot_controller_traces', 'plot_cost_ratios', 'plot_certificate', 'plot_static_strokes',
+                 'plot_pareto'],
     "scenario": ['write_scenario_run'],
     "design": ['write_design', 'render_spec'],
     "compare": ['write_comparison', 'render_comparison'],

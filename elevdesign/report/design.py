@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 from pathlib import Path
 
 from ..atomic_io import write_json_atomic, write_text_atomic
 from ..design.job import GAINS, PASSIVE, DesignReport
 from ..units import MG_M_S2
-from .plotting import plot_objective_vs_load
+from .plotting import plot_objective_vs_load, plot_pareto
+from .static import static_table
 
 __all__ = ["write_design", "render_spec"]
 
@@ -58,6 +60,16 @@ def render_spec(r: DesignReport) -> str:
     lines += ["", "The same value at all four shoes of each axis. A negative change means the "
               "worst case would improve in that direction: the optimum then sits on a bound of "
               "the design space ([design.variables] in the problem file).", ""]
+    lines += _why_lines(r)
+    if r.static is not None:
+        lines += ["## Static load cases of the recommended shoe", "",
+                  "Each case's static stroke at its worst load; the stroke budget adds the "
+                  "dynamic stroke of the pulse at the same shoe and load (per-load verification "
+                  "below). Roller preload "
+                  f"{r.limits.get('roller_preload_N', float('nan')):g} N: static + dynamic "
+                  "roller force above it lifts the roller off.", ""]
+        lines += static_table(r.static)
+        lines += [""]
     lines += ["## Designs compared", "",
               "| design | values | verified worst objective | at load [kg] | vs baseline | "
               "optimiser |", "|---|---|---|---|---|---|"]
@@ -76,7 +88,15 @@ def render_spec(r: DesignReport) -> str:
                  f"design's verified worst case {rob.worst.objective:.4f} "
                  f"({'no worse: pass' if grid_ok else 'WORSE than the grid: fail'}).")
     diff = 100 * (rob.worst.objective / nom.worst.objective - 1)
-    if rob.worst.objective < nom.worst.objective * (1 - 1e-3):
+    nom_bad = [e for e in nom.verification if not e.feasible]
+    if nom_bad:
+        e = max(nom_bad, key=lambda e: e.budget_stroke_m)
+        verdict = (f"they differ: the design optimised for the empty car alone "
+                   f"(ke_x = {_fmt(nom.values['ke_x'])}, ke_y = {_fmt(nom.values['ke_y'])} N/m) "
+                   f"fails the verification at {len(nom_bad)} of {len(nom.verification)} loads "
+                   f"(worst: {e.budget_stroke_m * 1e3:.2f} mm of stroke, {e.budget_binding}, at "
+                   f"{e.load_kg:.0f} kg); the robust design holds at every load.")
+    elif rob.worst.objective < nom.worst.objective * (1 - 1e-3):
         verdict = f"the envelope design's worst case is {-diff:.1f} % better than the empty-car design's."
     else:
         verdict = (f"the two coincide to {abs(diff):.1f} %: the worst load is "
@@ -87,8 +107,10 @@ def render_spec(r: DesignReport) -> str:
     lines.append(f"- Robust vs nominal: {verdict}")
     for note in r.notes:
         lines.append(f"- {note}")
-    lines.append(f"- Constraints: peak stroke <= {r.limits['stroke_limit_m'] * 1e3:g} mm at every "
-                 f"shoe; peak motor force <= {r.limits['force_limit_N']:g} N under the pulse; ride "
+    lines.append(f"- Constraints: static + dynamic stroke <= {r.limits['stroke_limit_m'] * 1e3:g} "
+                 "mm at every shoe for every static case (the stroke budget); roller force <= "
+                 "its preload (checked in the verification, not imposed by the optimiser); "
+                 f"peak motor force <= {r.limits['force_limit_N']:g} N under the pulse; ride "
                  f"RMS force <= {r.limits['max_rms_force_N']:g} N; the optimiser keeps "
                  f"{r.limits['constraint_margin']:.0%} of each; "
                  + (f"every damping ratio >= {r.limits['min_damping_ratio']:g}"
@@ -108,23 +130,30 @@ def render_spec(r: DesignReport) -> str:
                      "(exact metrics).")
     lines += ["", "## Per-load verification (exact metrics)", "",
               "| load [kg] | " + " | ".join(f"{_LABELS.get(k, k)}: objective" for k in r.outcomes)
-              + " | robust passive: peak stroke [mm] | robust passive: ride floor RMS x / y [mg] "
+              + " | robust passive: dynamic / static / budget stroke [mm] (binding) "
+                "| robust passive: roller force [N] | robust passive: ride floor RMS x / y [mg] "
                 "| feasible (each design) |",
-              "|---" * (len(r.outcomes) + 4) + "|"]
+              "|---" * (len(r.outcomes) + 5) + "|"]
     for k in range(len(r.verification_loads_kg)):
         e = rob.verification[k]
         lines.append(f"| {e.load_kg:.0f} | " + " | ".join(
             f"{o.verification[k].objective:.4f}" for o in r.outcomes.values())
-            + f" | {e.peak_stroke_m * 1e3:.2f} | {e.terms.get('ride_acc_x', 0) / MG_M_S2:.2f} / "
+            + f" | {e.peak_stroke_m * 1e3:.2f} / {e.static_stroke_m * 1e3:.2f} / "
+              f"{e.budget_stroke_m * 1e3:.2f} ({e.budget_binding}) | {e.peak_roller_force_N:.0f} "
+              f"| {e.terms.get('ride_acc_x', 0) / MG_M_S2:.2f} / "
               f"{e.terms.get('ride_acc_y', 0) / MG_M_S2:.2f} | "
             + " ".join("yes" if o.verification[k].feasible else "**no**"
                        for o in r.outcomes.values()) + " |")
     lines += ["", "## Modes of the recommended passive shoe", "",
               "| empty: f [Hz] | zeta | dominant | full: f [Hz] | zeta | dominant |",
               "|---|---|---|---|---|---|"]
-    for a, b in zip(r.modes["empty"], r.modes["full"], strict=True):
-        lines.append(f"| {a['frequency_hz']:.3f} | {a['damping_ratio']:.3f} | {a['dominant']} | "
-                     f"{b['frequency_hz']:.3f} | {b['damping_ratio']:.3f} | {b['dominant']} |")
+    def cells(m: dict[str, object] | None) -> list[str]:
+        return ["", "", ""] if m is None else \
+            [f"{m['frequency_hz']:.3f}", f"{m['damping_ratio']:.3f}", str(m["dominant"])]
+
+    # heavily damped modes can be real (overdamped) at one load and a pair at the other
+    for a, b in itertools.zip_longest(r.modes["empty"], r.modes["full"]):
+        lines.append("| " + " | ".join(cells(a) + cells(b)) + " |")
     if r.sizing:
         lines += ["", "## Actuator sizing (co-designed active shoe, 1 kHz, force limit and lag)", "",
                   "| run | motor | peak force [N] | RMS force [N] | peak power [W] | energy in / "
@@ -147,8 +176,68 @@ def render_spec(r: DesignReport) -> str:
                      f"{op.time_s:.1f} s, {op.time_per_iteration_s:.2f} s per iteration, "
                      f"{op.n_evaluations} model evaluations; starts: "
                      + "; ".join(f"{s.status} ({s.objective:.4f}, {s.iterations} it)" for s in op.starts))
-    lines += ["", "Figure: `objective_vs_load.png`. Numbers: `spec.json`.", ""]
+    lines += _pareto_lines(r)
+    figures = "`objective_vs_load.png`" + (", `pareto.png`" if r.pareto else "")
+    lines += ["", f"Figures: {figures}. Numbers: `spec.json`.", ""]
     return "\n".join(lines)
+
+
+def _why_lines(r: DesignReport) -> list[str]:
+    """'Why the answer is what it is': binding constraints, sensitivities, bounds."""
+    why = r.why.get("robust_passive")
+    if why is None:
+        return []
+    lines = ["## Why the answer is what it is (robust passive)", "",
+             "The constraints that bind at the optimum, with IPOPT's Lagrange multipliers "
+             "(the derivative of the worst-case objective with respect to each constraint's "
+             "normalised limit; first-order estimates):", ""]
+    if why.binding:
+        lines += ["| binding constraint | multiplier | limit |", "|---|---|---|"]
+        for b in why.binding[:12]:
+            lines.append(f"| {b.label} | {b.multiplier:.4g} | {b.limit} |")
+        if len(why.binding) > 12:
+            lines.append(f"| ... {len(why.binding) - 12} more | | |")
+    else:
+        lines.append("- No constraint binds: the optimum is interior in every limit.")
+    g = why.gain_pct
+    lines += ["", f"- 1 mm more stroke limit would change the worst case by "
+              f"{g['stroke_per_mm']:+.1f} %; 10 % more motor force by {g['force_per_10pct']:+.1f} %; "
+              f"10 % more RMS force by {g['rms_force_per_10pct']:+.1f} %."]
+    for bf in why.bounds:
+        move = "raising" if bf.bound == "upper" else "lowering"
+        if bf.reason:
+            lines.append(f"- {bf.variable} sits on its {bf.bound} bound {_fmt(bf.value)} "
+                         f"{_UNITS.get(bf.variable, '')}, which the problem file names as a "
+                         f"physical limit: {bf.reason}. {move.capitalize()} it 10 % would change "
+                         f"the worst case by {bf.gain_pct_per_10pct:+.1f} % (first order).")
+        else:
+            lines.append(f"- **WARNING: {bf.variable} sits on its {bf.bound} bound "
+                         f"{_fmt(bf.value)} {_UNITS.get(bf.variable, '')}: a bound of the search, "
+                         f"not a physical reason.** {move.capitalize()} it 10 % would change the "
+                         f"worst case by {bf.gain_pct_per_10pct:+.1f} % (first order); widen "
+                         "[design.variables] or name the limit it stands for "
+                         f"(`{bf.bound}_reason`).")
+    if not why.bounds:
+        lines.append("- No variable sits on a bound of the design space.")
+    return [*lines, ""]
+
+
+def _pareto_lines(r: DesignReport) -> list[str]:
+    if not r.pareto:
+        return []
+    lines = ["", "## Pareto front: worst-case objective against the stroke limit", "",
+             "The robust passive design re-run for each stroke limit and verified exactly "
+             "(static cases included).", "",
+             "| stroke limit [mm] | ke_x [N/m] | ke_y [N/m] | ce_x [N s/m] | ce_y [N s/m] | "
+             "verified worst objective | at [kg] | budget stroke [mm] | feasible | converged |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for p in r.pareto:
+        v = p.values
+        lines.append(f"| {p.stroke_limit_m * 1e3:g} | {_fmt(v['ke_x'])} | {_fmt(v['ke_y'])} | "
+                     f"{_fmt(v['ce_x'])} | {_fmt(v['ce_y'])} | {p.verified_worst_objective:.4f} | "
+                     f"{p.worst_load_kg:.0f} | {p.budget_stroke_m * 1e3:.2f} | "
+                     f"{'yes' if p.feasible else '**no**'} | {'yes' if p.converged else '**no**'} |")
+    return lines
 
 
 def write_design(report: DesignReport, out_dir: str | os.PathLike[str]) -> list[Path]:
@@ -169,6 +258,14 @@ def write_design(report: DesignReport, out_dir: str | os.PathLike[str]) -> list[
     plot_objective_vs_load(curves, out / "objective_vs_load.png",
                            f"{report.problem}: verified objective over the load envelope",
                            report.design_loads_kg)
+    paths = [out / "spec.json", out / "SPEC.md", out / "objective_vs_load.png"]
+    if report.pareto:
+        plot_pareto([p.stroke_limit_m * 1e3 for p in report.pareto],
+                    [p.verified_worst_objective for p in report.pareto],
+                    {ax: [p.values[f"ke_{ax}"] for p in report.pareto] for ax in "xy"},
+                    out / "pareto.png",
+                    f"{report.problem}: robust passive design against the stroke limit")
+        paths.append(out / "pareto.png")
     write_json_atomic(out / "spec.json", report.to_dict())
     write_text_atomic(out / "SPEC.md", render_spec(report))
-    return [out / "spec.json", out / "SPEC.md", out / "objective_vs_load.png"]
+    return paths

@@ -26,7 +26,8 @@ from ..units import MG_M_S2
 
 __all__ = ["Trace", "plot_six_panel", "plot_sweep", "plot_floor_acceleration",
            "plot_objective_vs_load", "plot_controller_traces", "plot_cost_ratios",
-           "plot_certificate", "plot_static_strokes", "finish_figure", "save_figure"]
+           "plot_certificate", "plot_static_strokes", "plot_pareto", "finish_figure",
+           "save_figure"]
 
 _PANELS = (
     ("excitation", "(a) rail excitation at the shoes", "rail displacement [mm]", 1e3),
@@ -353,4 +354,36 @@ def plot_static_strokes(strokes_mm: dict[str, dict[str, float]], limit_mm: float
     ax.set_ylabel("static stroke [mm]")
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(ncol=5, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.22))
+    finish_figure(fig, path, title)
+
+
+def plot_pareto(stroke_limits_mm: Sequence[float], objectives: Sequence[float],
+                stiffness_N_m: dict[str, Sequence[float]], path: str | os.PathLike[str],
+                title: str = "") -> None:
+    """Verified worst-case objective and the designed stiffness against the stroke limit.
+
+    Parameters
+    ----------
+    stroke_limits_mm : sequence of float
+        Stroke limits, mm.
+    objectives : sequence of float
+        Verified worst-case objective of the design at each limit.
+    stiffness_N_m : dict of str to sequence of float
+        Axis -> designed ke at each limit, N/m.
+    path : str or path-like
+        File to write (atomically).
+    title : str
+        Figure title.
+    """
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    ax1.plot(stroke_limits_mm, objectives, "o-")
+    ax1.set_xlabel("stroke limit [mm]")
+    ax1.set_ylabel("verified worst-case objective [-]")
+    ax1.grid(True, alpha=0.3)
+    for ax, ke in stiffness_N_m.items():
+        ax2.plot(stroke_limits_mm, np.asarray(ke) / 1e3, "o-", label=f"ke_{ax}")
+    ax2.set_xlabel("stroke limit [mm]")
+    ax2.set_ylabel("designed shoe stiffness [kN/m]")
+    ax2.grid(True, alpha=0.3)
+    ax2.legend()
     finish_figure(fig, path, title)
