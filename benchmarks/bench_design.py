@@ -2,14 +2,17 @@
 
 Run: ``python benchmarks/bench_design.py``
 
-Targets: robust passive design under 30 s, co-design under 120 s. Prints the wall time, the
+Targets: robust passive design (with the static load cases' stroke budget) under 30 s,
+co-design under 120 s, the Pareto front (8 stroke limits) under 3 min. Prints the wall time, the
 time per IPOPT iteration and the number of model evaluations of each optimisation. The peer
 measured in the same run is the brute-force grid over the same passive design space with
 exact metrics (the obvious alternative to the optimiser): its time and its best worst case.
+``--full`` also times the whole ``elevdesign design`` job (target 120 s).
 """
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
@@ -18,6 +21,7 @@ from elevdesign import load_problem
 from elevdesign.design.job import GAINS, PASSIVE, _grid
 from elevdesign.design.model import VARIABLES, design_function, parameter_vector, variable_values
 from elevdesign.design.optimize import optimize_design
+from elevdesign.design.pareto import pareto_front
 from elevdesign.design.verify import evaluate_design, exact_terms, worst_case
 from elevdesign.problem.bundled import bundled_problem_path
 
@@ -56,6 +60,19 @@ def main() -> None:
           f"{w_opt:.4f} ({robust.time_s:.1f} s), ratio of times {t_grid / robust.time_s:.2f}")
     print(f"total {time.perf_counter() - t0:.1f} s; optimum: "
           + ", ".join(f"{v}={robust.values[v]:.4g}" for v in VARIABLES[:4]))
+    t2 = time.perf_counter()
+    front = pareto_front(problem, refs, np.asarray(refs_s).ravel())
+    t_front = time.perf_counter() - t2
+    print(f"Pareto front: {len(front)} stroke limits in {t_front:.1f} s (target 180 s): "
+          + ", ".join(f"{p.stroke_limit_m * 1e3:g} mm -> {p.verified_worst_objective:.3f}"
+                      + ("" if p.feasible else " (infeasible)") for p in front))
+    if "--full" in sys.argv:
+        from elevdesign.design.job import run_design
+
+        t3 = time.perf_counter()
+        report = run_design(problem)
+        print(f"full design job: {time.perf_counter() - t3:.1f} s (target 120 s), converged "
+              f"{report.all_converged}")
 
 
 if __name__ == "__main__":

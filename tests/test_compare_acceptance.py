@@ -89,7 +89,7 @@ def test_no_controller_beats_the_clairvoyant_bound(comparison):
             assert _cost(comparison, ctrl, s, load) >= bound.cost * (1 - 1e-6), (ctrl, s, load)
 
 
-@pytest.mark.xfail(strict=True, reason="measured: the MPC + filter's far-shoe cost is 2.02-2.09x "
+@pytest.mark.xfail(strict=True, reason="measured: the MPC + filter's far-shoe cost is 2.31-2.76x "
                                        "the clairvoyant bound (target 2x); see docs/ACTIVE_SHOE.md")
 def test_far_shoe_cost_within_twice_the_bound(comparison):
     for load in comparison.loads_kg:

@@ -249,9 +249,11 @@ def run_design(problem: Problem, *, include_active: bool = True,
                               label="sequential active (gains after the passive shoe)",
                               refs=active_refs, function=active_fn)
         verify("sequential_active", seq.vector(), True, seq)
+        # one start: the co-design continues from the sequential optimum (its extra random
+        # starts found the same optimum and cost ~35 s, a third of the job)
         co = optimize_design(problem, PASSIVE + GAINS, True, loads=loads, start=seq.vector(),
                              label="co-design (passive and gains together)", refs=active_refs,
-                             function=active_fn)
+                             function=active_fn, multistart=1)
         verify("codesign_active", co.vector(), True, co)
     say("checks: grid search, tolerances, modes, static load cases")
     grid_best, grid_vals = (_grid(problem, refs, loads) if include_grid else (np.nan, {}))

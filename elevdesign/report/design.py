@@ -79,7 +79,9 @@ def render_spec(r: DesignReport) -> str:
         opt = "-" if o.optimization is None else (
             f"{o.optimization.status}, {o.optimization.iterations} it, "
             f"{o.optimization.time_s:.0f} s")
-        lines.append(f"| {_LABELS.get(key, key)} | {vals} | {o.worst.objective:.4f} | "
+        bad = sum(not e.feasible for e in o.verification)
+        fails = f" (**fails the verification at {bad} of {len(o.verification)} loads**)" if bad else ""
+        lines.append(f"| {_LABELS.get(key, key)} | {vals} | {o.worst.objective:.4f}{fails} | "
                      f"{o.worst.load_kg:.0f} | {100 * (o.worst.objective / base - 1):+.1f} % | {opt} |")
     lines += ["", "## Checks", ""]
     grid_ok = rob.worst.objective <= r.grid_best_objective * (1 + 1e-9)
