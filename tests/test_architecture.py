@@ -138,6 +138,7 @@ SET = ["--set", "shoes.ke_x=55555", "--set", "simulation.duration_s=12"]
     (["simulate", str(PAPER), "--scenario", "pulse_x", "--out", "{out}"],
      "elevdesign.studies.single_runs.build_plant"),
     (["modes", str(PAPER)], "elevdesign.studies.single_runs.build_plant"),
+    (["static", str(PAPER)], "elevdesign.analysis.static.static_load_cases"),
 ])
 def test_every_command_passes_set_values_to_its_computation(monkeypatch, tmp_path, argv, target):
     seen: list = []
