@@ -91,12 +91,20 @@ def test_recommended_shoe_keeps_every_static_case_in_the_stroke_budget(design_ru
     for c, load in enumerate(loads):
         for ax in "xy":
             for i in range(1, 5):
-                dyn = np.abs(res.signal(f"delta_{ax}{i}_m", c, 0)).max()
+                delta = res.signal(f"delta_{ax}{i}_m", c, 0)
+                dyn = np.abs(delta).max()
+                roller = res.signal(f"car_{ax}{i}_m", c, 0) - delta     # roller position
+                kr = problem.shoes.value(f"kr_{ax}", i)
+                dyn_force = kr * np.abs(roller - res.signal(f"rail_{ax}{i}_m", c, 0)).max()
                 for case in cases + (["eccentric_pp", "eccentric_mm", "eccentric_pm",
                                       "eccentric_mp"] if load == loads[-1] else []):
-                    st = static_response(problem, case, 1600.0 if case.startswith("ecc")
-                                         else load, **shoe).stroke_m[f"{ax}{i}"]
+                    r = static_response(problem, case, 1600.0 if case.startswith("ecc")
+                                        else load, **shoe)
+                    st = r.stroke_m[f"{ax}{i}"]
                     assert abs(st) + dyn <= limit * (1 + 1e-6), (case, load, ax, i)
+                    # no lift-off: static shoe force + dynamic roller force within the preload
+                    assert abs(r.shoe_force_N[f"{ax}{i}"]) + dyn_force <= \
+                        problem.shoes.roller_preload_N, (case, load, ax, i)
     # no variable on a bound without a named physical limit
     for flag in spec["why"]["robust_passive"]["bounds"]:
         assert flag["reason"], flag

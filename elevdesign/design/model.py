@@ -41,6 +41,7 @@ from ..model.car_model import (
     RAIL_INPUTS,
     SHOES,
     build_car_model,
+    per_shoe_parameter,
 )
 from ..model.plant import car_parameters
 from ..model.signals import at_shoe
@@ -285,6 +286,11 @@ def design_terms(problem: Problem, p_base: ca.MX, theta: ca.MX, active: bool,
     C_sel = C_out[sel, :]
     if active:
         C_sel = ca.vertcat(C_sel, C_force)
+    car_row0 = C_sel.shape[0]          # then the car points: roller = car point - stroke
+    C_sel = ca.vertcat(C_sel, C_out[[out[at_shoe("car", ax, i).name]
+                                     for ax, i in STROKE_LOCATIONS], :])
+    kr = [p[PARAMETER_NAMES.index(per_shoe_parameter("kr_N_m", i, ax))]
+          for ax, i in STROKE_LOCATIONS]
     for kind, name in kinds:
         exc = excitation_for(problem, name)
         stride = max(1, int(round(dt / exc.dt_s)))
@@ -320,6 +326,10 @@ def design_terms(problem: Problem, p_base: ca.MX, theta: ca.MX, active: bool,
         stroke = _smooth_abs(Y[2:10, :] / 1e-2, 1e-3)
         for r, (ax, i) in enumerate(STROKE_LOCATIONS):  # per shoe: the budget adds statics
             cons[f"{kind}_stroke_{ax}{i}_m"] = _smooth_max(stroke[r, :], sharp) * 1e-2
+            # roller force on the rail kr (roller - rail); the budget adds the static force
+            tyre = Y[car_row0 + r, :] - Y[2 + r, :] - ca.DM(u[:, r]).T
+            force = _smooth_abs(kr[r] * tyre / 1e3, 1e-3)
+            cons[f"{kind}_roller_force_{ax}{i}_N"] = _smooth_max(force, sharp) * 1e3
         if active and kind == "pulse":
             for k, ax in enumerate(axes):
                 f = _smooth_abs(Y[10 + k, :] / 100.0, 1e-3)

@@ -212,6 +212,7 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
     g_list, J_list, labels, kinds_of = [], [], [], []
     modal = _modal_constraints(problem, F)
     stroke_cap = problem.actuator.stroke_limit_m * spec.constraint_margin
+    preload_cap = problem.shoes.roller_preload_N * spec.constraint_margin
     kinds = [kind for kind, _ in trajectory_kinds(problem)]
     for j, load in enumerate(loads):
         terms, cons, a_cl = F(theta, parameter_vector(problem, load))
@@ -227,6 +228,13 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
                     g_list.append((ca.sqrt(static[r] ** 2 + 1e-10) + dyn) / stroke_cap - 1.0)
                     labels.append(f"stroke budget {case} + {kind} at {ax}{i} @ {load:g} kg")
                     kinds_of.append("stroke")
+                    # roller contact: static shoe force ke x stroke + dynamic roller force
+                    ke = theta[VARIABLES.index(f"ke_{ax}")]
+                    dyn_f = cons[cons_names.index(f"{kind}_roller_force_{ax}{i}_N")]
+                    g_list.append((ca.sqrt((ke * static[r]) ** 2 + 1e-6) + dyn_f) / preload_cap
+                                  - 1.0)
+                    labels.append(f"roller preload {case} + {kind} at {ax}{i} @ {load:g} kg")
+                    kinds_of.append("roller")
         if modal is not None:
             g_list.append(modal(a_cl))
             labels += [f"modal constraint {k} @ {load:g} kg" for k in range(modal.size1_out(0))]
@@ -386,7 +394,10 @@ def _constraint_limits(problem: Problem, names: list[str]) -> tuple[np.ndarray, 
     act, des = problem.actuator, problem.design
     limits, kinds = [], []
     for name in names:
-        if "stroke" in name:
+        if "roller_force" in name:
+            limits.append(problem.shoes.roller_preload_N)
+            kinds.append("roller")
+        elif "stroke" in name:
             limits.append(act.stroke_limit_m)
             kinds.append("stroke")
         elif name.startswith("pulse_peak_force"):

@@ -39,7 +39,8 @@ class BindingConstraint:
     multiplier : float
         IPOPT's Lagrange multiplier (d worst-case objective / d normalised right-hand side).
     limit : str
-        The limit it involves: ``stroke``, ``force``, ``rms_force`` or ``modal``.
+        The limit it involves: ``stroke``, ``force``, ``rms_force``, ``roller`` (preload) or
+        ``modal``.
     """
 
     label: str
@@ -85,7 +86,8 @@ class Sensitivities:
         Active constraints with a positive multiplier, largest first.
     gain_pct : dict of str to float
         Limit -> first-order change of the worst case, %, for: ``stroke_per_mm`` (1 mm more
-        stroke limit), ``force_per_10pct`` (10 % more motor force), ``rms_force_per_10pct``.
+        stroke limit), ``force_per_10pct`` (10 % more motor force), ``rms_force_per_10pct``,
+        ``roller_preload_per_10pct``.
     bounds : list of BoundFlag
         Free variables on a bound.
     """
@@ -128,10 +130,11 @@ def sensitivities(problem: Problem, opt: OptimizationResult) -> Sensitivities:
                for k in np.argsort(-lam) if lam[k] > 1e-9 and g[k] > -ACTIVE_TOLERANCE]
     act = problem.actuator
     total = {name: sum(b.multiplier for b in binding if b.limit == name)
-             for name in ("stroke", "force", "rms_force")}
+             for name in ("stroke", "force", "rms_force", "roller")}
     gain = {"stroke_per_mm": -100 * total["stroke"] * (1e-3 / act.stroke_limit_m) / t,
             "force_per_10pct": -100 * total["force"] * 0.1 / t,
-            "rms_force_per_10pct": -100 * total["rms_force"] * 0.1 / t}
+            "rms_force_per_10pct": -100 * total["rms_force"] * 0.1 / t,
+            "roller_preload_per_10pct": -100 * total["roller"] * 0.1 / t}
     bounds = []
     lam_x = np.asarray(best.bound_multipliers)
     for k, name in enumerate(opt.free):

@@ -110,8 +110,8 @@ def render_spec(r: DesignReport) -> str:
     for note in r.notes:
         lines.append(f"- {note}")
     lines.append(f"- Constraints: static + dynamic stroke <= {r.limits['stroke_limit_m'] * 1e3:g} "
-                 "mm at every shoe for every static case (the stroke budget); roller force <= "
-                 "its preload (checked in the verification, not imposed by the optimiser); "
+                 "mm at every shoe for every static case (the stroke budget); static shoe force + "
+                 "dynamic roller force <= the roller preload at every shoe (no lift-off); "
                  f"peak motor force <= {r.limits['force_limit_N']:g} N under the pulse; ride "
                  f"RMS force <= {r.limits['max_rms_force_N']:g} N; the optimiser keeps "
                  f"{r.limits['constraint_margin']:.0%} of each; "
@@ -204,7 +204,8 @@ def _why_lines(r: DesignReport) -> list[str]:
     g = why.gain_pct
     lines += ["", f"- 1 mm more stroke limit would change the worst case by "
               f"{g['stroke_per_mm']:+.1f} %; 10 % more motor force by {g['force_per_10pct']:+.1f} %; "
-              f"10 % more RMS force by {g['rms_force_per_10pct']:+.1f} %."]
+              f"10 % more RMS force by {g['rms_force_per_10pct']:+.1f} %; 10 % more roller preload "
+              f"by {g['roller_preload_per_10pct']:+.1f} %."]
     for bf in why.bounds:
         move = "raising" if bf.bound == "upper" else "lowering"
         if bf.reason:
