@@ -41,6 +41,7 @@ from .verify import (
     design_pd_controller,
     design_shoe_parameters,
     evaluate_design,
+    evaluate_designs,
     exact_terms,
     worst_case,
 )
@@ -135,11 +136,13 @@ def _grid(problem: Problem, refs: dict[str, float], loads: np.ndarray
         axes_values.append([base[VARIABLES.index(v)]] if b.fixed else
                            list(np.linspace(b.lower, b.upper, spec.grid_points)))
     best, best_vals = np.inf, {}
+    designs = []
     for combo in itertools.product(*axes_values):
         vals = base.copy()
         for v, c in zip(PASSIVE, combo, strict=True):
             vals[VARIABLES.index(v)] = c
-        ev = evaluate_design(problem, vals, loads, False, refs)
+        designs.append(vals)
+    for vals, ev in zip(designs, evaluate_designs(problem, designs, loads, refs), strict=True):
         if not all(e.feasible for e in ev):
             continue
         w = worst_case(ev).objective
@@ -150,15 +153,21 @@ def _grid(problem: Problem, refs: dict[str, float], loads: np.ndarray
 
 def _tolerance(problem: Problem, values: np.ndarray, refs: dict[str, float],
                loads: np.ndarray) -> dict[str, dict[str, float]]:
-    nominal = worst_case(evaluate_design(problem, values, loads, False, refs)).objective
+    factors = (0.8, 0.9, 1.1, 1.2)
+    designs = [values]
+    for v in PASSIVE:
+        for f in factors:
+            vals = values.copy()
+            vals[VARIABLES.index(v)] *= f
+            designs.append(vals)
+    worst = [worst_case(ev).objective for ev in evaluate_designs(problem, designs, loads, refs)]
+    nominal, k = worst[0], 1
     out = {}
     for v in PASSIVE:
         row = {}
-        for f in (0.8, 0.9, 1.1, 1.2):
-            vals = values.copy()
-            vals[VARIABLES.index(v)] *= f
-            w = worst_case(evaluate_design(problem, vals, loads, False, refs)).objective
-            row[f"{(f - 1) * 100:+.0f}%"] = 100.0 * (w / nominal - 1.0)
+        for f in factors:
+            row[f"{(f - 1) * 100:+.0f}%"] = 100.0 * (worst[k] / nominal - 1.0)
+            k += 1
         out[v] = row
     return out
 

@@ -38,9 +38,11 @@ from .eigen_callback import modal_values
 from .model import VARIABLES, ride_shaping, trajectory_kinds
 from .optimize import TERM_GROUPS, objective_weights
 
-__all__ = ["LoadEvaluation", "evaluate_design", "exact_terms", "worst_case",
+__all__ = ["LoadEvaluation", "evaluate_design", "evaluate_designs", "exact_terms", "worst_case",
            "design_pd_controller", "design_shoe_parameters"]
 
+#: designs simulated together by :func:`evaluate_designs` (x loads x 20 outputs x 30,001 steps)
+_BATCH_DESIGNS = 8
 _PULSE_OUTPUTS = (["x_m", "y_m"] + [at_shoe("delta", ax, i).name for ax in AXES for i in SHOES]
                   + [at_shoe("car", ax, i).name for ax in AXES for i in SHOES])
 
@@ -191,17 +193,28 @@ def exact_terms(problem: Problem, values: np.ndarray, loads: Sequence[float], ac
         True for the active design (PD + compensation at the active shoe), False for the passive
         car.
     """
-    values = np.asarray(values, float)
-    params = [car_parameters(problem, m, **design_shoe_parameters(values)) for m in loads]
+    return _exact_rows(problem, [np.asarray(values, float)], loads, active)[0]
+
+
+def _exact_rows(problem: Problem, designs: Sequence[np.ndarray], loads: Sequence[float],
+                active: bool) -> list[list[dict[str, float]]]:
+    """:func:`exact_terms` for several designs at once (one batched simulation of every
+    design x load; passive designs only when there is more than one)."""
+    if active and len(designs) != 1:
+        raise ModelError("batched exact terms are for passive designs (one controller per run)")
+    params = [car_parameters(problem, m, **design_shoe_parameters(v))
+              for v in designs for m in loads]
+    case_loads = [float(m) for _ in designs for m in loads]
+    values = designs[0]
     kinds = trajectory_kinds(problem)
     excs = [excitation_for(problem, name) for _, name in kinds]
-    rows: list[dict[str, float]] = [{} for _ in loads]
+    rows: list[dict[str, float]] = [{} for _ in params]
     if active:
         ctrl = design_pd_controller(problem, values)
         outputs = sorted(set(_PULSE_OUTPUTS) | set(ctrl.measurement_names)
                          | {f"acc_floor_{ax}_m_s2" for ax in AXES} | {"delta_rate_x1_m_s"})
         plants = build_plants(params, actuators=problem.actuator.locations, outputs=outputs,
-                              load_kg=loads)
+                              load_kg=case_loads)
         res = simulate_closed_loop(plants, excs, ctrl, actuator=actuator_model(problem),
                                    outputs=_PULSE_OUTPUTS + [
                                        f"motor_force_{ax}{s}_N"
@@ -210,11 +223,11 @@ def exact_terms(problem: Problem, values: np.ndarray, loads: Sequence[float], ac
         gain = ctrl.gains()
     else:
         plants = build_plants(params, outputs=_PULSE_OUTPUTS + [
-            f"acc_floor_{ax}_m_s2" for ax in AXES], load_kg=loads)
+            f"acc_floor_{ax}_m_s2" for ax in AXES], load_kg=case_loads)
         res = simulate(plants, excs, store_states=False)
         meas_idx, gain = [], None
     t = res.time_s
-    for c in range(len(loads)):
+    for c in range(len(params)):
         row = rows[c]
         strokes, forces = [], []
         for s, (kind, _) in enumerate(kinds):
@@ -249,7 +262,8 @@ def exact_terms(problem: Problem, values: np.ndarray, loads: Sequence[float], ac
         row["peak_stroke_m"] = float(max(strokes))
         row["peak_force_N"] = float(max(forces)) if forces else 0.0
         row["ride_rms_force_N"] = float(rms.max()) if rms.size else 0.0
-    return rows
+    n = len(loads)
+    return [rows[k * n:(k + 1) * n] for k in range(len(designs))]
 
 
 def _objective(row: dict[str, float], weights: dict[str, float], refs: dict[str, float]) -> float:
@@ -279,12 +293,46 @@ def evaluate_design(problem: Problem, values: np.ndarray, loads: Sequence[float]
     refs : dict of str to float
         Reference value of each objective term (normalisation).
     """
+    return _evaluations(problem, values, loads, exact_terms(problem, values, loads, active), refs)
+
+
+def evaluate_designs(problem: Problem, designs: Sequence[np.ndarray], loads: Sequence[float],
+                     refs: dict[str, float]) -> list[list[LoadEvaluation]]:
+    """:func:`evaluate_design` for many passive designs, simulated in one batch.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    designs : sequence of numpy.ndarray
+        Design vectors (passive: the gains are not used).
+    loads : sequence of float
+        Passenger loads, kg.
+    refs : dict of str to float
+        Reference value of each objective term (normalisation).
+
+    Returns
+    -------
+    list of list of LoadEvaluation
+        One list (per load) for each design.
+    """
+    designs = [np.asarray(v, float) for v in designs]
+    out = []
+    for k in range(0, len(designs), _BATCH_DESIGNS):     # bounded memory: 30 s x 20 outputs
+        chunk = designs[k:k + _BATCH_DESIGNS]
+        out += [_evaluations(problem, v, loads, rows, refs)
+                for v, rows in zip(chunk, _exact_rows(problem, chunk, loads, False), strict=True)]
+    return out
+
+
+def _evaluations(problem: Problem, values: np.ndarray, loads: Sequence[float],
+                 rows: list[dict[str, float]], refs: dict[str, float]) -> list[LoadEvaluation]:
+    """Objective, budget and feasibility of one design from its exact rows."""
     weights = objective_weights(problem)
     act, des = problem.actuator, problem.design
     out = []
     statics = _static_at_loads(problem, values, loads)
-    for load, row, cases in zip(loads, exact_terms(problem, values, loads, active), statics,
-                                strict=True):
+    for load, row, cases in zip(loads, rows, statics, strict=True):
         budget = _budget(row, cases, problem.shoes.roller_preload_N)
         feasible = (budget["budget_stroke_m"] <= act.stroke_limit_m * (1 + 1e-9)
                     and budget["peak_roller_force_N"] <= problem.shoes.roller_preload_N
