@@ -48,7 +48,7 @@ from ..problem.specs import (
 from ..units import G_M_S2
 
 __all__ = ["StaticResult", "StaticReport", "static_response", "static_load_cases",
-           "static_case_names", "static_loads", "static_case_inputs"]
+           "static_case_names", "static_loads", "static_case_inputs", "cases_at_loads"]
 
 
 @dataclass(frozen=True)
@@ -183,6 +183,36 @@ def static_loads(problem: Problem, case: str, loads: Sequence[float]) -> list[fl
     if isinstance(sc, EccentricLoadCase):
         return [sc.load_fraction * problem.load.rated_kg]
     return [float(v) for v in loads]
+
+
+def cases_at_loads(problem: Problem, loads: Sequence[float], within_range: bool = False
+                   ) -> list[list[tuple[str, float]]]:
+    """For each load of ``loads``, the static cases counted there: ``(case, the case's own
+    load)``. A case that applies at every load is counted at every one; an eccentric load at
+    the load nearest its own (with ``within_range``, only if its load lies within the range
+    of ``loads``: a design for the empty car alone does not see the rated load).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    loads : sequence of float
+        Passenger loads, kg.
+    within_range : bool
+        Drop a case whose own load lies outside ``min(loads) .. max(loads)``.
+
+    Returns
+    -------
+    list of list of (str, float)
+    """
+    loads = [float(v) for v in loads]
+    out: list[list[tuple[str, float]]] = [[] for _ in loads]
+    for case in static_case_names(problem):
+        for load in static_loads(problem, case, loads):
+            if within_range and not min(loads) - 1e-9 <= load <= max(loads) + 1e-9:
+                continue
+            out[int(np.argmin([abs(load - v) for v in loads]))].append((case, load))
+    return out
 
 
 def static_case_inputs(problem: Problem, sc: Any, load_kg: float

@@ -35,7 +35,9 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..analysis.static import cases_at_loads, static_case_inputs
 from ..errors import ModelError
+from ..model.car_model import PARAMETER_NAMES
 from ..problem.specs import Problem
 from ..solver_stats import SolverStats
 from .eigen_callback import ModalCallback
@@ -283,18 +285,13 @@ def stroke_budget_cases(problem: Problem, loads: Sequence[float]
     -------
     list of list of tuple
     """
-    from ..analysis.static import static_case_inputs, static_case_names, static_loads
-    from ..model.car_model import PARAMETER_NAMES
-
-    loads = [float(v) for v in loads]
-    out: list[list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]] = [[] for _ in loads]
-    for case in static_case_names(problem):
-        for load in static_loads(problem, case, loads):
-            if not min(loads) - 1e-9 <= load <= max(loads) + 1e-9:
-                continue
-            j = int(np.argmin([abs(load - v) for v in loads]))
+    out = []
+    for at_load in cases_at_loads(problem, loads, within_range=True):
+        row = []
+        for case, load in at_load:
             params, w, b, _ = static_case_inputs(problem, problem.scenario(case), load)
-            out[j].append((case, np.array([params[n] for n in PARAMETER_NAMES]), w, b))
+            row.append((case, np.array([params[n] for n in PARAMETER_NAMES]), w, b))
+        out.append(row)
     return out
 
 

@@ -23,7 +23,7 @@ from scipy import signal as sps
 
 from ..analysis.metrics import signal_metrics
 from ..analysis.ride_quality import wd_zpk
-from ..analysis.static import StaticResult, static_case_names, static_loads, static_response
+from ..analysis.static import StaticResult, cases_at_loads, static_response
 from ..control.factory import active_axes, actuator_model, pd_controller
 from ..control.laws import PDCompensationController
 from ..errors import ModelError
@@ -354,14 +354,9 @@ def _static_at_loads(problem: Problem, values: np.ndarray, loads: Sequence[float
                      ) -> list[list[StaticResult]]:
     """The static cases of each load's budget, for the design ``values``: every case that
     applies at every load, and an eccentric load at the load nearest its own."""
-    loads = [float(v) for v in loads]
-    out: list[list[StaticResult]] = [[] for _ in loads]
     shoe = design_shoe_parameters(values)
-    for case in static_case_names(problem):
-        for load in static_loads(problem, case, loads):
-            j = int(np.argmin([abs(load - v) for v in loads]))
-            out[j].append(static_response(problem, case, load, **shoe))
-    return out
+    return [[static_response(problem, case, load, **shoe) for case, load in at_load]
+            for at_load in cases_at_loads(problem, loads)]
 
 
 def _budget(row: dict[str, float], cases: Sequence[StaticResult], preload_N: float

@@ -14,14 +14,13 @@ from dataclasses import dataclass
 
 from ..errors import ModelError
 
-__all__ = ["Signal", "signal", "SIGNALS", "SHOES", "AXES", "TOP_SHOES", "BELOW", "SHOE_KINDS",
+__all__ = ["Signal", "signal", "SIGNALS", "SHOES", "AXES", "BELOW", "SHOE_KINDS",
            "at_shoe", "shoe_signal", "body_signal", "coordinate", "velocity_state",
            "COORDINATE_SIGNALS"]
 
 SHOES: tuple[int, ...] = (1, 2, 3, 4)
 AXES: tuple[str, ...] = ("x", "y")
-#: the top shoes, and the bottom shoe on the same rail below each
-TOP_SHOES: tuple[int, ...] = (1, 3)
+#: the bottom shoe on the same rail below each top shoe
 BELOW: dict[int, int] = {1: 2, 3: 4}
 
 #: readable unit of each unit code
@@ -55,11 +54,6 @@ class Signal:
     axis: str | None = None
     shoe: int | None = None
     derivative: bool = False
-
-    @property
-    def unit_text(self) -> str:
-        """The unit for people, e.g. ``"m/s^2"``."""
-        return UNIT_TEXT[self.unit]
 
     @property
     def location(self) -> str:
