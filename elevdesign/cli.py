@@ -73,6 +73,10 @@ def build_parser() -> argparse.ArgumentParser:
     des.add_argument("--pareto", action="store_true",
                      help="also sweep the stroke limit (6-20 mm): the robust passive design's "
                           "Pareto front, pareto.png and a table in SPEC.md")
+    des.add_argument("--workers", type=int, choices=(1, 2), default=2,
+                     help="processes: 2 (default) runs the nominal design, the grid check and "
+                          "the tolerance bands beside the main chain; 1 runs all in order "
+                          "(same results)")
 
     cmp = sub.add_parser("compare", help="every controller vs the clairvoyant bound: REPORT.md, "
                                          "comparison.csv/json, figures")
@@ -151,7 +155,7 @@ def _run(args: argparse.Namespace) -> int:
         from .report.design import write_design
         report = run_design(problem, include_active=not args.passive_only, pareto=args.pareto,
                             progress=lambda m: print(f"elevdesign design: {m}", file=sys.stderr,
-                                                     flush=True))
+                                                     flush=True), workers=args.workers)
         paths = write_design(report, args.out)
         rob = report.outcomes["robust_passive"]
         print("robust passive shoe: " + ", ".join(f"{k} = {rob.values[k]:.4g}" for k in

@@ -77,11 +77,17 @@ def test_design_model_matches_exact_verification(paper):
     # Lyapunov); its smoothed pulse peak lies above the exact 1 ms peak by at most the
     # log-sum-exp bound, ref * ln(N) / sharpness (ref = 1 cm, N samples).
     x0 = variable_values(paper)
-    F, names, _ = design_function(paper, False)
+    F, names, _cons = design_function(paper, False)
     for load in (0.0, 1600.0):
         smooth = dict(zip(names, np.asarray(F(x0, parameter_vector(paper, load))[0]).ravel(),
                           strict=True))
         exact = exact_terms(paper, x0, [load], False)[0]
+        cons = dict(zip(_cons, np.asarray(F(x0, parameter_vector(paper, load))[1]).ravel(),
+                        strict=True))
+        for loc in [f"{ax}{i}" for ax in "xy" for i in (1, 2, 3, 4)]:
+            for key in (f"ride_stroke_{loc}", f"ride_roller_force_{loc}"):
+                unit = "_m" if "stroke" in key else "_N"
+                assert cons[key + unit] == pytest.approx(exact[key], rel=1e-5)
         for ax in "xy":
             assert smooth[f"ride_acc_{ax}"] == pytest.approx(exact[f"ride_acc_{ax}"], rel=1e-5)
             n_samples = int(round(paper.simulation.duration_s / paper.design.dt_s))
@@ -128,22 +134,24 @@ def test_ride_covariance_agrees_with_a_kronecker_solve(paper, monkeypatch):
     # car (condition number ~1e9): scipy's unbalanced solve missed by 3e-6 here.
     import elevdesign.design.verify as verify
 
-    seen = {}
+    # Both solves: the covariance and the top/bottom cross covariance (not symmetric).
+    seen = []
     real = verify._lyapunov
 
-    def spy(A, Q):
-        seen["A"], seen["Q"] = A, Q
-        return real(A, Q)
+    def spy(A, Q, symmetric=True):
+        seen.append((A, Q, symmetric))
+        return real(A, Q, symmetric)
 
     monkeypatch.setattr(verify, "_lyapunov", spy)
     verify.exact_terms(paper, variable_values(paper), [1600.0], False)
-    A, Q = seen["A"], seen["Q"]
-    n = A.shape[0]
-    kron = np.kron(np.eye(n), A) + np.kron(A, np.eye(n))
-    P_ref = np.linalg.solve(kron, Q.reshape(-1)).reshape(n, n)
-    P = real(A, Q)
-    assert np.linalg.cond(A) > 1e8
-    np.testing.assert_allclose(P, P_ref, rtol=0, atol=1e-11 * np.abs(P_ref).max())
+    assert [sym for *_, sym in seen] == [True, False]
+    for A, Q, symmetric in seen:
+        n = A.shape[0]
+        kron = np.kron(np.eye(n), A) + np.kron(A, np.eye(n))
+        P_ref = np.linalg.solve(kron, Q.reshape(-1)).reshape(n, n)
+        P = real(A, Q, symmetric)
+        assert np.linalg.cond(A) > 1e8
+        np.testing.assert_allclose(P, P_ref, rtol=0, atol=1e-11 * np.abs(P_ref).max())
 
 
 def test_joint_step_shaping_matches_the_simulated_rail_joints():
@@ -173,3 +181,112 @@ def test_joint_step_shaping_matches_the_simulated_rail_joints():
     model = 2 * q / ((2 * np.pi * f[band]) ** 2 + a ** 2)
     assert np.median(S[band] / model) == pytest.approx(1.0, abs=0.2)
     assert rails[:, 0].var() == pytest.approx(q / (2 * a), rel=0.25)
+
+
+def test_delayed_ride_h2_matches_a_frequency_domain_integral(paper):
+    # Independent of both covariance methods: the variance of the Wd-weighted floor
+    # acceleration as (1/pi) integral_0^inf sum_sources |H_top + H_bottom e^{-j w T}|^2
+    # |shaping|^2 q dw on a dense grid (the bottom shoe sees the top shoe's rail T later).
+    from scipy import signal as sps
+
+    from elevdesign.analysis.ride_quality import wd_zpk
+    from elevdesign.design.model import ride_delay_pairs, ride_delay_s, ride_shaping
+    from elevdesign.model.plant import build_plant
+
+    plant = build_plant(paper, 0.0)
+    exact = exact_terms(paper, variable_values(paper), [0.0], False)[0]
+    T = ride_delay_s(paper)
+    assert T == pytest.approx((paper.car.a_m + paper.car.b_m) / 10.0)
+    # piecewise-uniform grid: fine enough for e^{-j w T} (period 2 pi / T = 13.7 rad/s)
+    w = np.concatenate([np.linspace(1e-4, 1.0, 4000), np.linspace(1.0, 300.0, 60000)[1:],
+                        np.linspace(300.0, 2e4, 100000)[1:]])
+    s = 1j * w
+    lam, V = np.linalg.eig(plant.A)      # H(s) = C V (s - lam)^-1 V^-1 B, modes distinct
+    VinvB = np.linalg.solve(V, plant.B[:, plant.rail_input_indices])
+    _, wd = sps.freqs_zpk(*wd_zpk(), worN=w)
+    for ax in ("x", "y"):
+        cv = plant.C[plant.output_index(f"acc_floor_{ax}_m_s2")] @ V
+        h = ((cv[None, :] / (s[:, None] - lam[None, :])) @ VinvB) * wd[:, None]
+        integrand = np.zeros(w.size)
+        for top, bottom in ride_delay_pairs():
+            pair = np.abs(h[:, top] + h[:, bottom] * np.exp(-s * T)) ** 2
+            for corner, q in ride_shaping(paper):
+                integrand += pair * q / (w ** 2 + corner ** 2)
+        var = np.trapezoid(integrand, w) / np.pi
+        assert np.sqrt(var) == pytest.approx(exact[f"ride_acc_{ax}"], rel=1e-8)  # 1e-11 seen
+
+
+@pytest.mark.parametrize("shoe", ["paper", "stiff"])
+def test_ride_h2_matches_time_domain_rides(paper, shoe):
+    # The optimiser's ride term (exact H2 of the rail model, top/bottom delay included)
+    # against what the verification's simulator measures: eight 70 s rides at 10 m/s
+    # (profile, joints and the (a+b)/v delay as synthesised), Wd RMS after 10 s. Measured:
+    # H2 within 5 % of the mean (before the delay was modelled: 30-70 % over). Strokes: RMS
+    # and the ride extreme of the budget against the rides' RMS and largest values.
+    from dataclasses import replace
+
+    from elevdesign.analysis.ride_quality import wd_filter
+    from elevdesign.model.plant import build_plant
+    from elevdesign.sim.excitation import ride
+    from elevdesign.sim.simulator import simulate
+
+    problem = paper
+    if shoe == "stiff":
+        problem = replace(paper, shoes=replace(paper.shoes, ke_x=8e4, ke_y=1.1e5,
+                                               ce_x=5000.0, ce_y=5000.0))
+    sc = problem.scenario(problem.design.ride_scenario)
+    dt = 1e-3
+    t = np.arange(0.0, 70.0, dt)
+    rides = [ride(t, replace(sc, seed=seed), problem.car.a_m + problem.car.b_m)
+             for seed in range(8)]
+    h2 = exact_terms(problem, variable_values(problem), [0.0], False)[0]
+    res = simulate(build_plant(problem, 0.0), rides, store_states=False)
+    for ax in ("x", "y"):
+        rms = np.array([np.sqrt(np.mean(wd_filter(res.signal(f"acc_floor_{ax}_m_s2", 0, k),
+                                                  dt)[10000:] ** 2)) for k in range(8)])
+        assert h2[f"ride_acc_{ax}"] == pytest.approx(rms.mean(), rel=0.08)
+        for i in (1, 2):   # the stroke's ride extreme: ride_peak_factor x its RMS
+            deltas = [res.signal(f"delta_{ax}{i}_m", 0, k)[10000:] for k in range(8)]
+            rms = np.mean([np.sqrt(np.mean(d ** 2)) for d in deltas])
+            largest = np.mean([np.abs(d).max() for d in deltas])
+            h2_rms = h2[f"ride_stroke_{ax}{i}"] / problem.design.ride_peak_factor
+            # measured: H2 0-18 % above (x), -3..+1 % (y): the leaky integrator's flat
+            # spectrum below the longest wavelength, which the synthesised rails lack
+            assert 0.95 * rms <= h2_rms <= 1.2 * rms
+            # the default factor gives the mean largest stroke of a 60 s run: measured -7 %
+            # (y) to +18 % (x, the RMS above)
+            assert 0.9 * largest <= h2[f"ride_stroke_{ax}{i}"] <= 1.25 * largest
+
+
+def test_coarse_tail_of_the_trajectories_agrees_with_every_step(paper, monkeypatch):
+    # The optimiser samples the tail (input constant: after the pulse, and after the step's
+    # jump) every fifth step, exactly; against every step: the pulse's peaks and strokes
+    # (early) equal to 1e-6 (the log-sum-exp sums fewer tail samples), the step's (whose
+    # static offset lasts into the tail) to 1e-3, integrals within 0.5 %, the step's peak
+    # about its final value (the last sample is 2 steps earlier and the paper's soft yaw has
+    # not settled at 30 s) within 1 %.
+    import elevdesign.design.model as dm
+    from elevdesign import load_problem
+
+    from .conftest import PAPER
+
+    problem = load_problem(PAPER, ["design.weights.step_peak=1"])
+    x0 = variable_values(problem)
+    pv = parameter_vector(problem, 800.0)
+    F, names, cons_names = design_function(problem, False)
+    coarse = dict(zip(names + cons_names, np.r_[np.asarray(F(x0, pv)[0]).ravel(),
+                                                 np.asarray(F(x0, pv)[1]).ravel()], strict=True))
+    monkeypatch.setattr(dm, "_TAIL_STRIDE", 1)
+    F1, _, _ = design_function(problem, False)
+    every = dict(zip(names + cons_names, np.r_[np.asarray(F1(x0, pv)[0]).ravel(),
+                                                np.asarray(F1(x0, pv)[1]).ravel()], strict=True))
+    assert "step_peak_x" in coarse
+    for key, value in every.items():
+        if "iae" in key or "settling" in key:
+            assert coarse[key] == pytest.approx(value, rel=5e-3), key
+        elif key.startswith("step_peak"):
+            assert coarse[key] == pytest.approx(value, rel=1e-2), key
+        elif key.startswith("step"):
+            assert coarse[key] == pytest.approx(value, rel=1e-3), key
+        elif key.startswith("pulse"):
+            assert coarse[key] == pytest.approx(value, rel=1e-6), key

@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 __all__ = ["expm", "squarings_for", "zoh", "sampled_noise", "stationary_covariance",
-           "TAYLOR_ORDER"]
+           "matrix_power_of_two", "TAYLOR_ORDER"]
 
 #: Taylor order; with ||M / 2^s|| <= 1/2 the truncation error is below 2e-14
 TAYLOR_ORDER = 12
@@ -64,10 +64,22 @@ def sampled_noise(A: ca.MX, G: ca.MX, dt: float, squarings: int) -> tuple[ca.MX,
     return Ad, Ad @ E[:n, n:]
 
 
-def stationary_covariance(Ad: ca.MX, Qd: ca.MX, doublings: int) -> ca.MX:
-    """``sum_{k < 2^doublings} Ad^k Qd Ad^kT`` (the stationary covariance once converged)."""
+def stationary_covariance(Ad: ca.MX, Qd: ca.MX, doublings: int, symmetric: bool = True
+                          ) -> ca.MX:
+    """``sum_{k < 2^doublings} Ad^k Qd Ad^kT`` (the stationary covariance once converged).
+
+    With ``symmetric=False`` ``Qd`` may be a cross term (``integral e^{As} G e^{A's} ds`` of a
+    non-symmetric ``G``) and the sum is returned as it is.
+    """
     P, F = Qd, Ad
     for _ in range(doublings):
         P = P + F @ P @ F.T
         F = F @ F
-    return 0.5 * (P + P.T)
+    return 0.5 * (P + P.T) if symmetric else P
+
+
+def matrix_power_of_two(F: ca.MX, squarings: int) -> ca.MX:
+    """``F^(2^squarings)`` by repeated squaring (``e^{A T}`` from ``e^{A T / 2^s}``)."""
+    for _ in range(squarings):
+        F = F @ F
+    return F

@@ -17,9 +17,11 @@ Runs, for one problem file:
 from __future__ import annotations
 
 import itertools
+import multiprocessing
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -32,7 +34,15 @@ from ..problem.loader import check_design_scenarios
 from ..problem.specs import Problem
 from ..sim.closed_loop import simulate_closed_loop
 from ..sim.excitation import excitation_for
-from .model import GAINS, PASSIVE, VARIABLES, design_function, parameter_vector, variable_values
+from .model import (
+    GAINS,
+    PASSIVE,
+    VARIABLES,
+    design_function,
+    parameter_vector,
+    trajectory_kinds,
+    variable_values,
+)
 from .optimize import OptimizationResult, optimize_design
 from .pareto import ParetoPoint, pareto_front
 from .sensitivity import Sensitivities, sensitivities
@@ -46,7 +56,8 @@ from .verify import (
     worst_case,
 )
 
-__all__ = ["DesignOutcome", "DesignReport", "run_design", "PASSIVE", "GAINS"]
+__all__ = ["DesignOutcome", "DesignReport", "run_design", "budget_event_labels", "PASSIVE",
+           "GAINS"]
 
 
 
@@ -106,6 +117,7 @@ class DesignReport:
     static: StaticReport | None = None
     why: dict[str, Sensitivities] = field(default_factory=dict)
     pareto: list[ParetoPoint] = field(default_factory=list)
+    budget_events: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready dict (``spec.json``)."""
@@ -123,7 +135,8 @@ class DesignReport:
                 "notes": self.notes,
                 "static_load_cases": None if self.static is None else self.static.to_dict(),
                 "why": {k: v.to_dict() for k, v in self.why.items()},
-                "pareto": [p.to_dict() for p in self.pareto]}
+                "pareto": [p.to_dict() for p in self.pareto],
+                "stroke_budget_events": self.budget_events}
 
 
 def _grid(problem: Problem, refs: dict[str, float], loads: np.ndarray
@@ -198,9 +211,70 @@ def _sizing(problem: Problem, values: np.ndarray, loads: np.ndarray) -> dict[str
     return out
 
 
+def budget_event_labels(problem: Problem) -> list[str]:
+    """What the stroke budget adds to the static cases, one event at a time, in words.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (its ``[design]`` settings).
+
+    Returns
+    -------
+    list of str
+    """
+    words = {"pulse": "the pulse", "step": "the step", "aero": "the counterweight pass"}
+    out = [f"{words[kind]} ({name}, peak)" for kind, name in trajectory_kinds(problem)]
+    if problem.design.ride_peak_factor > 0:
+        out.append(f"the ride extreme ({problem.design.ride_peak_factor:g} x the RMS under "
+                   f"{problem.design.ride_scenario})")
+    return out
+
+
+def _nominal_and_grid(problem: Problem, refs: dict[str, float], smooth_refs: np.ndarray,
+                      loads: np.ndarray, vloads: np.ndarray, include_grid: bool
+                      ) -> tuple[OptimizationResult, list[LoadEvaluation],
+                                 tuple[float, dict[str, float]]]:
+    """The passive design optimised at the empty car only, its verification, and the grid
+    check: the parts of the job that do not wait for the robust optimum (run beside it)."""
+    nominal = optimize_design(problem, PASSIVE, False, loads=[problem.load.min_kg],
+                              label="nominal passive (empty car)", refs=smooth_refs,
+                              function=design_function(problem, False))
+    evaluation = evaluate_design(problem, nominal.vector(), vloads, False, refs)
+    grid = _grid(problem, refs, loads) if include_grid else (np.nan, {})
+    return nominal, evaluation, grid
+
+
+class _SideWorker:
+    """One spawned process for the independent parts of the job (``workers >= 2``), or the
+    same calls inline (``workers == 1``; results identical). Terminated at once when the job
+    stops early (an error or Ctrl-C), so that nothing runs on after the job."""
+
+    def __init__(self, workers: int) -> None:
+        self._pool = multiprocessing.get_context("spawn").Pool(1) if workers >= 2 else None
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Callable[[], Any]:
+        """Start ``fn(*args)``; return a function that waits for its result."""
+        if self._pool is None:
+            result = fn(*args)
+            return lambda: result
+        pending = self._pool.apply_async(fn, args)
+        return pending.get
+
+    def close(self, ok: bool) -> None:
+        """Release the process (``ok``: after every result was collected)."""
+        if self._pool is not None:
+            if ok:
+                self._pool.close()
+            else:
+                self._pool.terminate()
+            self._pool.join()
+
+
 def run_design(problem: Problem, *, include_active: bool = True,
                include_grid: bool = True, pareto: bool = False,
-               progress: Callable[[str], None] | None = None) -> DesignReport:
+               progress: Callable[[str], None] | None = None,
+               workers: int = 2) -> DesignReport:
     """Run the whole design study (see the module docstring).
 
     Parameters
@@ -215,8 +289,25 @@ def run_design(problem: Problem, *, include_active: bool = True,
         Also sweep the stroke limit (:func:`~elevdesign.design.pareto.pareto_front`).
     progress : callable, optional
         Called with a line at each stage.
+    workers : int
+        Processes: 2 runs the nominal design, the grid check and the tolerance bands in a
+        second process beside the robust -> sequential -> co-design chain; 1 runs
+        everything here, in order (same results).
     """
-    say = progress or (lambda _msg: None)
+    side = _SideWorker(workers)
+    try:
+        report = _run_design(problem, include_active, include_grid, pareto,
+                             progress or (lambda _msg: None), side)
+    except BaseException:
+        side.close(ok=False)
+        raise
+    side.close(ok=True)
+    return report
+
+
+def _run_design(problem: Problem, include_active: bool, include_grid: bool, pareto: bool,
+                say: Callable[[str], None], side: _SideWorker) -> DesignReport:
+    """:func:`run_design` with its side process."""
     t0 = time.perf_counter()
     check_design_scenarios(problem)
     spec = problem.design
@@ -244,14 +335,15 @@ def run_design(problem: Problem, *, include_active: bool = True,
                                                              refs))
 
     verify("baseline", base, False, None)
-    say("robust passive design over the load envelope")
+    side_result = side.submit(_nominal_and_grid, problem, refs, smooth_refs, loads, vloads,
+                              include_grid)
+    say("robust passive design over the load envelope (the nominal design and the grid "
+        "check beside it)")
     robust = optimize_design(problem, PASSIVE, False, loads=loads, label="robust passive",
                              refs=smooth_refs, function=passive_fn)
     verify("robust_passive", robust.vector(), False, robust)
-    nominal = optimize_design(problem, PASSIVE, False, loads=[problem.load.min_kg],
-                              label="nominal passive (empty car)", refs=smooth_refs,
-                              function=passive_fn)
-    verify("nominal_passive", nominal.vector(), False, nominal)
+    rec = robust.vector()
+    tolerance_result = side.submit(_tolerance, problem, rec, refs, vloads)
     if include_active:
         say("active designs: sequential gains, then the co-design")
         seq = optimize_design(problem, GAINS, True, loads=loads, start=robust.vector(),
@@ -265,8 +357,13 @@ def run_design(problem: Problem, *, include_active: bool = True,
                              function=active_fn, multistart=1)
         verify("codesign_active", co.vector(), True, co)
     say("checks: grid search, tolerances, modes, static load cases")
-    grid_best, grid_vals = (_grid(problem, refs, loads) if include_grid else (np.nan, {}))
-    rec = robust.vector()
+    nominal, nominal_eval, (grid_best, grid_vals) = side_result()
+    outcomes["nominal_passive"] = DesignOutcome(
+        "nominal_passive", False, dict(zip(VARIABLES, map(float, nominal.vector()), strict=True)),
+        nominal, nominal_eval)
+    order = ("baseline", "robust_passive", "nominal_passive", "sequential_active",
+             "codesign_active")
+    outcomes = {k: outcomes[k] for k in order if k in outcomes}
     static = static_load_cases(problem, vloads, **design_shoe_parameters(rec))
     why = {"robust_passive": sensitivities(problem, robust)}
     if include_active:
@@ -275,8 +372,8 @@ def run_design(problem: Problem, *, include_active: bool = True,
     if pareto:
         say("Pareto front: robust passive design over a sweep of stroke limits")
         front = pareto_front(problem, refs, smooth_refs, progress=say)
-    tolerance = _tolerance(problem, rec, refs, vloads)
     modes = _modes(problem, rec)
+    tolerance = tolerance_result()
     sizing = (_sizing(problem, np.array([outcomes["codesign_active"].values[v] for v in VARIABLES]),
                       np.array([problem.load.min_kg, problem.load.rated_kg]))
               if include_active else {})
@@ -307,4 +404,5 @@ def run_design(problem: Problem, *, include_active: bool = True,
                                 "lowest_frequency_min_hz": spec.lowest_frequency_min_hz},
                         wall_time_s=time.perf_counter() - t0,
                         all_converged=all(o.success for o in opts), notes=notes,
-                        static=static, why=why, pareto=front)
+                        static=static, why=why, pareto=front,
+                        budget_events=budget_event_labels(problem))

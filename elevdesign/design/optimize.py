@@ -44,10 +44,10 @@ from .eigen_callback import ModalCallback
 from .model import (
     STROKE_LOCATIONS,
     VARIABLES,
+    budget_kinds,
     design_function,
     parameter_vector,
     static_stroke_function,
-    trajectory_kinds,
     variable_values,
 )
 
@@ -215,7 +215,7 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
     modal = _modal_constraints(problem, F)
     stroke_cap = problem.actuator.stroke_limit_m * spec.constraint_margin
     preload_cap = problem.shoes.roller_preload_N * spec.constraint_margin
-    kinds = [kind for kind, _ in trajectory_kinds(problem)]
+    kinds = budget_kinds(problem)
     for j, load in enumerate(loads):
         terms, cons, a_cl = F(theta, parameter_vector(problem, load))
         J_list.append(_aggregate(terms, term_names, weights, refs))

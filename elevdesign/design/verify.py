@@ -5,7 +5,8 @@ A design is re-evaluated with **exact, non-smoothed** metrics on a dense load gr
   max |.|, trapezoidal IAE and ITAE; an active design runs the real closed loop (1 kHz
   sample-and-hold, force limit, current-loop lag);
 - the ride term as the exact H2 norm of the same stochastic rail model, by scipy's
-  ``solve_continuous_lyapunov`` (a second method for the optimiser's doubling iteration);
+  ``solve_continuous_lyapunov`` and ``expm`` for the top/bottom delay (a second method for
+  the optimiser's doubling iteration);
   for an active design the continuous closed loop with the lag (no sampling) is used;
 - constraints: true peak stroke at every shoe, peak motor force, ride RMS force.
 The objective is the same weighted sum, normalised by the same baseline computed the same
@@ -35,7 +36,7 @@ from ..sim.closed_loop import simulate_closed_loop
 from ..sim.excitation import excitation_for
 from ..sim.simulator import simulate
 from .eigen_callback import modal_values
-from .model import VARIABLES, ride_shaping, trajectory_kinds
+from .model import VARIABLES, ride_delay_pairs, ride_delay_s, ride_shaping, trajectory_kinds
 from .optimize import TERM_GROUPS, objective_weights
 
 __all__ = ["LoadEvaluation", "evaluate_design", "evaluate_designs", "exact_terms", "worst_case",
@@ -93,8 +94,9 @@ def design_pd_controller(problem: Problem, values: np.ndarray) -> PDCompensation
 LYAPUNOV_RESIDUAL = 1e-12
 
 
-def _lyapunov(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """``P`` with ``A P + P A' = Q``, solved in balanced coordinates.
+def _lyapunov(A: np.ndarray, Q: np.ndarray, symmetric: bool = True) -> np.ndarray:
+    """``P`` with ``A P + P A' = Q``, solved in balanced coordinates (``symmetric=False``: a
+    cross covariance, ``Q`` not symmetric).
 
     The ride system is stiff and badly scaled (the rail shaping's corner against the Wd
     low-pass, the rollers and, in a closed loop, the motor lag: condition numbers up to
@@ -111,7 +113,8 @@ def _lyapunov(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
     P = scipy.linalg.solve_continuous_lyapunov(Ab, Qb)
     R = Qb - (Ab @ P + P @ Ab.T)
     P = P + scipy.linalg.solve_continuous_lyapunov(Ab, R)
-    P = 0.5 * (P + P.T)
+    if symmetric:
+        P = 0.5 * (P + P.T)
     backward = float(np.abs(Qb - (Ab @ P + P @ Ab.T)).max()
                      / (2 * np.abs(Ab).max() * np.abs(P).max() + np.abs(Qb).max()))
     if not np.isfinite(backward) or backward > LYAPUNOV_RESIDUAL:
@@ -154,17 +157,26 @@ def _ride_h2(plant: Plant, problem: Problem, gain: np.ndarray | None,
     N = nz + nr + 2 * nw
     big = np.zeros((N, N))
     G = np.zeros((N, N))
+    G_cross = np.zeros((N, N))
     big[:nz, :nz] = A_cl
     for c, (corner, q) in enumerate(shaping):
         r0 = nz + c * rail.size
         big[:nz, r0:r0 + rail.size] = B_w
         big[r0:r0 + rail.size, r0:r0 + rail.size] = -corner * np.eye(rail.size)
         G[r0:r0 + rail.size, r0:r0 + rail.size] = q * np.eye(rail.size)
+        for top, bottom in ride_delay_pairs():
+            G_cross[r0 + top, r0 + bottom] = q
     for k in range(2):
         s0 = nz + nr + k * nw
         big[s0:s0 + nw, s0:s0 + nw] = Aw
         big[s0:s0 + nw, :nz] = Bw @ acc[k][None, :]
+    # the bottom shoe sees the top shoe's rail T later: P = P(G) + Phi X + (Phi X)',
+    # X the undelayed cross covariance, Phi = e^{big T} (scipy's expm)
     P = _lyapunov(big, -G)
+    delay = ride_delay_s(problem)
+    if delay > 0:
+        PhiX = scipy.linalg.expm(big * delay) @ _lyapunov(big, -G_cross, symmetric=False)
+        P = P + PhiX + PhiX.T
     out = {}
     for k, ax in enumerate(AXES):
         s0 = nz + nr + k * nw
@@ -173,6 +185,17 @@ def _ride_h2(plant: Plant, problem: Problem, gain: np.ndarray | None,
         c[:nz] = Dw[0, 0] * acc[k]
         out[f"ride_acc_{ax}"] = float(np.sqrt(c @ P @ c))
     forces = np.array([np.sqrt(cf @ P[:nz, :nz] @ cf) for cf in C_f])
+    for ax in AXES:               # RMS stroke and roller deflection (roller - rail)
+        for i in SHOES:
+            delta = C_out[plant.output_index(at_shoe("delta", ax, i).name)]
+            out[f"ride_rms_stroke_{ax}{i}"] = float(np.sqrt(delta @ P[:nz, :nz] @ delta))
+            c = np.zeros(N)
+            c[:nz] = C_out[plant.output_index(at_shoe("car", ax, i).name)] - delta
+            r_in = int(np.flatnonzero(rail == plant.input_names.index(
+                at_shoe("rail", ax, i).name))[0])
+            for k in range(len(shaping)):
+                c[nz + k * rail.size + r_in] = -1.0
+            out[f"ride_rms_tyre_{ax}{i}"] = float(np.sqrt(c @ P @ c))
     return out, forces, A_cl
 
 
@@ -209,12 +232,13 @@ def _exact_rows(problem: Problem, designs: Sequence[np.ndarray], loads: Sequence
     kinds = trajectory_kinds(problem)
     excs = [excitation_for(problem, name) for _, name in kinds]
     rows: list[dict[str, float]] = [{} for _ in params]
+    body = any(e.has_body_loads for e in excs)
     if active:
         ctrl = design_pd_controller(problem, values)
         outputs = sorted(set(_PULSE_OUTPUTS) | set(ctrl.measurement_names)
                          | {f"acc_floor_{ax}_m_s2" for ax in AXES} | {"delta_rate_x1_m_s"})
         plants = build_plants(params, actuators=problem.actuator.locations, outputs=outputs,
-                              load_kg=case_loads)
+                              load_kg=case_loads, body_loads=body)
         res = simulate_closed_loop(plants, excs, ctrl, actuator=actuator_model(problem),
                                    outputs=_PULSE_OUTPUTS + [
                                        f"motor_force_{ax}{s}_N"
@@ -223,7 +247,7 @@ def _exact_rows(problem: Problem, designs: Sequence[np.ndarray], loads: Sequence
         gain = ctrl.gains()
     else:
         plants = build_plants(params, outputs=_PULSE_OUTPUTS + [
-            f"acc_floor_{ax}_m_s2" for ax in AXES], load_kg=case_loads)
+            f"acc_floor_{ax}_m_s2" for ax in AXES], load_kg=case_loads, body_loads=body)
         res = simulate(plants, excs, store_states=False)
         meas_idx, gain = [], None
     t = res.time_s
@@ -255,6 +279,17 @@ def _exact_rows(problem: Problem, designs: Sequence[np.ndarray], loads: Sequence
                 forces += [np.abs(res.signal(f"motor_force_{ax}{sh}_N", c, s)).max()
                            for ax, sh in problem.actuator.locations]
         ride, rms, a_cl = _ride_h2(plants[c], problem, gain, meas_idx, problem.actuator.lag_s)
+        factor = problem.design.ride_peak_factor
+        for ax in AXES:         # the ride extreme is one more event of the budget
+            for i in SHOES:
+                loc = f"{ax}{i}"
+                kr = params[c][per_shoe_parameter("kr_N_m", i, ax)]
+                row[f"ride_stroke_{loc}"] = factor * ride.pop(f"ride_rms_stroke_{loc}")
+                row[f"ride_roller_force_{loc}"] = factor * kr * ride.pop(f"ride_rms_tyre_{loc}")
+                row[f"dyn_stroke_{loc}"] = max(row[f"dyn_stroke_{loc}"],
+                                               row[f"ride_stroke_{loc}"])
+                row[f"dyn_roller_force_{loc}"] = max(row[f"dyn_roller_force_{loc}"],
+                                                     row[f"ride_roller_force_{loc}"])
         row.update(ride)
         zeta, freq, _ = modal_values(a_cl)
         row["min_damping_ratio"] = float(zeta.min())

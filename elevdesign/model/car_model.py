@@ -57,6 +57,7 @@ from .lagrange import (
 )
 from .signals import (
     AXES,
+    BODY_LOAD_SIGNALS,
     COORDINATE_SIGNALS,
     SHOES,
     at_shoe,
@@ -66,8 +67,8 @@ from .signals import (
 
 __all__ = [
     "SHOES", "AXES", "COORDINATES", "PARAMETER_NAMES", "RAIL_INPUTS", "FORCE_INPUTS",
-    "OUTPUT_NAMES", "STATE_NAMES", "BODY_LOADS", "RotationSigns", "CarModel", "build_car_model",
-    "per_shoe_parameter",
+    "OUTPUT_NAMES", "STATE_NAMES", "BODY_LOADS", "BODY_INPUTS", "RotationSigns", "CarModel",
+    "build_car_model", "per_shoe_parameter",
 ]
 
 #: (shoe, "top"/"bottom", side sign: -1 left rail at x=-d, +1 right rail at x=+d)
@@ -117,9 +118,13 @@ PARAMETER_NAMES: tuple[str, ...] = (
     + tuple(per_shoe_parameter(k, i, ax) for k in _PER_SHOE_AXIS for ax in AXES for i in SHOES)
     + _SUSPENSION
 )
-#: body loads on the car at its centre of mass (quasi-static cases)
+#: body loads on the car at its centre of mass (the quasi-static cases' wrench)
 BODY_LOADS: tuple[str, ...] = ("force_x_N", "force_y_N", "moment_x_N_m", "moment_y_N_m",
                                "moment_z_N_m")
+#: body-load inputs of the state space (after the rail and force inputs): forces along x, y
+#: and moments about x, y, z at the car's reference point -- its vertical centre line at the
+#: bottom-shoe level, a point fixed in the car whatever the load (aerodynamic scenarios)
+BODY_INPUTS: tuple[str, ...] = tuple(s.name for s in BODY_LOAD_SIGNALS)
 RAIL_INPUTS: tuple[str, ...] = tuple(at_shoe("rail", ax, i).name for ax in AXES for i in SHOES)
 FORCE_INPUTS: tuple[str, ...] = tuple(at_shoe("force", ax, i).name for ax in AXES for i in SHOES)
 STATE_NAMES: tuple[str, ...] = COORDINATES + tuple(velocity_state(c).name
@@ -159,7 +164,8 @@ class CarModel:
     matrices : SecondOrderMatrices
         M, C, K, B_w, B_wd, B_f derived from the energies.
     state_space : SymbolicStateSpace
-        A, B, C, D with inputs ``[rail (8); force (8)]`` and outputs :data:`OUTPUT_NAMES`.
+        A, B, C, D with inputs ``[rail (8); force (8); body loads (5, :data:`BODY_INPUTS`)]``
+        and outputs :data:`OUTPUT_NAMES`.
     state_space_function : casadi.Function
         ``params -> (A, B, C, D)``.
     matrices_function : casadi.Function
@@ -304,7 +310,13 @@ def build_car_model(signs: RotationSigns = RotationSigns()) -> CarModel:
         + [qdd[0], qdd[1], floor_acc[0], floor_acc[1]]
         + [accelerations[(ax, i)] for ax in AXES for i in SHOES]
     )
-    ss = symbolic_state_space(system, matrices, qdd, ca.vertcat(*outputs))
+    # body-load inputs at the reference point R (centre line, bottom-shoe level): their work
+    # F . u(R) + M . phi, through the same rigid-body kinematics as the shoes
+    b_ref = ca.SX.sym("b_ref", len(BODY_INPUTS))
+    ref_x, ref_y = point(q, (-par["cg_x_m"], -par["cg_y_m"], -par["b_m"]))
+    ref_work = b_ref[0] * ref_x + b_ref[1] * ref_y + ca.dot(b_ref[2:5], phi)
+    B_ref = ca.jacobian(ca.gradient(ref_work, q), b_ref)
+    ss = symbolic_state_space(system, matrices, qdd, ca.vertcat(*outputs), (b_ref, B_ref))
     state_space_function = ca.Function("car_state_space", [p], [ss.A, ss.B, ss.C, ss.D],
                                        ["params"], ["A", "B", "C", "D"])
     matrices_function = ca.Function(

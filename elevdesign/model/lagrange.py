@@ -59,7 +59,8 @@ class EnergySystem:
     virtual_work : casadi.SX
         Work of the applied forces W(q, f) = Σ f_j · (displacement of its point), J.
     body : casadi.SX, optional
-        Body loads (column, n_b): forces and moments on the body, for static cases.
+        Body loads (column, n_b): forces and moments on the body (static cases, and
+        inputs of the state space).
     body_work : casadi.SX, optional
         Their virtual work W_b(q, b), J (bilinear).
     """
@@ -157,7 +158,8 @@ def second_order_matrices(system: EnergySystem) -> SecondOrderMatrices:
 
 
 def symbolic_state_space(system: EnergySystem, matrices: SecondOrderMatrices,
-                         qdd: ca.SX, outputs: ca.SX) -> SymbolicStateSpace:
+                         qdd: ca.SX, outputs: ca.SX,
+                         extra_inputs: tuple[ca.SX, ca.SX] | None = None) -> SymbolicStateSpace:
     """First-order form with outputs that may use q, q̇, q̈, w and f.
 
     Parameters
@@ -170,11 +172,15 @@ def symbolic_state_space(system: EnergySystem, matrices: SecondOrderMatrices,
         Symbol standing for q̈ inside ``outputs``.
     outputs : casadi.SX
         Column of output expressions, linear in (q, q̇, q̈, w, f).
+    extra_inputs : (casadi.SX, casadi.SX), optional
+        Further inputs ``e`` and their generalised-force matrix ``B_e`` (``M q̈ + ... = ... +
+        B_e e``), appended after ``[w; f]`` (the car's body loads).
 
     Returns
     -------
     SymbolicStateSpace
-        State ``z = [q; v]``, ``v = q̇ - M⁻¹ B_wd w``, input ``u = [w; f]``.
+        State ``z = [q; v]``, ``v = q̇ - M⁻¹ B_wd w``, input ``u = [w; f]`` (``[w; f; e]``
+        with extra inputs ``e``).
 
     Raises
     ------
@@ -188,8 +194,13 @@ def symbolic_state_space(system: EnergySystem, matrices: SecondOrderMatrices,
     v = ca.SX.sym("v", n)
     z = ca.vertcat(system.q, v)
     u = ca.vertcat(system.w, system.f)
+    applied = matrices.B_w @ system.w + matrices.B_f @ system.f
+    if extra_inputs is not None:
+        symbols, B_extra = extra_inputs
+        u = ca.vertcat(u, symbols)
+        applied = applied + B_extra @ symbols
     qd_of_z = v + Minv_Bwd @ system.w
-    vdot = ca.solve(M, -C @ qd_of_z - K @ system.q + matrices.B_w @ system.w + matrices.B_f @ system.f)
+    vdot = ca.solve(M, -C @ qd_of_z - K @ system.q + applied)
     zdot = ca.vertcat(qd_of_z, vdot)
     # q̈ = v̇ + M⁻¹ B_wd ẇ: outputs may only use the part that does not need ẇ.
     leak = ca.jacobian(outputs, qdd) @ Minv_Bwd

@@ -19,6 +19,7 @@ from ..errors import ModelError
 from ..problem.specs import Problem, resolve_load
 from .car_model import (
     AXES,
+    BODY_INPUTS,
     FORCE_INPUTS,
     OUTPUT_NAMES,
     PARAMETER_NAMES,
@@ -134,7 +135,9 @@ class Plant:
     """Continuous-time linear state space of the car at one parameter point.
 
     ``ẋ = A x + B u``, ``y = C x + D u``; all SI. Inputs are the 8 rail
-    displacements (m) followed by the chosen actuator forces (N).
+    displacements (m) followed by the chosen actuator forces (N) and, when asked for, the
+    five body loads (N, N m, at the car's reference point;
+    :data:`~elevdesign.model.car_model.BODY_INPUTS`).
 
     Attributes
     ----------
@@ -168,6 +171,12 @@ class Plant:
         """Indices of the rail-displacement inputs in ``input_names``."""
         return np.array([k for k, n in enumerate(self.input_names) if signal(n).kind == "rail"],
                         int)
+
+    @property
+    def body_input_indices(self) -> np.ndarray:
+        """Indices of the body-load inputs in ``input_names`` (empty unless built with
+        ``body_loads=True``)."""
+        return np.array([k for k, n in enumerate(self.input_names) if n in BODY_INPUTS], int)
 
     @property
     def force_input_indices(self) -> np.ndarray:
@@ -258,17 +267,18 @@ class Plant:
         return -np.linalg.solve(self.A, self.B @ np.asarray(u, float))
 
 
-def _input_selection(actuators: Sequence[Actuator]) -> tuple[list[int], tuple[str, ...]]:
+def _input_selection(actuators: Sequence[Actuator], body_loads: bool
+                     ) -> tuple[list[int], tuple[str, ...]]:
     force_names = actuator_inputs(actuators)
-    all_inputs = RAIL_INPUTS + FORCE_INPUTS
-    names = RAIL_INPUTS + force_names
+    all_inputs = RAIL_INPUTS + FORCE_INPUTS + BODY_INPUTS
+    names = RAIL_INPUTS + force_names + (BODY_INPUTS if body_loads else ())
     return [all_inputs.index(n) for n in names], names
 
 
 def build_plants(parameter_sets: Sequence[Mapping[str, float]],
                  actuators: Sequence[Actuator] = (), outputs: Sequence[str] | None = None,
-                 model: CarModel | None = None, load_kg: Sequence[float] | None = None
-                 ) -> list[Plant]:
+                 model: CarModel | None = None, load_kg: Sequence[float] | None = None,
+                 body_loads: bool = False) -> list[Plant]:
     """Evaluate the symbolic model at many parameter points in one CasADi call.
 
     Parameters
@@ -283,6 +293,8 @@ def build_plants(parameter_sets: Sequence[Mapping[str, float]],
         A prebuilt symbolic model (default: :func:`build_car_model`).
     load_kg : sequence of float, optional
         Load of each parameter set, recorded in the plants.
+    body_loads : bool
+        Keep the five body-load inputs (after the forces), for aerodynamic scenarios.
     """
     model = model or build_car_model()
     n = len(parameter_sets)
@@ -299,9 +311,9 @@ def build_plants(parameter_sets: Sequence[Mapping[str, float]],
     fmap = model.state_space_function.map(n)
     A, B, C, D = (np.asarray(ca.DM(m)) for m in fmap(ca.DM(pmat)))
     nx = len(STATE_NAMES)
-    nu = len(RAIL_INPUTS) + len(FORCE_INPUTS)
+    nu = len(RAIL_INPUTS) + len(FORCE_INPUTS) + len(BODY_INPUTS)
     ny = len(OUTPUT_NAMES)
-    cols, input_names = _input_selection(actuators)
+    cols, input_names = _input_selection(actuators, body_loads)
     rows = list(range(ny)) if outputs is None else [OUTPUT_NAMES.index(_known(o)) for o in outputs]
     out_names = OUTPUT_NAMES if outputs is None else tuple(outputs)
     loads = [float("nan")] * n if load_kg is None else [float(v) for v in load_kg]
@@ -331,7 +343,8 @@ def _known(name: str) -> str:
 
 def build_plant(problem: Problem, load_kg: float | None = None,
                 actuators: Sequence[Actuator] = (), outputs: Sequence[str] | None = None,
-                model: CarModel | None = None, **replace_values: float) -> Plant:
+                model: CarModel | None = None, body_loads: bool = False,
+                **replace_values: float) -> Plant:
     """The car of ``problem`` at ``load_kg`` as a numeric :class:`Plant`.
 
     Parameters
@@ -346,9 +359,11 @@ def build_plant(problem: Problem, load_kg: float | None = None,
         Outputs to keep (default all).
     model : CarModel, optional
         A prebuilt symbolic model.
+    body_loads : bool
+        Keep the body-load inputs (forces and moments on the car, after the actuator forces).
     **replace_values : float
         Model parameters to replace by name (see :func:`car_parameters`).
     """
     load = resolve_load(problem, load_kg)
     params = car_parameters(problem, load, **replace_values)
-    return build_plants([params], actuators, outputs, model, [load])[0]
+    return build_plants([params], actuators, outputs, model, [load], body_loads)[0]

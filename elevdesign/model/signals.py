@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from ..errors import ModelError
 
-__all__ = ["Signal", "signal", "SIGNALS", "SHOES", "AXES", "BELOW", "SHOE_KINDS",
+__all__ = ["Signal", "signal", "SIGNALS", "SHOES", "AXES", "BELOW", "SHOE_KINDS", "BODY_LOAD_SIGNALS",
            "at_shoe", "shoe_signal", "body_signal", "coordinate", "velocity_state",
            "COORDINATE_SIGNALS"]
 
@@ -25,7 +25,7 @@ BELOW: dict[int, int] = {1: 2, 3: 4}
 
 #: readable unit of each unit code
 UNIT_TEXT: dict[str, str] = {"m": "m", "m_s": "m/s", "m_s2": "m/s^2", "rad": "rad",
-                             "rad_s": "rad/s", "N": "N"}
+                             "rad_s": "rad/s", "N": "N", "N_m": "N m"}
 
 
 @dataclass(frozen=True)
@@ -207,8 +207,17 @@ def velocity_state(c: Signal) -> Signal:
     return Signal(f"{c.kind}_dot_{unit}", c.kind, unit, c.axis, None, True)
 
 
+#: body loads on the car at its centre of mass (inputs: forces along x, y and moments about
+#: x, y, z), in the order of the model's body-load vector
+BODY_LOAD_SIGNALS: tuple[Signal, ...] = (
+    body_signal("body_force", "N", "x"), body_signal("body_force", "N", "y"),
+    body_signal("body_moment_x", "N_m"), body_signal("body_moment_y", "N_m"),
+    body_signal("body_moment_z", "N_m"))
+
+
 def _registry() -> dict[str, Signal]:
     every = list(COORDINATE_SIGNALS) + [velocity_state(c) for c in COORDINATE_SIGNALS]
+    every += list(BODY_LOAD_SIGNALS)
     every += [body_signal("acc_cg", "m_s2", ax) for ax in AXES]
     every += [body_signal("acc_floor", "m_s2", ax) for ax in AXES]
     every += [at_shoe(kind, ax, i) for kind in SHOE_KINDS if kind != "roller"

@@ -23,6 +23,7 @@ from .specs import (
     CarSpec,
     CompareSpec,
     ControlSpec,
+    CounterweightPassScenario,
     DesignSpec,
     DesignVariables,
     EccentricLoadCase,
@@ -193,6 +194,14 @@ def check_design_scenarios(problem: Problem, source_of: Any = None) -> None:
                                f"value {name!r} is not a {kind.__name__.removesuffix('Scenario').lower()}"
                                f" scenario of this file; choose one of "
                                f"{', '.join(n for n, s in problem.scenarios.items() if isinstance(s, kind))}")
+    if des.aero_scenario and not isinstance(problem.scenarios.get(des.aero_scenario),
+                                            CounterweightPassScenario):
+        passes = [n for n, s in problem.scenarios.items()
+                  if isinstance(s, CounterweightPassScenario)]
+        raise ProblemError(source_of("design.aero_scenario"), "design.aero_scenario",
+                           f"value {des.aero_scenario!r} is not a counterweight_pass scenario of "
+                           f"this file; choose one of {', '.join(passes) or '(none defined)'}"
+                           " or \"\" for none")
 
 
 def check_compare(problem: Problem, source_of: Any = None) -> None:
@@ -217,6 +226,13 @@ def check_compare(problem: Problem, source_of: Any = None) -> None:
                                f"value {name!r} is not a scenario of this file; choose from "
                                f"{', '.join(problem.scenarios)}")
         sc = problem.scenarios[name]
+        if isinstance(sc, CounterweightPassScenario) or isinstance(sc, STATIC_KINDS):
+            raise ProblemError(source_of("compare.scenarios"), f"compare.scenarios[{k}]",
+                               f"value {name!r} is a {sc.kind} scenario; compare runs rail "
+                               "excitations only (the clairvoyant bound and the MPC's "
+                               "prediction have no body loads): choose pulse, step or ride "
+                               "scenarios, and run this one with `elevdesign simulate` or as "
+                               "design.aero_scenario")
         end = sc.start_s + getattr(sc, "duration_s", 0.0) if not isinstance(sc, RideScenario) \
             else 0.0
         if end > problem.compare.duration_s:

@@ -23,7 +23,8 @@ __all__ = [
     "ActuatorSpec", "SensorSpec", "PDSpec", "SkyhookSpec", "ControlSpec", "DesignSpec",
     "DesignVariable", "DesignVariables", "DesignWeights",
     "CarSpec", "ShoeOverride", "ShoeSpec", "LoadSpec", "SimulationSpec", "PulseScenario",
-    "StepScenario", "RideScenario", "Scenario", "Problem", "SCENARIO_KINDS", "MPCSpec",
+    "StepScenario", "RideScenario", "CounterweightPassScenario", "Scenario", "Problem",
+    "SCENARIO_KINDS", "MPCSpec",
     "CompareSpec", "SuspensionSpec", "resolve_load", "OVERLOAD_FACTOR", "EccentricLoadCase",
     "SillLoadCase", "RailOffsetCase", "SteadyForceCase", "StaticCase", "STATIC_KINDS",
 ]
@@ -337,6 +338,13 @@ class DesignSpec:
     pulse_scenario: str = spec(default="pulse_xy", doc="scenario of the pulse terms")
     step_scenario: str = spec(default="step_xy", doc="scenario of the step terms")
     ride_scenario: str = spec(default="ride_10", doc="scenario whose rail spectrum is used")
+    aero_scenario: str = spec(default="", doc="counterweight-passing scenario inside the stroke "
+                                              "budget and roller check (empty: none)")
+    ride_peak_factor: float = spec(low=0, high=10, default=3.5,
+                                   doc="ride extreme in the stroke budget and roller check: "
+                                       "this many RMS of the stroke (and roller force) under "
+                                       "the ride spectrum (3.5: the mean largest stroke of a "
+                                       "60 s run, docs/DESIGN.md; 0: the ride is left out)")
     multistart: int = spec(low=1, high=20, default=2, doc="optimiser starts")
     seed: int = spec(low=0, high=2**32 - 1, default=0, doc="seed of the extra starts")
     max_iterations: int = spec(low=1, high=10000, default=300, doc="IPOPT iteration limit")
@@ -473,6 +481,55 @@ class RideScenario:
 
 
 @dataclass(frozen=True)
+class CounterweightPassScenario:
+    """The aerodynamic pulse of the car passing its counterweight (dynamic; a body load,
+    not a rail displacement).
+
+    The counterweight runs at the car's speed in the opposite direction (any roping ratio),
+    so it sweeps past the car's facing wall at ``2 v``. Model (an **assumption**, see
+    docs/DEFAULTS.md): a uniform pressure difference ``pressure_coefficient * 1/2 rho (2 v)^2``
+    over the overlap of the counterweight's face (``face_width_m`` x
+    ``counterweight_length_m``) and the car's wall (``car_face_height_m`` from
+    ``car_face_bottom_above_floor_m``), pulling the car towards the counterweight side (a
+    negative coefficient pushes). The force grows while the counterweight enters, holds
+    while the shorter face is covered, and falls while it leaves: a trapezoid of duration
+    ``(car_face_height_m + counterweight_length_m) / (2 v)``; its line of action is the
+    centre of the overlap, so it also pitches or tilts the car. At ``start_s`` the
+    counterweight's lower end is level with the top of the car's face.
+    """
+
+    kind: str = spec(choices=("counterweight_pass",), doc="scenario kind")
+    speed_m_s: float = spec("m/s", low=0, high=30, low_open=True, doc="car speed")
+    counterweight_side: str = spec(choices=("+x", "-x", "+y", "-y"),
+                                   doc="side of the car the counterweight runs on")
+    counterweight_length_m: float = spec("m", low=0, low_open=True, high=20,
+                                         doc="height of the counterweight (frame and weights)")
+    face_width_m: float = spec("m", low=0, low_open=True, high=5,
+                               doc="width of the counterweight's face towards the car")
+    car_face_height_m: float = spec("m", low=0, low_open=True, high=20,
+                                    doc="height of the car's wall facing the counterweight")
+    pressure_coefficient: float = spec(low=-5, high=5,
+                                       doc="pressure difference / (1/2 rho (2 v)^2), positive "
+                                           "towards the counterweight")
+    start_s: float = spec("s", low=0, doc="time the counterweight reaches the car's face")
+    car_face_bottom_above_floor_m: float = spec("m", low=-10, high=10, default=0.0,
+                                                doc="bottom of that wall above the car floor")
+    air_density_kg_m3: float = spec("kg/m^3", low=0, low_open=True, high=5, default=1.2,
+                                    doc="air density")
+
+    @property
+    def duration_s(self) -> float:
+        """Length of the pulse, s."""
+        return (self.car_face_height_m + self.counterweight_length_m) / (2 * self.speed_m_s)
+
+    @property
+    def peak_force_N(self) -> float:
+        """Largest force (the shorter face fully covered), N."""
+        dp = self.pressure_coefficient * 0.5 * self.air_density_kg_m3 * (2 * self.speed_m_s) ** 2
+        return dp * self.face_width_m * min(self.car_face_height_m, self.counterweight_length_m)
+
+
+@dataclass(frozen=True)
 class EccentricLoadCase:
     """Quasi-static: the load placed off the floor centre (the car hangs tilted until the
     shoes and the hitch balance the moment). EN 81-50's guide-rail load cases are commonly
@@ -529,9 +586,12 @@ class SteadyForceCase:
 
 
 StaticCase = EccentricLoadCase | SillLoadCase | RailOffsetCase | SteadyForceCase
-Scenario = PulseScenario | StepScenario | RideScenario | StaticCase
+Scenario = (PulseScenario | StepScenario | RideScenario | CounterweightPassScenario
+            | StaticCase)
 SCENARIO_KINDS: dict[str, type] = {"pulse": PulseScenario, "step": StepScenario,
-                                   "ride": RideScenario, "eccentric_load": EccentricLoadCase,
+                                   "ride": RideScenario,
+                                   "counterweight_pass": CounterweightPassScenario,
+                                   "eccentric_load": EccentricLoadCase,
                                    "sill_load": SillLoadCase, "rail_offset": RailOffsetCase,
                                    "steady_force": SteadyForceCase}
 #: the quasi-static scenario kinds (``elevdesign static``; not simulated in time)

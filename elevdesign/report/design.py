@@ -63,9 +63,10 @@ def render_spec(r: DesignReport) -> str:
     lines += _why_lines(r)
     if r.static is not None:
         lines += ["## Static load cases of the recommended shoe", "",
-                  "Each case's static stroke at its worst load; the stroke budget adds the "
-                  "dynamic stroke of the pulse at the same shoe and load (per-load verification "
-                  "below). Roller preload "
+                  "Each case's static stroke at its worst load; the stroke budget adds, one "
+                  "event at a time, the dynamic stroke at the same shoe and load of "
+                  + (", ".join(r.budget_events) or "the pulse")
+                  + " (per-load verification below; the roller force likewise). Roller preload "
                   f"{r.limits.get('roller_preload_N', float('nan')):g} N: static + dynamic "
                   "roller force above it lifts the roller off.", ""]
         lines += static_table(r.static)

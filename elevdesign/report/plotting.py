@@ -19,6 +19,7 @@ import numpy as np
 
 from ..analysis.ride_quality import wd_filter
 from ..atomic_io import write_bytes_atomic
+from ..model.car_model import BODY_INPUTS as BODY_INPUT_NAMES
 from ..model.signals import signal
 from ..sim.results import SimulationResult
 from ..studies.sweeps import SweepResult
@@ -28,6 +29,9 @@ __all__ = ["Trace", "plot_six_panel", "plot_sweep", "plot_floor_acceleration",
            "plot_objective_vs_load", "plot_controller_traces", "plot_cost_ratios",
            "plot_certificate", "plot_static_strokes", "plot_pareto", "finish_figure",
            "save_figure"]
+
+#: displacements and rotations below this (m, rad) are round-off, drawn as zero
+NUMERICAL_ZERO = 1e-12
 
 _PANELS = (
     ("excitation", "(a) rail excitation at the shoes", "rail displacement [mm]", 1e3),
@@ -70,7 +74,8 @@ def plot_six_panel(traces: Sequence[Trace], path: str | os.PathLike[str],
     """The paper's Fig. 4 layout: excitation, yaw, tilt, pitch, x, y against time.
 
     The excitation panel draws every rail input that is not zero throughout
-    (of the first trace).
+    (of the first trace), or its body loads for an aerodynamic scenario. A signal that stays
+    below :data:`NUMERICAL_ZERO` (m or rad: round-off) is drawn flat at zero.
 
     Parameters
     ----------
@@ -85,20 +90,27 @@ def plot_six_panel(traces: Sequence[Trace], path: str | os.PathLike[str],
     first = traces[0]
     for ax, (key, panel_title, ylabel, scale) in zip(axes.ravel(), _PANELS, strict=True):
         if key == "excitation":
+            body = [n for n in first.result.input_names if n in BODY_INPUT_NAMES
+                    and np.any(first.result.signal(n, first.case, first.scenario) != 0)]
+            if body:    # an aerodynamic scenario: the loads on the car, not the rails
+                panel_title, ylabel = "(a) body loads on the car", "force [N], moment [N m]"
             drawn = False
-            for name in first.result.input_names:
-                if signal(name).kind != "rail":
+            for name in body or first.result.input_names:
+                if not body and signal(name).kind != "rail":
                     continue
                 series = first.result.signal(name, first.case, first.scenario)
                 if np.any(series != 0):
-                    ax.plot(first.result.time_s, series * scale, label=signal(name).location)
+                    label = name if body else signal(name).location
+                    ax.plot(first.result.time_s, series * (1.0 if body else scale), label=label)
                     drawn = True
             if drawn:
                 ax.legend(fontsize=8, loc="upper right", ncol=2)
         else:
             for tr in traces:
-                ax.plot(tr.result.time_s, tr.result.signal(key, tr.case, tr.scenario) * scale,
-                        label=tr.label, lw=1.0)
+                series = tr.result.signal(key, tr.case, tr.scenario)
+                if np.abs(series).max() < NUMERICAL_ZERO:   # round-off, not motion
+                    series = np.zeros_like(series)
+                ax.plot(tr.result.time_s, series * scale, label=tr.label, lw=1.0)
             if len(traces) > 1:
                 ax.legend(fontsize=8, loc="upper right")
         ax.set_title(panel_title, fontsize=10)

@@ -5,7 +5,8 @@ simulator, the closed loop with a sampled controller, and the result object.
 from .._lazy import lazy_exports
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
-    "excitation": ['Excitation', 'time_grid', 'pulse', 'step', 'ride', 'excitation_for',
+    "excitation": ['Excitation', 'time_grid', 'pulse', 'step', 'ride', 'counterweight_pass',
+                   'excitation_for',
                    'pulse_energy_mm2_s'],
     "rail_profile": ['PowerLawPSD', 'RailProfile', 'synthesize_profile'],
     "simulator": ['simulate'],

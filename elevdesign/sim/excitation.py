@@ -1,7 +1,8 @@
-"""Rail-displacement excitations sampled on the simulation grid.
+"""Rail-displacement and body-load excitations sampled on the simulation grid.
 
 An :class:`Excitation` holds the rail displacement at every shoe and axis (the 8
-inputs :data:`~elevdesign.model.car_model.RAIL_INPUTS`) at each sample time. The
+inputs :data:`~elevdesign.model.car_model.RAIL_INPUTS`) at each sample time, and optionally
+forces and moments on the car body (the aerodynamic pulse of passing the counterweight). The
 simulator holds each sample constant until the next one (zero-order hold), so a
 rectangular pulse whose edges fall on samples is represented exactly; other edges
 are rounded to the nearest sample.
@@ -15,10 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ModelError, ProblemError
-from ..model.car_model import RAIL_INPUTS
+from ..model.car_model import BODY_INPUTS, RAIL_INPUTS
 from ..problem.loader import check_design_scenarios
 from ..problem.specs import (
     STATIC_KINDS,
+    CounterweightPassScenario,
     Problem,
     PulseScenario,
     RideScenario,
@@ -28,7 +30,8 @@ from ..problem.specs import (
 )
 from .rail_profile import PowerLawPSD, RailProfile, synthesize_profile
 
-__all__ = ["Excitation", "time_grid", "pulse", "step", "ride", "excitation_for", "pulse_energy_mm2_s"]
+__all__ = ["Excitation", "time_grid", "pulse", "step", "ride", "counterweight_pass",
+           "excitation_for", "pulse_energy_mm2_s"]
 
 
 @dataclass(frozen=True)
@@ -46,12 +49,24 @@ class Excitation:
     start_at_equilibrium : bool
         Whether a simulation should start in static equilibrium with the first
         sample (running rides) rather than at rest at zero (pulses, steps).
+    body_N : numpy.ndarray, optional
+        Body loads on the car (nt, 5): forces x, y (N) and moments about x, y, z (N m) at
+        the car's reference point (its centre line at the bottom-shoe level), columns as
+        :data:`~elevdesign.model.car_model.BODY_INPUTS`
+        (aerodynamic scenarios); None for none. A plant simulated under them needs its
+        body-load inputs (``build_plant(..., body_loads=True)``).
     """
 
     name: str
     time_s: np.ndarray
     rail_m: np.ndarray
     start_at_equilibrium: bool = False
+    body_N: np.ndarray | None = None
+
+    @property
+    def has_body_loads(self) -> bool:
+        """Whether any body load is nonzero."""
+        return self.body_N is not None and bool(np.any(self.body_N != 0))
 
     @property
     def dt_s(self) -> float:
@@ -208,6 +223,60 @@ def ride(time_s: np.ndarray, scenario: RideScenario, shoe_spacing_m: float,
     return Excitation(name=name, time_s=time_s, rail_m=rail, start_at_equilibrium=True)
 
 
+def counterweight_pass(time_s: np.ndarray, scenario: CounterweightPassScenario,
+                       face_bottom_above_reference_m: float, name: str = "counterweight_pass"
+                       ) -> Excitation:
+    """The aerodynamic pulse of passing the counterweight, as body loads on the car.
+
+    The counterweight's face (length ``L``) sweeps down the car's face (height ``H``, its
+    bottom ``face_bottom_above_reference_m`` above the car's reference point) at ``2 v``; the
+    force is the pressure difference times the overlap area, towards
+    ``scenario.counterweight_side``, acting at the centre of the overlap on the car's centre
+    line (model and assumption: :class:`~elevdesign.problem.specs.CounterweightPassScenario`).
+    The wrench is taken about the car's reference point (its centre line at the bottom-shoe
+    level), so the same excitation holds at every load.
+
+    Parameters
+    ----------
+    time_s : numpy.ndarray
+        Time grid, s (uniform).
+    scenario : CounterweightPassScenario
+        Speed, geometry, pressure coefficient and start time.
+    face_bottom_above_reference_m : float
+        Height of the bottom of the car's facing wall above the bottom-shoe level, m.
+    name : str
+        Name of the excitation.
+
+    Returns
+    -------
+    Excitation
+        Zero rails; ``body_N`` with the force and its moment, sampled at the centre of each
+        step (the simulator holds each sample for one step).
+    """
+    t = np.asarray(time_s, float)
+    dt = float(t[1] - t[0])
+    H, L = scenario.car_face_height_m, scenario.counterweight_length_m
+    dp = (scenario.pressure_coefficient * 0.5 * scenario.air_density_kg_m3
+          * (2 * scenario.speed_m_s) ** 2)
+    # mid-step sampling: the held value is the step's average to second order
+    swept = 2 * scenario.speed_m_s * np.clip(t + 0.5 * dt - scenario.start_s, 0.0, None)
+    lo = np.maximum(0.0, H - swept)
+    hi = np.minimum(H, H - swept + L)
+    overlap = np.clip(hi - lo, 0.0, None)
+    force = dp * scenario.face_width_m * overlap                         # N, towards the side
+    height = face_bottom_above_reference_m + 0.5 * (lo + hi)             # line of action, m
+    sign = 1.0 if scenario.counterweight_side[0] == "+" else -1.0
+    body = np.zeros((t.size, len(BODY_INPUTS)))
+    if scenario.counterweight_side[1] == "x":
+        body[:, 0] = sign * force
+        body[:, 3] = height * body[:, 0]          # (0, 0, z) x (F, 0, 0) = (0, z F, 0)
+    else:
+        body[:, 1] = sign * force
+        body[:, 2] = -height * body[:, 1]         # (0, 0, z) x (0, F, 0) = (-z F, 0, 0)
+    return Excitation(name=name, time_s=t, rail_m=np.zeros((t.size, len(RAIL_INPUTS))),
+                      body_N=body)
+
+
 def excitation_for(problem: Problem, name: str) -> Excitation:
     """The excitation of scenario ``name`` on the problem's time grid.
 
@@ -231,6 +300,9 @@ def excitation_for(problem: Problem, name: str) -> Excitation:
     if isinstance(scenario, StepScenario):
         return step(t, scenario.shoes, scenario.axis, scenario.amplitude_m, scenario.start_s,
                     name=name)
+    if isinstance(scenario, CounterweightPassScenario):
+        return counterweight_pass(t, scenario, problem.load.floor_height_above_bottom_shoes_m
+                                  + scenario.car_face_bottom_above_floor_m, name=name)
     return ride(t, scenario, problem.car.a_m + problem.car.b_m, name=name)
 
 

@@ -58,13 +58,21 @@ def check_batch(plants: Sequence[Plant], excitations: Sequence[Excitation]) -> f
 
 def input_array(plant: Plant, excitations: Sequence[Excitation],
                 forces_N: np.ndarray | None) -> np.ndarray:
-    """Inputs (n_scen, nt, n_inputs) of ``plant``: rail columns by name, forces given or 0."""
+    """Inputs (n_scen, nt, n_inputs) of ``plant``: rail columns by name, body loads from the
+    excitations (0 where they have none), forces given or 0."""
     nt = excitations[0].time_s.size
     u = np.zeros((len(excitations), nt, len(plant.input_names)))
     rail = [(k, RAIL_INPUTS.index(n)) for k, n in enumerate(plant.input_names) if n in RAIL_INPUTS]
+    body = plant.body_input_indices
     for s, e in enumerate(excitations):
         for k, col in rail:
             u[s, :, k] = e.rail_m[:, col]
+        if e.has_body_loads:
+            if body.size == 0:
+                raise ModelError(f"excitation {e.name!r} has body loads (forces on the car) but "
+                                 "the plant has no body-load inputs: build it with "
+                                 "build_plant(..., body_loads=True)")
+            u[s][:, body] = e.body_N
     force = plant.force_input_indices
     if forces_N is not None:
         forces_N = np.asarray(forces_N, float)

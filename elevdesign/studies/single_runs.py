@@ -87,6 +87,6 @@ def run_scenario(problem: Problem, scenario: str, load_kg: float | None = None) 
     """
     load = resolve_load(problem, load_kg)
     excitation = excitation_for(problem, scenario)
-    result = simulate(build_plant(problem, load), excitation)
+    result = simulate(build_plant(problem, load, body_loads=excitation.has_body_loads), excitation)
     return ScenarioRun(problem=problem.name, scenario=scenario, load_kg=load, result=result,
                        metrics=run_metrics(result))
