@@ -1,17 +1,26 @@
 """The ``elevdesign`` command: a thin skin over :mod:`elevdesign.studies.single_runs`.
 
-Exit status: 0 success; 2 bad input (problem file, ``--set``, arguments);
-1 a computation failed (e.g. a solver) or an output could not be written.
+Exit status: 0 success; 2 bad input (problem file, ``--set``, arguments, ``--out``);
+1 a computation failed (e.g. a solver) or an output could not be written; 3 an unexpected
+internal error (one line; ``--debug`` shows the traceback); 130 / 143 stopped by SIGINT
+(Ctrl-C) / SIGTERM. Every ``--out`` folder is checked before any work and written whole or
+not at all, with a ``run.json`` manifest (:mod:`elevdesign.run_output`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
 
-from .errors import ElevdesignError, ModelError, ProblemError
+from .errors import ElevdesignError, Interrupted, ModelError, ProblemError
+from .interrupts import clear_stop, request_stop
 from .problem.bundled import bundled_problem_path
 from .problem.choices import (
     CERTIFIED_CONTROLLERS,
@@ -20,12 +29,16 @@ from .problem.choices import (
     LMI_SOLVERS,
 )
 from .problem.loader import load_problem
+from .problem.specs import Problem
+from .run_output import OutputDirError, StagedOutput
 
 __all__ = ["main", "build_parser"]
 
 
 def _add_problem_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("problem", help="problem file (TOML), e.g. problems/paper.toml")
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="show the traceback of an unexpected error")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override a field of the problem file, e.g. --set shoes.ke_x=5e4 "
                         "(repeatable; dotted path = TOML path)")
@@ -36,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="elevdesign",
         description="Horizontal vibration of high-speed elevator cars: model, simulate, design.")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an unexpected error")
     sub = parser.add_subparsers(dest="command", required=True)
 
     modes = sub.add_parser("modes", help="natural frequencies, damping ratios, dominant coordinates")
@@ -50,6 +65,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", required=True, metavar="DIR", help="output folder")
     sim.add_argument("--load", type=float, default=None, metavar="KG",
                      help="passenger load in kg (default: load.nominal_kg of the problem)")
+    sim.add_argument("--outputs", default=None, metavar="NAMES",
+                     help="comma-separated signals of timeseries.csv (default: every input and "
+                          "output; needed when that file would exceed "
+                          f"{MAX_DEFAULT_CSV_CELLS:.0e} values)")
+    sim.add_argument("--max-memory", type=float, default=None, metavar="GIB",
+                     help="memory the simulation may plan to use, GiB (default: half of the "
+                          "memory available)")
 
     sta = sub.add_parser("static", help="quasi-static load cases (eccentric load, sill loading, "
                                         "misalignment, side force): stroke and force at every "
@@ -106,7 +128,46 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _run(args: argparse.Namespace) -> int:
+#: ``simulate`` writes every signal to timeseries.csv up to this many values (~300 MB)
+MAX_DEFAULT_CSV_CELLS = 2e7
+
+
+def _csv_columns(problem: Problem, args: argparse.Namespace) -> list[str] | None:
+    """The CSV's columns (None: all), checked before the run: names known, size bounded."""
+    from .model.car_model import BODY_INPUTS, OUTPUT_NAMES, RAIL_INPUTS
+
+    known = list(RAIL_INPUTS) + list(BODY_INPUTS) + list(OUTPUT_NAMES)
+    steps = problem.simulation.n_steps + 1
+    if args.outputs is None:
+        cells = steps * (len(known) - len(BODY_INPUTS) + 1)
+        if cells > MAX_DEFAULT_CSV_CELLS:
+            raise ModelError(f"timeseries.csv would hold {cells:.2g} values (~{cells * 16 / 1e9:.1f} "
+                             f"GB) of {len(known)} signals x {steps} steps; choose the signals "
+                             "with --outputs, e.g. --outputs x_m,y_m,acc_floor_x_m_s2, or "
+                             "shorten simulation.duration_s")
+        return None
+    names = [n.strip() for n in args.outputs.split(",") if n.strip()]
+    bad = [n for n in names if n not in known]
+    if bad or not names:
+        raise ModelError(f"--outputs: unknown {', '.join(bad) or '(none given)'}; choose from "
+                         f"{', '.join(known)}")
+    return names
+
+
+def _write(stage: StagedOutput | None, writer: Callable[[Path], Sequence[Path]]) -> None:
+    """Write a command's files into its staged folder, swap it in, and list them."""
+    if stage is None:
+        return
+    with stage:
+        paths = stage.commit(writer(stage.path))
+    for path in paths:
+        print(f"wrote {path}")
+
+
+def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    out = getattr(args, "out", None)
+    stage = (None if out is None else
+             StagedOutput(out, ["elevdesign", *argv], args.problem, args.overrides))
     problem = load_problem(args.problem or bundled_problem_path(), args.overrides)
     if args.command == "modes":
         from .studies.single_runs import modes_report
@@ -116,8 +177,10 @@ def _run(args: argparse.Namespace) -> int:
     if args.command == "simulate":
         from .report.scenario import write_scenario_run
         from .studies.single_runs import run_scenario
-        run = run_scenario(problem, args.scenario, args.load)
-        paths = write_scenario_run(run, args.out)
+        columns = _csv_columns(problem, args)
+        run = run_scenario(problem, args.scenario, args.load,
+                           max_memory_bytes=None if args.max_memory is None
+                           else args.max_memory * 2 ** 30)
         m = run.metrics.signals
         print(f"scenario '{run.scenario}' at load {run.load_kg:g} kg: "
               f"max |x| = {m['x_m'].max_abs * 1e3:.3f} mm, max |y| = {m['y_m'].max_abs * 1e3:.3f} mm, "
@@ -125,22 +188,19 @@ def _run(args: argparse.Namespace) -> int:
         for name, rq in run.metrics.ride.items():
             print(f"  {name}: A95 p-p = {rq.a95_peak_to_peak_mg:.2f} mg, "
                   f"max p-p = {rq.max_peak_to_peak_mg:.2f} mg (Wd-weighted)")
-        for path in paths:
-            print(f"wrote {path}")
+        _write(stage, lambda d: write_scenario_run(run, d, columns))
         return 0
     if args.command == "static":
         from .analysis.static import static_load_cases
         from .report.static import static_table, write_static
         report = static_load_cases(problem)
         print("\n".join(static_table(report)))
-        if args.out:
-            for path in write_static(report, args.out):
-                print(f"wrote {path}")
+        _write(stage, lambda d: write_static(report, d))
         return 0
     if args.command == "reproduce":
         from .report.reproduce import write_reproduction
         from .studies.reproduce import reproduce_study
-        report, paths = write_reproduction(reproduce_study(problem), args.out)
+        report = reproduce_study(problem)
         t2 = report.table2
         print(f"Table 2 on our model (pulse at shoe 1, {report.force_limit_N:g} N limit): "
               f"x max {t2.quantity('x').max_change_pct:+.1f} %, IAE "
@@ -148,7 +208,8 @@ def _run(args: argparse.Namespace) -> int:
               f"{t2.quantity('y').max_change_pct:+.1f} %, IAE {t2.quantity('y').iae_change_pct:+.1f} %")
         agree = sum(t.agrees for t in report.trends)
         print(f"paper's sweep statements: {agree} of {len(report.trends)} agree (see REPORT.md)")
-        print(f"wrote {len(paths)} files to {args.out} in {report.wall_time_s:.1f} s")
+        _write(stage, lambda d: write_reproduction(report, d)[1])
+        print(f"in {report.wall_time_s:.1f} s")
         return 0
     if args.command == "design":
         from .design.job import run_design
@@ -156,15 +217,13 @@ def _run(args: argparse.Namespace) -> int:
         report = run_design(problem, include_active=not args.passive_only, pareto=args.pareto,
                             progress=lambda m: print(f"elevdesign design: {m}", file=sys.stderr,
                                                      flush=True), workers=args.workers)
-        paths = write_design(report, args.out)
+        _write(stage, lambda d: write_design(report, d))
         rob = report.outcomes["robust_passive"]
         print("robust passive shoe: " + ", ".join(f"{k} = {rob.values[k]:.4g}" for k in
                                                   ("ke_x", "ke_y", "ce_x", "ce_y")))
         for key, o in report.outcomes.items():
             print(f"  {key}: verified worst objective {o.worst.objective:.4f} at "
                   f"{o.worst.load_kg:.0f} kg")
-        for path in paths:
-            print(f"wrote {path}")
         if not report.all_converged:
             print("elevdesign: error: IPOPT did not converge for at least one design "
                   "(see the Solver section of SPEC.md); the best verified points were written",
@@ -181,11 +240,9 @@ def _run(args: argparse.Namespace) -> int:
             raise ModelError(f"--controllers: unknown {', '.join(bad)}; choose from "
                              f"{', '.join(COMPARED_CONTROLLERS)}")
         report = run_comparison(problem, keys, progress=lambda m: print(f"  {m}", flush=True))
-        paths = write_comparison(report, args.out)
         for c in report.checks:
             print(f"{'PASS' if c.passed else 'FAIL'}  {c.statement}: {c.detail}")
-        for path in paths:
-            print(f"wrote {path}")
+        _write(stage, lambda d: write_comparison(report, d))
         return 0
     if args.command == "certify":
         from .certify.job import run_certify
@@ -205,20 +262,58 @@ def _run(args: argparse.Namespace) -> int:
             s = report.synthesis
             print(f"robust gain: true worst H-infinity {s['robust_true_worst_hinf']:.5g} vs "
                   f"PD {s['pd_true_worst_hinf']:.5g} ({s['change_vs_pd_pct']:+.2f} %)")
-        if args.out:
-            for path in write_certificate(report, args.out):
-                print(f"wrote {path}")
+        _write(stage, lambda d: write_certificate(report, d))
         failed = any(c.outcome == "solver_failure" for c in report.certificates.values())
         return 1 if failed and not report.certificates["hinf"].certified else 0
     raise AssertionError(args.command)  # pragma: no cover - argparse restricts commands
 
 
+@contextmanager
+def _stop_signals() -> Iterator[None]:
+    """SIGINT and SIGTERM raise :class:`~elevdesign.errors.Interrupted` while a command runs
+    (in the main thread; the previous handlers come back afterwards)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum: int, _frame: object) -> None:
+        request_stop(signum)        # for code after a native solver that swallows this
+        raise Interrupted(signum)
+
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        clear_stop()
+
+
+def _where(exc: BaseException) -> str:
+    """``file:line in function`` of the innermost frame of ``exc``'s traceback."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    if not frames:
+        return "unknown place"
+    last = frames[-1]
+    return f"{Path(last.filename).name}:{last.lineno} in {last.name}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line; returns the exit status (module docstring)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     try:
-        return _run(args)
+        with _stop_signals():
+            return _run(args, argv)
+    except (Interrupted, KeyboardInterrupt) as exc:
+        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+        name = signal.Signals(signum).name
+        print(f"elevdesign: stopped by {name}; no output folder was changed", file=sys.stderr)
+        return 128 + int(signum)
     except (ProblemError, ModelError) as exc:
+        print(f"elevdesign: error: {exc}", file=sys.stderr)
+        return 2
+    except OutputDirError as exc:
         print(f"elevdesign: error: {exc}", file=sys.stderr)
         return 2
     except ElevdesignError as exc:
@@ -227,6 +322,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:
         print(f"elevdesign: error: cannot write output: {exc}", file=sys.stderr)
         return 1
+    except Exception as exc:
+        if getattr(args, "debug", False):
+            raise
+        print(f"elevdesign: internal error in `{args.command}`: {type(exc).__name__}: "
+              f"{str(exc).splitlines()[0] if str(exc) else ''} (at {_where(exc)}); run with "
+              "--debug for the traceback, and please report it", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":  # pragma: no cover

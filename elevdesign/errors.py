@@ -7,7 +7,7 @@ clear message and exit status instead of a traceback.
 
 from __future__ import annotations
 
-__all__ = ["ElevdesignError", "ProblemError", "ModelError", "SolverError"]
+__all__ = ["ElevdesignError", "ProblemError", "ModelError", "SolverError", "Interrupted"]
 
 
 class ElevdesignError(Exception):
@@ -56,3 +56,20 @@ class SolverError(ElevdesignError, RuntimeError):
         self.status = status
         self.remedy = remedy
         super().__init__(f"solver {solver} failed with status '{status}'. {remedy}")
+
+
+class Interrupted(BaseException):
+    """The run was asked to stop (SIGINT / Ctrl-C or SIGTERM).
+
+    A ``BaseException``, like ``KeyboardInterrupt``, so that no ``except Exception`` in a
+    computation swallows it.
+
+    Parameters
+    ----------
+    signum : int
+        The signal number (2 SIGINT, 15 SIGTERM); the CLI exits with ``128 + signum``.
+    """
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(f"interrupted by signal {signum}")

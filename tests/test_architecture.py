@@ -144,7 +144,7 @@ def test_every_command_passes_set_values_to_its_computation(monkeypatch, tmp_pat
     seen: list = []
     _spy(monkeypatch, target, seen)
     with pytest.raises(ReachedComputationError):
-        main([a.replace("{out}", str(tmp_path / "out")) for a in argv] + SET)
+        main(["--debug"] + [a.replace("{out}", str(tmp_path / "out")) for a in argv] + SET)
     assert seen[0].shoes.ke_x == 55555.0 and seen[0].simulation.duration_s == 12.0
 
 

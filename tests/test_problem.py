@@ -69,7 +69,7 @@ def test_unknown_field(tmp_path, capsys):
 def test_negative_mass(tmp_path, capsys):
     err = _refused(tmp_path, TEXT.replace("mass_kg = 2384.0", "mass_kg = -2384.0"),
                    "car.mass_kg", capsys)
-    assert "-2384.0" in err and "0 < value" in err and "kg" in err
+    assert "-2384.0" in err and "10 <= value" in err and "kg" in err
 
 
 def test_nan_value(tmp_path, capsys):

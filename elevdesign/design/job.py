@@ -245,13 +245,22 @@ def _nominal_and_grid(problem: Problem, refs: dict[str, float], smooth_refs: np.
     return nominal, evaluation, grid
 
 
+def _leave_signals() -> None:
+    """In the side process: Ctrl-C (sent to the whole process group) is the main process's
+    to handle; it terminates this one."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class _SideWorker:
     """One spawned process for the independent parts of the job (``workers >= 2``), or the
     same calls inline (``workers == 1``; results identical). Terminated at once when the job
     stops early (an error or Ctrl-C), so that nothing runs on after the job."""
 
     def __init__(self, workers: int) -> None:
-        self._pool = multiprocessing.get_context("spawn").Pool(1) if workers >= 2 else None
+        self._pool = (multiprocessing.get_context("spawn").Pool(1, initializer=_leave_signals)
+                      if workers >= 2 else None)
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Callable[[], Any]:
         """Start ``fn(*args)``; return a function that waits for its result."""
@@ -340,7 +349,7 @@ def _run_design(problem: Problem, include_active: bool, include_grid: bool, pare
     say("robust passive design over the load envelope (the nominal design and the grid "
         "check beside it)")
     robust = optimize_design(problem, PASSIVE, False, loads=loads, label="robust passive",
-                             refs=smooth_refs, function=passive_fn)
+                             refs=smooth_refs, function=passive_fn, progress=say)
     verify("robust_passive", robust.vector(), False, robust)
     rec = robust.vector()
     tolerance_result = side.submit(_tolerance, problem, rec, refs, vloads)
@@ -348,13 +357,13 @@ def _run_design(problem: Problem, include_active: bool, include_grid: bool, pare
         say("active designs: sequential gains, then the co-design")
         seq = optimize_design(problem, GAINS, True, loads=loads, start=robust.vector(),
                               label="sequential active (gains after the passive shoe)",
-                              refs=active_refs, function=active_fn)
+                              refs=active_refs, function=active_fn, progress=say)
         verify("sequential_active", seq.vector(), True, seq)
         # one start: the co-design continues from the sequential optimum (its extra random
         # starts found the same optimum and cost ~35 s, a third of the job)
         co = optimize_design(problem, PASSIVE + GAINS, True, loads=loads, start=seq.vector(),
                              label="co-design (passive and gains together)", refs=active_refs,
-                             function=active_fn, multistart=1)
+                             function=active_fn, multistart=1, progress=say)
         verify("codesign_active", co.vector(), True, co)
     say("checks: grid search, tolerances, modes, static load cases")
     nominal, nominal_eval, (grid_best, grid_vals) = side_result()

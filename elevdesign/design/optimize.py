@@ -29,7 +29,7 @@ constraint: the sensitivity of the worst-case objective to each limit.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -37,6 +37,7 @@ import numpy as np
 
 from ..analysis.static import cases_at_loads, static_case_inputs
 from ..errors import ModelError
+from ..interrupts import raise_if_stopped
 from ..model.car_model import PARAMETER_NAMES
 from ..problem.specs import Problem
 from ..solver_stats import SolverStats
@@ -156,8 +157,8 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
                     loads: Sequence[float] | None = None, start: np.ndarray | None = None,
                     label: str = "design", refs: np.ndarray | None = None,
                     multistart: int | None = None,
-                    function: tuple[ca.Function, list[str], list[str]] | None = None
-                    ) -> OptimizationResult:
+                    function: tuple[ca.Function, list[str], list[str]] | None = None,
+                    progress: Callable[[str], None] | None = None) -> OptimizationResult:
     """Minimise the worst case of the design objective over ``loads``.
 
     Parameters
@@ -183,6 +184,8 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
     function : tuple, optional
         A prebuilt :func:`~elevdesign.design.model.design_function` result for this
         ``problem`` and ``active`` (saves building it again).
+    progress : callable, optional
+        Called with a line as each IPOPT start ends.
     """
     spec = problem.design
     bounds = {v: getattr(spec.variables, v) for v in VARIABLES}
@@ -245,7 +248,8 @@ def optimize_design(problem: Problem, free: Sequence[str], active: bool, *,
                  0, 1)
     core = solve_minmax(s, J_list, g_list_constraints(g_list), s0,
                         multistart=spec.multistart if multistart is None else multistart,
-                        seed=spec.seed, max_iterations=spec.max_iterations)
+                        seed=spec.seed, max_iterations=spec.max_iterations,
+                        progress=progress, label=label)
     best = core.best
     x = np.asarray(best.values)
     values = [float(lo[free.index(v)] + x[free.index(v)] * (hi - lo)[free.index(v)])
@@ -312,12 +316,15 @@ class MinmaxResult:
 
 
 def solve_minmax(s: ca.MX, objectives: Sequence[ca.MX], constraints: ca.MX, s0: np.ndarray, *,
-                 multistart: int = 1, seed: int = 0, max_iterations: int = 300) -> MinmaxResult:
+                 multistart: int = 1, seed: int = 0, max_iterations: int = 300,
+                 progress: Callable[[str], None] | None = None,
+                 label: str = "design") -> MinmaxResult:
     """Minimise ``max_j objectives[j](s)`` subject to ``constraints(s) <= 0``, ``0 <= s <= 1``.
 
     Epigraph form ``min t, objectives[j] - t <= 0`` solved by IPOPT (exact gradients by
     CasADi, limited-memory Hessian), from ``s0`` and ``multistart - 1`` seeded random points
     in the box. The best start that converged is returned (the best of all if none did).
+    ``progress`` (if given) hears of each start as it ends, under ``label``.
     """
     t = ca.MX.sym("t")
     g = ca.vertcat(*[J - t for J in objectives], constraints)
@@ -331,11 +338,12 @@ def solve_minmax(s: ca.MX, objectives: Sequence[ca.MX], constraints: ca.MX, s0: 
     rng = np.random.default_rng(seed)
     starts_s = [np.asarray(s0, float)] + [rng.uniform(0.05, 0.95, n) for _ in range(multistart - 1)]
     results, t_all, n_eval, n_iter = [], time.perf_counter(), 0, 0
-    for s_init in starts_s:
+    for k_start, s_init in enumerate(starts_s):
         t0 = time.perf_counter()
         t_init = float(worst(s_init)) * 1.05 + 1e-9
         sol = solver(x0=np.r_[s_init, t_init], lbx=np.r_[np.zeros(n), -np.inf],
                      ubx=np.r_[np.ones(n), np.inf], lbg=-np.inf, ubg=0.0)
+        raise_if_stopped()      # CasADi ends IPOPT on Ctrl-C but swallows the interrupt
         stats = solver.stats()
         x = np.asarray(sol["x"]).ravel()
         n_obj = len(objectives)
@@ -355,6 +363,9 @@ def solve_minmax(s: ca.MX, objectives: Sequence[ca.MX], constraints: ca.MX, s0: 
                                    bound_multipliers=[float(v) for v in
                                                       np.asarray(sol["lam_x"]).ravel()[:n]],
                                    constraint_values=[float(v) for v in g_val]))
+        if progress is not None:
+            progress(f"{label}: start {k_start + 1}/{len(starts_s)} {status}, {iters} "
+                     f"iterations, {time.perf_counter() - t0:.1f} s")
     ok = [r for r in results if r.success] or results
     return MinmaxResult(best=min(ok, key=lambda r: r.objective), starts=results,
                         time_s=time.perf_counter() - t_all, n_evaluations=n_eval,

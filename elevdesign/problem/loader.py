@@ -63,10 +63,15 @@ def parse_override(text: str) -> tuple[str, Any]:
     if not path or any(not part for part in path.split(".")):
         raise ProblemError(f"--set {text}", path or "(empty)",
                            "expected a dotted path such as shoes.ke_x")
+    if _bracket_depth(raw) > MAX_NESTING or len(raw) > MAX_FILE_CHARS:
+        raise ProblemError(f"--set {text[:60]}", path, f"value nested or sized beyond a problem "
+                           f"file's (at most {MAX_NESTING} levels, {MAX_FILE_CHARS} characters)")
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw.strip()
+    except (ValueError, RecursionError) as exc:   # e.g. an integer of > 4300 digits
+        raise ProblemError(f"--set {path}=...", path, f"unreadable value: {exc}") from None
     return path, value
 
 
@@ -327,8 +332,12 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
     return problem
 
 
-def _deep_copy(data: Mapping[str, Any]) -> dict[str, Any]:
-    return {k: _deep_copy(v) if isinstance(v, Mapping) else
+def _deep_copy(data: Mapping[str, Any], depth: int = 0) -> dict[str, Any]:
+    if depth > MAX_NESTING:
+        raise ProblemError("(problem data)", "(structure)",
+                           f"tables nested deeper than {MAX_NESTING}; a problem file has a few "
+                           "levels")
+    return {k: _deep_copy(v, depth + 1) if isinstance(v, Mapping) else
             (list(v) if isinstance(v, list) else v) for k, v in data.items()}
 
 
@@ -359,10 +368,50 @@ def load_problem(path: str | Path, overrides: Sequence[str] = ()) -> Problem:
         raise ProblemError(source, "(file)", f"cannot read the file: {exc.strerror}") from None
     except UnicodeDecodeError as exc:
         raise ProblemError(source, "(file)", f"is not UTF-8 text: {exc.reason}") from None
+    if len(text) > MAX_FILE_CHARS:
+        raise ProblemError(source, "(file)", f"is {len(text)} characters long; a problem file "
+                           f"is allowed at most {MAX_FILE_CHARS}")
+    depth = _bracket_depth(text)
+    if depth > MAX_NESTING:
+        raise ProblemError(source, "(TOML structure)", f"tables, arrays or inline tables "
+                           f"nested {depth} deep; allowed at most {MAX_NESTING}")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(source, "(TOML syntax)", f"malformed TOML: {exc}") from None
+    except (ValueError, RecursionError) as exc:   # e.g. an integer of > 4300 digits
+        raise ProblemError(source, "(TOML syntax)", f"unreadable value: {exc}") from None
     return parse_problem(data, source=source, overrides=overrides)
+
+
+#: a problem file is a few kB; nesting is a few levels (tables of tables of shoe overrides)
+MAX_FILE_CHARS = 1_000_000
+MAX_NESTING = 32
+
+
+def _bracket_depth(text: str) -> int:
+    """Deepest nesting of ``[``/``{`` brackets outside strings and comments, and of dotted
+    table headers (a cheap bound before the TOML reader recurses)."""
+    depth = deepest = 0
+    quote = ""
+    comment = False
+    for ch in text:
+        if comment:
+            comment = ch != "\n"
+        elif quote:
+            if ch == quote:
+                quote = ""
+        elif ch in "\"'":
+            quote = ch
+        elif ch == "#":
+            comment = True
+        elif ch in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth = max(0, depth - 1)
+    headers = max((line.count(".") + 1 for line in text.splitlines()
+                   if line.lstrip().startswith("[")), default=0)
+    return max(deepest, headers)
 
 

@@ -104,6 +104,10 @@ def _unwrap_optional(tp: Any) -> tuple[Any, bool]:
     return tp, False
 
 
+#: integers beyond this are refused before any arithmetic (a float holds them no better)
+MAX_INTEGER = 2 ** 53
+
+
 def _check_number(value: Any, path: str, meta: Mapping[str, Any], source: SourceOf,
                   integer: bool) -> float | int:
     kind = "an integer" if integer else "a number"
@@ -112,6 +116,10 @@ def _check_number(value: Any, path: str, meta: Mapping[str, Any], source: Source
         raise ProblemError(source(path), path,
                            f"value {value!r} has the wrong type; expected {kind}"
                            f" ({meta['range'].describe(meta['unit'])})")
+    if isinstance(value, int) and abs(value) > MAX_INTEGER:
+        raise ProblemError(source(path), path,
+                           f"value has {len(str(abs(value)))} digits, far outside the allowed "
+                           f"range ({meta['range'].describe(meta['unit'])})")
     if not math.isfinite(value):
         raise ProblemError(source(path), path,
                            f"value {value!r} is not finite; allowed "

@@ -36,12 +36,14 @@ _SHOE_IDS = (1, 2, 3, 4)
 class CarSpec:
     """The empty car (car + frame as one rigid body), about its own centre of mass."""
 
-    mass_kg: float = spec("kg", low=0, high=1e5, low_open=True, doc="car + frame mass, empty")
-    Jx_kg_m2: float = spec("kg m^2", low=0, high=1e6, low_open=True,
+    mass_kg: float = spec("kg", low=10, high=1e5,
+                          doc="car + frame mass, empty (>= 10 kg: a physical car; near zero "
+                              "the equations of motion are singular)")
+    Jx_kg_m2: float = spec("kg m^2", low=0.1, high=1e6,
                            doc="inertia about the x axis (pitch)")
-    Jy_kg_m2: float = spec("kg m^2", low=0, high=1e6, low_open=True,
+    Jy_kg_m2: float = spec("kg m^2", low=0.1, high=1e6,
                            doc="inertia about the y axis (tilt)")
-    Jz_kg_m2: float = spec("kg m^2", low=0, high=1e6, low_open=True,
+    Jz_kg_m2: float = spec("kg m^2", low=0.1, high=1e6,
                            doc="inertia about the vertical z axis (yaw)")
     a_m: float = spec("m", low=0, high=20, low_open=True,
                       doc="height of the top shoes above the empty car's centre of mass")
@@ -71,7 +73,7 @@ class ShoeOverride:
     kr_y: float | None = _stiffness("roller tyre stiffness, y", default=None)
     cr_x: float | None = _damping("roller tyre damping, x", default=None)
     cr_y: float | None = _damping("roller tyre damping, y", default=None)
-    roller_mass_kg: float | None = spec("kg", low=0, high=1e3, low_open=True,
+    roller_mass_kg: float | None = spec("kg", low=0.01, high=1e3,
                                         doc="roller mass", default=None)
 
 
@@ -87,7 +89,9 @@ class ShoeSpec:
     kr_y: float = _stiffness("roller tyre stiffness, y")
     cr_x: float = _damping("roller tyre damping, x")
     cr_y: float = _damping("roller tyre damping, y")
-    roller_mass_kg: float = spec("kg", low=0, high=1e3, low_open=True, doc="roller (guide wheel) mass")
+    roller_mass_kg: float = spec("kg", low=0.01, high=1e3,
+                                  doc="roller (guide wheel) mass (>= 10 g: lighter rollers on "
+                                      "real tyres are modes the simulation cannot resolve)")
     roller_preload_N: float = spec("N", low=0, low_open=True, high=1e6, default=2000.0,
                                    doc="roller preload against the rail: static + dynamic "
                                        "roller force above it lifts the roller off")

@@ -24,7 +24,7 @@ from ..model.sensors import SensorModel
 from ..model.signals import at_shoe, signal
 from .controller import Controller
 from .excitation import Excitation
-from .results import SimulationResult
+from .results import SimulationResult, check_finite
 from .simulator import check_batch, input_array, starting_states
 
 __all__ = ["simulate_closed_loop", "command_names"]
@@ -185,7 +185,7 @@ def simulate_closed_loop(plants: Plant | Sequence[Plant],
     u_all[:, :, f_idx] = applied
     out = np.concatenate([out, commands], axis=2)
     out_names = tuple(keep) + command_names(force_names)
-    return SimulationResult(
+    result = SimulationResult(
         time_s=excitations[0].time_s.copy(), outputs=out.reshape(nc, ns, nt, -1),
         inputs=u_all.reshape(nc, ns, nt, nu),
         states=None if states is None else states.reshape(nc, ns, nt, n_aug),
@@ -193,3 +193,5 @@ def simulate_closed_loop(plants: Plant | Sequence[Plant],
         state_names=aug[0].state_names,
         case_labels=case_labels(plants),
         scenario_names=tuple(e.name for e in excitations))
+    check_finite(result)
+    return result

@@ -28,6 +28,7 @@ from ..problem.specs import (
     SimulationSpec,
     StepScenario,
 )
+from ..resources import check_memory
 from .rail_profile import PowerLawPSD, RailProfile, synthesize_profile
 
 __all__ = ["Excitation", "time_grid", "pulse", "step", "ride", "counterweight_pass",
@@ -212,6 +213,11 @@ def ride(time_s: np.ndarray, scenario: RideScenario, shoe_spacing_m: float,
     """
     v = scenario.speed_m_s
     spacing = min(scenario.min_wavelength_m / 20.0, max(v * (time_s[1] - time_s[0]), 1e-3))
+    span = max(v * float(time_s[-1]) + 2 * shoe_spacing_m, 2.0 * scenario.max_wavelength_m)
+    # four profiles of span / spacing points, each synthesised by an FFT (~8 arrays' worth)
+    check_memory(4 * 8 * 8.0 * (span / spacing + 1), f"the rail profiles of ride {name!r}",
+                 f"scenarios.{name}.min_wavelength_m (the grid is 1/20 of it), "
+                 f"max_wavelength_m, speed_m_s, simulation.duration_s")
     profiles = ride_profiles(scenario, float(time_s[-1]), shoe_spacing_m, spacing)
     s_top = v * time_s
     s_bottom = s_top - shoe_spacing_m
@@ -293,6 +299,9 @@ def excitation_for(problem: Problem, name: str) -> Excitation:
                            f"value {scenario.kind!r} is a quasi-static load case, not an "
                            "excitation in time: use `elevdesign static` (or the design's "
                            "stroke budget); choose a pulse, step or ride scenario here")
+    n_steps = problem.simulation.n_steps + 1
+    check_memory(8.0 * n_steps * (len(RAIL_INPUTS) + len(BODY_INPUTS) + 2),
+                 f"the excitation {name!r}", "simulation.duration_s, simulation.dt_s")
     t = time_grid(problem.simulation)
     if isinstance(scenario, PulseScenario):
         return pulse(t, scenario.shoes, scenario.axis, scenario.amplitude_m, scenario.start_s,

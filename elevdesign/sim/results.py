@@ -13,7 +13,7 @@ import numpy as np
 from ..atomic_io import write_json_atomic, write_text_atomic
 from ..errors import ModelError
 
-__all__ = ["SimulationResult"]
+__all__ = ["SimulationResult", "check_finite"]
 
 
 @dataclass(frozen=True)
@@ -149,3 +149,33 @@ class SimulationResult:
             "runs": [self.to_dict(c, s) for c in range(self.n_cases)
                      for s in range(self.n_scenarios)],
         })
+
+
+def check_finite(result: SimulationResult) -> None:
+    """Refuse a result with a non-finite value, naming the first signal and time.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A simulation just computed.
+
+    Raises
+    ------
+    ModelError
+        ``"... signal acc_floor_x_m_s2 is nan at t = 0.013 s (case load=0kg, scenario
+        pulse_x)"``.
+    """
+    bad = ~np.isfinite(result.outputs)
+    if not bad.any():
+        return
+    c, s, _, j = (int(v[0]) for v in np.nonzero(bad))
+    first = np.flatnonzero(bad[c, s, :, j])[0]
+    for cc, ss, jj in zip(*np.nonzero(bad.any(axis=2)), strict=True):   # earliest anywhere
+        kk = int(np.flatnonzero(bad[cc, ss, :, jj])[0])
+        if kk < first:
+            c, s, j, first = int(cc), int(ss), int(jj), kk
+    value = result.outputs[c, s, first, j]
+    raise ModelError(f"the simulation went non-finite: signal {result.output_names[j]} is "
+                     f"{value} at t = {result.time_s[first]:.6g} s (case {result.case_labels[c]}, "
+                     f"scenario {result.scenario_names[s]}); the model is singular or unstable "
+                     "at these parameters")

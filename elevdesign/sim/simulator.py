@@ -24,11 +24,12 @@ from ..model.car_model import RAIL_INPUTS
 from ..model.discretize import discretize_zoh
 from ..model.plant import Plant
 from ..model.plant import case_labels as default_case_labels
+from ..resources import check_memory
 from .excitation import Excitation
-from .results import SimulationResult
+from .results import SimulationResult, check_finite
 
 __all__ = ["simulate", "decoupled_blocks", "MAX_EIGENVECTOR_CONDITION", "check_batch",
-           "input_array", "starting_states"]
+           "input_array", "starting_states", "check_stiffness", "MAX_STIFFNESS_RATIO"]
 
 #: eigenvector-matrix condition number above which a plant is simulated without modes
 MAX_EIGENVECTOR_CONDITION = 1e8
@@ -53,7 +54,47 @@ def check_batch(plants: Sequence[Plant], excitations: Sequence[Excitation]) -> f
     dt = float(t0[1] - t0[0])
     if not np.allclose(np.diff(t0), dt, rtol=1e-9, atol=1e-12):
         raise ModelError("simulate: the time grid must be uniform")
+    for p in plants:
+        check_stiffness(p, dt)
     return dt
+
+
+#: largest |lambda| dt of the exact discretisation that we trust: measured on the pulse at
+#: shoe 1 with ever lighter rollers and stiffer tyre damping, the peak moves < 0.1 % up to
+#: 1e5, 0.4-3 % at 1e6 and is garbage beyond 1e7 (round-off in e^{A dt} and its input part)
+MAX_STIFFNESS_RATIO = 1e5
+
+
+def check_stiffness(plant: Plant, dt: float) -> None:
+    """Refuse a plant whose fastest mode the exact discretisation at ``dt`` cannot resolve
+    accurately (|lambda| dt > :data:`MAX_STIFFNESS_RATIO`), with the reason.
+
+    Parameters
+    ----------
+    plant : Plant
+        The car at one parameter point.
+    dt : float
+        Simulation step, s.
+
+    Raises
+    ------
+    ModelError
+        Naming the fastest mode's time constant and what usually causes it.
+    """
+    lam = np.linalg.eigvals(plant.A)
+    if not np.all(np.isfinite(lam)):
+        raise ModelError("simulate: the state matrix has non-finite eigenvalues (a mass or "
+                         "inertia near zero?)")
+    fastest = float(np.abs(lam).max())
+    if fastest * dt > MAX_STIFFNESS_RATIO:
+        load = f" at {plant.load_kg:g} kg" if np.isfinite(plant.load_kg) else ""
+        raise ModelError(f"simulate: the car{load} has a mode with time constant "
+                         f"{1.0 / fastest:.2g} s, {fastest * dt:.1e} times shorter than the step "
+                         f"{dt:g} s; the exact discretisation is accurate only up to "
+                         f"{MAX_STIFFNESS_RATIO:.0e} (measured), so the result would be wrong. "
+                         "Usually a very light roller (shoes.roller_mass_kg) on a stiff or "
+                         "heavily damped tyre (shoes.kr_*, shoes.cr_*): raise the roller mass "
+                         "or lower kr / cr")
 
 
 def input_array(plant: Plant, excitations: Sequence[Excitation],
@@ -133,7 +174,8 @@ def starting_states(plant: Plant, u: np.ndarray, equilibrium: Sequence[bool]) ->
 def simulate(plants: Plant | Sequence[Plant], excitations: Excitation | Sequence[Excitation],
              *, forces_N: np.ndarray | None = None, initial_states: np.ndarray | None = None,
              store_states: bool = True,
-             case_labels: Sequence[str] | None = None) -> SimulationResult:
+             case_labels: Sequence[str] | None = None,
+             max_memory_bytes: float | None = None) -> SimulationResult:
     """Open-loop simulation of every plant under every excitation.
 
     Parameters
@@ -153,6 +195,9 @@ def simulate(plants: Plant | Sequence[Plant], excitations: Excitation | Sequence
         Keep the state trajectories (memory: cases x scenarios x nt x 26 floats).
     case_labels : sequence of str, optional
         Labels of the cases (default ``"load=<kg>"`` or the index).
+    max_memory_bytes : float, optional
+        Refuse (ModelError) before allocating if the outputs would need more (default: half
+        of the memory available, :mod:`elevdesign.resources`).
 
     Returns
     -------
@@ -165,6 +210,11 @@ def simulate(plants: Plant | Sequence[Plant], excitations: Excitation | Sequence
     excitations = [excitations] if isinstance(excitations, Excitation) else list(excitations)
     dt = check_batch(plants, excitations)
     first = plants[0]
+    per_step = (len(first.output_names) + len(first.input_names)
+                + (first.n_states if store_states else 0))
+    check_memory(8.0 * per_step * len(plants) * len(excitations) * excitations[0].time_s.size,
+                 "the simulation's outputs", "simulation.duration_s, simulation.dt_s, the "
+                 "number of loads or scenarios", max_memory_bytes)
     u = input_array(first, excitations, forces_N)
     n_scen, nt, _ = u.shape
     nx, ny, nc = first.n_states, len(first.output_names), len(plants)
@@ -199,11 +249,13 @@ def simulate(plants: Plant | Sequence[Plant], excitations: Excitation | Sequence
 
     if case_labels is None:
         case_labels = default_case_labels(plants)
-    return SimulationResult(time_s=excitations[0].time_s.copy(), outputs=outputs,
-                            inputs=u[None], states=states, output_names=first.output_names,
-                            input_names=first.input_names, state_names=first.state_names,
-                            case_labels=tuple(case_labels),
-                            scenario_names=tuple(e.name for e in excitations))
+    result = SimulationResult(time_s=excitations[0].time_s.copy(), outputs=outputs,
+                              inputs=u[None], states=states, output_names=first.output_names,
+                              input_names=first.input_names, state_names=first.state_names,
+                              case_labels=tuple(case_labels),
+                              scenario_names=tuple(e.name for e in excitations))
+    check_finite(result)
+    return result
 
 
 _MIN_CLOSED_FORM_RUN = 32   # constant-input stretches at least this long use closed form

@@ -73,7 +73,8 @@ class ScenarioRun:
                 **self.metrics.to_dict()}
 
 
-def run_scenario(problem: Problem, scenario: str, load_kg: float | None = None) -> ScenarioRun:
+def run_scenario(problem: Problem, scenario: str, load_kg: float | None = None,
+                 max_memory_bytes: float | None = None) -> ScenarioRun:
     """Simulate the passive car under one named scenario and compute its metrics.
 
     Parameters
@@ -84,9 +85,13 @@ def run_scenario(problem: Problem, scenario: str, load_kg: float | None = None) 
         Scenario name in the problem file.
     load_kg : float, optional
         Passenger load, kg (default ``load.nominal_kg``).
+    max_memory_bytes : float, optional
+        Refuse before allocating if the simulation would need more (default: half of the
+        memory available).
     """
     load = resolve_load(problem, load_kg)
     excitation = excitation_for(problem, scenario)
-    result = simulate(build_plant(problem, load, body_loads=excitation.has_body_loads), excitation)
+    result = simulate(build_plant(problem, load, body_loads=excitation.has_body_loads),
+                      excitation, max_memory_bytes=max_memory_bytes)
     return ScenarioRun(problem=problem.name, scenario=scenario, load_kg=load, result=result,
                        metrics=run_metrics(result))
