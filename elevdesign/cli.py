@@ -39,6 +39,8 @@ def _add_problem_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("problem", help="problem file (TOML), e.g. problems/paper.toml")
     p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show the traceback of an unexpected error")
+    p.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS,
+                   help="no progress lines on stderr")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE",
                    help="override a field of the problem file, e.g. --set shoes.ke_x=5e4 "
                         "(repeatable; dotted path = TOML path)")
@@ -51,6 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Horizontal vibration of high-speed elevator cars: model, simulate, design.")
     parser.add_argument("--debug", action="store_true",
                         help="show the traceback of an unexpected error")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     sub = parser.add_subparsers(dest="command", required=True)
 
     modes = sub.add_parser("modes", help="natural frequencies, damping ratios, dominant coordinates")
@@ -154,6 +157,13 @@ def _csv_columns(problem: Problem, args: argparse.Namespace) -> list[str] | None
     return names
 
 
+def _progress(args: argparse.Namespace) -> Callable[[str], None]:
+    """Progress lines on stderr (``elevdesign <command>: ...``), or none with ``--quiet``."""
+    if getattr(args, "quiet", False):
+        return lambda _msg: None
+    return lambda msg: print(f"elevdesign {args.command}: {msg}", file=sys.stderr, flush=True)
+
+
 def _write(stage: StagedOutput | None, writer: Callable[[Path], Sequence[Path]]) -> None:
     """Write a command's files into its staged folder, swap it in, and list them."""
     if stage is None:
@@ -169,6 +179,11 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     stage = (None if out is None else
              StagedOutput(out, ["elevdesign", *argv], args.problem, args.overrides))
     problem = load_problem(args.problem or bundled_problem_path(), args.overrides)
+    load = getattr(args, "load", None)
+    if load is not None and load > problem.load.rated_kg:
+        print(f"elevdesign: warning: --load {load:g} kg is above the rated load "
+              f"{problem.load.rated_kg:g} kg (an overload case; allowed up to 1.25 x)",
+              file=sys.stderr)
     if args.command == "modes":
         from .studies.single_runs import modes_report
         report = modes_report(problem, args.load)
@@ -200,7 +215,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     if args.command == "reproduce":
         from .report.reproduce import write_reproduction
         from .studies.reproduce import reproduce_study
-        report = reproduce_study(problem)
+        report = reproduce_study(problem, progress=_progress(args))
         t2 = report.table2
         print(f"Table 2 on our model (pulse at shoe 1, {report.force_limit_N:g} N limit): "
               f"x max {t2.quantity('x').max_change_pct:+.1f} %, IAE "
@@ -215,8 +230,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         from .design.job import run_design
         from .report.design import write_design
         report = run_design(problem, include_active=not args.passive_only, pareto=args.pareto,
-                            progress=lambda m: print(f"elevdesign design: {m}", file=sys.stderr,
-                                                     flush=True), workers=args.workers)
+                            progress=_progress(args), workers=args.workers)
         _write(stage, lambda d: write_design(report, d))
         rob = report.outcomes["robust_passive"]
         print("robust passive shoe: " + ", ".join(f"{k} = {rob.values[k]:.4g}" for k in
@@ -239,7 +253,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         if bad:
             raise ModelError(f"--controllers: unknown {', '.join(bad)}; choose from "
                              f"{', '.join(COMPARED_CONTROLLERS)}")
-        report = run_comparison(problem, keys, progress=lambda m: print(f"  {m}", flush=True))
+        report = run_comparison(problem, keys, progress=_progress(args))
         for c in report.checks:
             print(f"{'PASS' if c.passed else 'FAIL'}  {c.statement}: {c.detail}")
         _write(stage, lambda d: write_comparison(report, d))
@@ -251,20 +265,25 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
                              ke_tolerance=args.ke_tolerance, ce_tolerance=args.ce_tolerance)
         for key, c in report.certificates.items():
             bound = f", bound {c.bound:.5g}" if c.certified and c.kind != "stability" else ""
-            print(f"{key}: {c.outcome.upper().replace('_', ' ')}{bound} ({c.status})")
+            why = report.contradicted(key)
+            print(f"{key}: {report.label(key)}{bound} ({c.status})"
+                  + (f": {why}" if why else ""))
         for key in ("hinf", "h2"):
             t = report.truth(key)
             if t["holds"] is not None:
+                tight = "--" if t["tightness"] is None else f"{t['tightness']:.4f}"
                 print(f"  truth check {key}: worst true {t['worst_true']:.5g} at "
-                      f"{t['at_load_kg']:.0f} kg, bound holds: {t['holds']}, tightness "
-                      f"{t['tightness']:.4f}")
+                      f"{t['at_load_kg']:.0f} kg, bound holds: {t['holds']}, tightness {tight}")
         if report.synthesis:
             s = report.synthesis
             print(f"robust gain: true worst H-infinity {s['robust_true_worst_hinf']:.5g} vs "
                   f"PD {s['pd_true_worst_hinf']:.5g} ({s['change_vs_pd_pct']:+.2f} %)")
         _write(stage, lambda d: write_certificate(report, d))
-        failed = any(c.outcome == "solver_failure" for c in report.certificates.values())
-        return 1 if failed and not report.certificates["hinf"].certified else 0
+        certified, reason = report.verdict()
+        if not certified:
+            print(f"elevdesign certify: NOT CERTIFIED: {reason}", file=sys.stderr)
+            return 1
+        return 0
     raise AssertionError(args.command)  # pragma: no cover - argparse restricts commands
 
 

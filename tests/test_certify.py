@@ -129,10 +129,12 @@ def test_robust_gain_no_worse_than_pd_and_cli(paper, tmp_path, capsys):
     assert s["robust_true_worst_hinf"] <= s["pd_true_worst_hinf"] * (1 + 1e-9)
     assert s["bound_history"][-1] <= s["bound_history"][0]
     assert report.truth("hinf")["holds"]
-    # the command: PD certificate written, JSON names the worst vertex and the truth check
+    # the command: PD certificate written, JSON names the worst vertex and the truth check;
+    # exit 1 because the H2 certificate with gravity ends as a solver failure (issue 13)
     assert main(["certify", "problems/paper.toml", "--controller", "pd", "--out",
-                 str(tmp_path)]) == 0
+                 str(tmp_path)]) == 1
     data = json.loads((tmp_path / "certificate.json").read_text())
+    assert data["verdict"]["reason"].startswith("h2:")
     assert data["certificates"]["hinf"]["outcome"] == "certified"
     assert data["truth_check"]["hinf"]["holds"] is True
     assert len(data["truth_check"]["loads_kg"]) >= 21
@@ -180,3 +182,56 @@ def test_spring_damper_tolerances_widen_the_certificate_or_expose_instability(pa
     for cert in pd.certificates.values():
         assert cert.outcome == "not_certified" and "tolerance corner" in cert.status
     assert not np.all(np.isfinite(pd.true_hinf))
+
+
+def _report_with(bound_hinf, true_hinf):
+    from elevdesign.certify.job import CertifyReport
+    from elevdesign.certify.lmi import Certificate
+
+    def cert(kind, bound):
+        return Certificate(kind=kind, outcome="certified", bound=bound, solver="CLARABEL",
+                           status="optimal", solve_time_s=0.1, margin=1e-6)
+
+    return CertifyReport(problem="t", source="t", controller="pd", output="displacement",
+                         solver="clarabel", lyapunov="affine", ke_tolerance=0.0,
+                         ce_tolerance=0.0, load_min_kg=0.0, load_max_kg=1600.0,
+                         enclosure_error=0.0, enclosure_loads=41,
+                         certificates={"stability": cert("stability", None),
+                                       "hinf": cert("hinf", bound_hinf),
+                                       "h2": cert("h2", 10.0)},
+                         truth_loads_kg=[0.0, 800.0, 1600.0], true_hinf=true_hinf,
+                         true_h2=[1.0, 2.0, 3.0])
+
+
+def test_a_bound_the_truth_contradicts_is_never_called_certified():
+    import json
+
+    ok = _report_with(30.0, [20.0, 25.0, 24.0])
+    assert ok.verdict()[0] and ok.label("hinf") == "CERTIFIED"
+    bad = _report_with(22.0, [20.0, 25.0, 24.0])
+    assert bad.label("hinf") == "CONTRADICTED"
+    certified, reason = bad.verdict()
+    assert not certified and "25 at 800 kg, above the bound 22" in reason
+    # a finite H2 bound beside an infinite true H2 norm is a contradiction too
+    unstable = _report_with(30.0, [20.0, float("inf"), 24.0])
+    assert unstable.label("stability") == "CONTRADICTED"
+    assert "infinite H-infinity norm at 800 kg" in unstable.verdict()[1]
+    text = json.dumps(unstable.to_dict(), allow_nan=False)       # no inf in the JSON
+    assert '"true_hinf": [20.0, null, 24.0]' in text
+
+
+def test_certify_exits_1_when_not_certified_and_still_writes_json(tmp_path, capsys):
+    # The sky-hook with c = 1e7: every outcome reported, the JSON written (no inf), exit 1
+    # with the reason in one line.
+    import json
+
+    status = main(["certify", str(PAPER), "--controller", "skyhook", "--set",
+                   "control.skyhook.c_x_N_s_m=1e7", "--set", "control.skyhook.c_y_N_s_m=1e7",
+                   "--out", str(tmp_path / "c")])
+    out, err = capsys.readouterr()
+    assert status == 1
+    assert "elevdesign certify: NOT CERTIFIED:" in err
+    spec = json.loads((tmp_path / "c" / "certificate.json").read_text())
+    assert spec["verdict"]["certified"] is False
+    for line in out.splitlines():                 # never CERTIFIED beside a failed truth check
+        assert not ("CERTIFIED" in line and "holds: False" in line)

@@ -252,3 +252,85 @@ def test_non_finite_result_names_the_first_signal_and_time():
                          state_names=(), case_labels=("load=0kg",), scenario_names=("s0", "s1"))
     with pytest.raises(ModelError, match=r"c_m is nan at t = 0\.03 s .*scenario s1"):
         check_finite(r)
+
+
+def test_every_allowed_hint_is_true_to_its_field():
+    # The hint of every field of every spec names what the field takes: no text field,
+    # list or choice is ever described as "any finite number".
+    import dataclasses
+    import types
+    import typing
+
+    from elevdesign.problem.schema import allowed_hint
+    from elevdesign.problem.specs import SCENARIO_KINDS, Problem
+
+    seen, todo = set(), [Problem, *SCENARIO_KINDS.values()]
+    checked = 0
+    while todo:
+        cls = todo.pop()
+        if cls in seen:
+            continue
+        seen.add(cls)
+        hints = typing.get_type_hints(cls)
+        for fld in dataclasses.fields(cls):
+            tp = hints[fld.name]
+            args = [a for a in typing.get_args(tp) if a is not type(None)]
+            if typing.get_origin(tp) in (typing.Union, types.UnionType) and len(args) == 1:
+                tp = args[0]
+            if dataclasses.is_dataclass(tp):
+                todo.append(tp)
+                continue
+            if not fld.metadata:
+                continue
+            hint = allowed_hint(tp, fld.metadata)
+            checked += 1
+            numeric = tp in (int, float) and not fld.metadata.get("choices")
+            assert ("finite number" in hint) <= numeric, (cls.__name__, fld.name, hint)
+            for choice in fld.metadata.get("choices") or fld.metadata.get("item_choices") or ():
+                assert str(choice) in hint
+    assert checked > 150
+
+
+@pytest.mark.parametrize("transform, expect", [
+    (lambda t: t.replace('shape = "rectangular"\n', "", 1), "one of rectangular, half_sine"),
+    (lambda t: t.replace("shoes = [1]", 'shoes = [1, "a"]', 1), "(1, 2, 3, 4)"),
+])
+def test_messages_give_the_true_allowed_values(tmp_path, capsys, transform, expect):
+    assert main(["modes", str(_problem_file(tmp_path, transform))]) == 2
+    assert expect in capsys.readouterr().err
+
+
+def _own_car(text):
+    """The paper's file as a user's own: other scenario names, no step, no [compare]."""
+    text = text.replace("[scenarios.pulse_xy]", "[scenarios.bump]")
+    text = text.replace("[scenarios.ride_10]", "[scenarios.run]")
+    start = text.index("[scenarios.step_xy]")
+    end = text.index("[scenarios.", start + 5)
+    text = text[:start] + text[end:]
+    start = text.index("[compare]")
+    end = text.index("\n[", start + 5) if "\n[" in text[start + 5:] else len(text)
+    return text[:start] + text[end:]
+
+
+def test_own_car_design_picks_scenarios_by_kind(tmp_path):
+    from elevdesign import load_problem
+    from elevdesign.problem.loader import check_design_scenarios
+
+    problem = load_problem(_problem_file(tmp_path, _own_car))
+    # the paper's names are absent: the first pulse and ride of the file; no step needed
+    assert problem.design.pulse_scenario == "pulse_x"
+    assert problem.design.ride_scenario == "run"
+    check_design_scenarios(problem)
+
+
+def test_own_car_lists_every_wrong_design_scenario_at_once(tmp_path, capsys):
+    path = _problem_file(tmp_path, _own_car)
+    argv = ["design", str(path), "--out", str(tmp_path / "d"), "--set",
+            "design.pulse_scenario=nope", "--set", "design.ride_scenario=bump",
+            "--set", "design.weights.step_peak=1"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    for text in ("design.pulse_scenario = 'nope'", "design.ride_scenario = 'bump'",
+                 "design.step_scenario = 'step_xy'", "its ride scenarios: run, ride_6, ride_18",
+                 "none; add a [scenarios.NAME] with kind = 'step'"):
+        assert text in err

@@ -81,6 +81,55 @@ class CertifyReport:
             out["tightness"] = float(cert.bound / values.max()) if values.max() > 0 else None
         return out
 
+    def contradicted(self, kind: str) -> str:
+        """Why the truth check contradicts certificate ``kind`` (``""`` if it does not).
+
+        Parameters
+        ----------
+        kind : str
+            ``"stability"``, ``"hinf"`` or ``"h2"``.
+        """
+        cert = self.certificates.get(kind)
+        if cert is None or not cert.certified:
+            return ""
+        values = np.asarray(self.true_hinf, float)
+        if kind == "stability":
+            bad = np.flatnonzero(~np.isfinite(values))
+            if bad.size:
+                return (f"the truth check finds an infinite H-infinity norm at "
+                        f"{self.truth_loads_kg[bad[0]]:.0f} kg (a pole on or near the "
+                        "imaginary axis)")
+            return ""
+        t = self.truth(kind)
+        if t["holds"] is False:
+            return (f"the truth check finds {t['worst_true']:.5g} at {t['at_load_kg']:.0f} kg, "
+                    f"above the bound {t['bound']:.5g}")
+        return ""
+
+    def label(self, kind: str) -> str:
+        """``CERTIFIED``, ``CONTRADICTED``, ``NOT CERTIFIED`` or ``SOLVER FAILURE``: never
+        CERTIFIED beside a truth check that disagrees.
+
+        Parameters
+        ----------
+        kind : str
+            ``"stability"``, ``"hinf"`` or ``"h2"``.
+        """
+        if self.contradicted(kind):
+            return "CONTRADICTED"
+        return self.certificates[kind].outcome.upper().replace("_", " ")
+
+    def verdict(self) -> tuple[bool, str]:
+        """``(True, ...)`` if every certificate holds and the truth check agrees, else
+        ``(False, the first reason in one line)``."""
+        for kind, cert in self.certificates.items():
+            why = self.contradicted(kind)
+            if why:
+                return False, f"{kind}: {why}"
+            if not cert.certified:
+                return False, f"{kind}: {cert.outcome.replace('_', ' ')} ({cert.status})"
+        return True, "every certificate holds and the truth check agrees"
+
     @property
     def worst_vertex(self) -> str:
         """The envelope end with the larger true H-infinity norm."""
@@ -88,8 +137,8 @@ class CertifyReport:
             "full (load.rated_kg)"
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict."""
-        return {
+        """JSON-ready dict (every non-finite number written as null)."""
+        return _json_safe({
             "problem": self.problem, "source": self.source, "controller": self.controller,
             "output": self.output, "output_meaning": CERTIFIED_OUTPUTS[self.output],
             "input": "rail displacement at the 8 shoe/axis positions, mm",
@@ -100,15 +149,39 @@ class CertifyReport:
                           "max_relative_deviation": self.enclosure_error,
                           "checked_at_loads": self.enclosure_loads},
             "certificates": {k: c.to_dict() for k, c in self.certificates.items()},
-            "truth_check": {"loads_kg": self.truth_loads_kg, "true_hinf": self.true_hinf,
-                            "true_h2": [v if np.isfinite(v) else None for v in self.true_h2],
-                            "hinf": self.truth("hinf"), "h2": self.truth("h2"),
+            "truth_check": {"loads_kg": self.truth_loads_kg,
+                            "true_hinf": [_finite_or_none(v) for v in self.true_hinf],
+                            "true_h2": [_finite_or_none(v) for v in self.true_h2],
+                            "hinf": _finite_dict(self.truth("hinf")),
+                            "h2": _finite_dict(self.truth("h2")),
                             "method": "python-control norm(method='scipy') of the "
                                       "centre-of-mass closed loop at each load"},
             "worst_vertex": self.worst_vertex,
+            "labels": {k: self.label(k) for k in self.certificates},
+            "verdict": {"certified": self.verdict()[0], "reason": self.verdict()[1]},
             "synthesis": self.synthesis, "gain_N_per_state": self.gain,
             "wall_time_s": self.wall_time_s,
-        }
+        })
+
+
+def _finite_or_none(value: Any) -> Any:
+    """JSON has no inf or nan: a non-finite number is written as null (``None``)."""
+    if isinstance(value, (float, np.floating)) and not np.isfinite(value):
+        return None
+    return value
+
+
+def _finite_dict(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: _finite_or_none(v) for k, v in d.items()}
+
+
+def _json_safe(obj: Any) -> Any:
+    """``obj`` with every non-finite float (anywhere in dicts and lists) as ``None``."""
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return _finite_or_none(obj)
 
 
 def run_certify(problem: Problem, controller: str = "pd", output: str = "displacement",

@@ -17,7 +17,6 @@ Runs, for one problem file:
 from __future__ import annotations
 
 import itertools
-import multiprocessing
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -32,6 +31,7 @@ from ..control.factory import actuator_model
 from ..model.plant import build_plant
 from ..problem.loader import check_design_scenarios
 from ..problem.specs import Problem
+from ..process_pool import worker_pool
 from ..sim.closed_loop import simulate_closed_loop
 from ..sim.excitation import excitation_for
 from .model import (
@@ -245,22 +245,15 @@ def _nominal_and_grid(problem: Problem, refs: dict[str, float], smooth_refs: np.
     return nominal, evaluation, grid
 
 
-def _leave_signals() -> None:
-    """In the side process: Ctrl-C (sent to the whole process group) is the main process's
-    to handle; it terminates this one."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 class _SideWorker:
     """One spawned process for the independent parts of the job (``workers >= 2``), or the
     same calls inline (``workers == 1``; results identical). Terminated at once when the job
-    stops early (an error or Ctrl-C), so that nothing runs on after the job."""
+    stops early (an error or Ctrl-C), so that nothing runs on after the job
+    (:func:`~elevdesign.process_pool.worker_pool`)."""
 
     def __init__(self, workers: int) -> None:
-        self._pool = (multiprocessing.get_context("spawn").Pool(1, initializer=_leave_signals)
-                      if workers >= 2 else None)
+        self._context = worker_pool(1) if workers >= 2 else None
+        self._pool = None if self._context is None else self._context.__enter__()
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Callable[[], Any]:
         """Start ``fn(*args)``; return a function that waits for its result."""
@@ -272,12 +265,15 @@ class _SideWorker:
 
     def close(self, ok: bool) -> None:
         """Release the process (``ok``: after every result was collected)."""
-        if self._pool is not None:
+        if self._context is not None:
             if ok:
-                self._pool.close()
+                self._context.__exit__(None, None, None)
             else:
-                self._pool.terminate()
-            self._pool.join()
+                err = RuntimeError("the design job stopped early")
+                try:
+                    self._context.__exit__(type(err), err, None)
+                except RuntimeError:
+                    pass
 
 
 def run_design(problem: Problem, *, include_active: bool = True,

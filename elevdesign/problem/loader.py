@@ -191,14 +191,23 @@ def check_design_scenarios(problem: Problem, source_of: Any = None) -> None:
     """
     source_of = source_of or (lambda _path: problem.source)
     des = problem.design
-    for field_name, kind in (("pulse_scenario", PulseScenario), ("step_scenario", StepScenario),
-                             ("ride_scenario", RideScenario)):
+    uses_step = des.weights.step_peak > 0 or des.weights.step_iae > 0
+    wrong = []
+    for field_name, kind in _DESIGN_SCENARIO_FIELDS:
+        if field_name == "step_scenario" and not uses_step:
+            continue            # no step term: no step scenario needed
         name = getattr(des, field_name)
         if not isinstance(problem.scenarios.get(name), kind):
-            raise ProblemError(source_of(f"design.{field_name}"), f"design.{field_name}",
-                               f"value {name!r} is not a {kind.__name__.removesuffix('Scenario').lower()}"
-                               f" scenario of this file; choose one of "
-                               f"{', '.join(n for n, s in problem.scenarios.items() if isinstance(s, kind))}")
+            label = kind.__name__.removesuffix("Scenario").lower()
+            of_kind = ", ".join(n for n, s in problem.scenarios.items() if isinstance(s, kind))
+            none = f"none; add a [scenarios.NAME] with kind = {label!r}"
+            wrong.append((field_name, f"design.{field_name} = {name!r} is not a {label} "
+                                      f"scenario of this file (its {label} scenarios: "
+                                      f"{of_kind or none})"))
+    if wrong:
+        fields = ", ".join(f"design.{f}" for f, _ in wrong)
+        raise ProblemError(source_of(f"design.{wrong[0][0]}"), fields,
+                           "; ".join(text for _, text in wrong))
     if des.aero_scenario and not isinstance(problem.scenarios.get(des.aero_scenario),
                                             CounterweightPassScenario):
         passes = [n for n, s in problem.scenarios.items()
@@ -327,9 +336,32 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
         scenarios[name] = parse_dataclass(SCENARIO_KINDS[kind], table, path, source_of)
     problem = Problem(name=doc["name"], description=doc.get("description", ""),
                       scenarios=scenarios, source=source, **sections)
+    problem = _design_scenarios_by_kind(problem, doc.get("design", {}))
     _check_consistency(problem, source_of, compare_given="compare" in doc,
                        design_given="design" in doc)
     return problem
+
+
+#: the design's scenario fields and the kind each names
+_DESIGN_SCENARIO_FIELDS = (("pulse_scenario", PulseScenario), ("step_scenario", StepScenario),
+                           ("ride_scenario", RideScenario))
+
+
+def _design_scenarios_by_kind(problem: Problem, design_table: Mapping[str, Any]) -> Problem:
+    """Your own car: a ``[design]`` scenario field the file does not set, whose default name
+    (the paper's) is not a scenario of the file, takes the file's first scenario of that
+    kind."""
+    changes = {}
+    for field_name, kind in _DESIGN_SCENARIO_FIELDS:
+        name = getattr(problem.design, field_name)
+        if field_name in design_table or isinstance(problem.scenarios.get(name), kind):
+            continue
+        of_kind = [n for n, sc in problem.scenarios.items() if isinstance(sc, kind)]
+        if of_kind:
+            changes[field_name] = of_kind[0]
+    if not changes:
+        return problem
+    return dataclasses.replace(problem, design=dataclasses.replace(problem.design, **changes))
 
 
 def _deep_copy(data: Mapping[str, Any], depth: int = 0) -> dict[str, Any]:

@@ -21,7 +21,7 @@ from typing import Any
 
 from ..errors import ProblemError
 
-__all__ = ["spec", "parse_dataclass", "Range", "describe_fields", "SourceOf"]
+__all__ = ["spec", "parse_dataclass", "Range", "describe_fields", "SourceOf", "allowed_hint"]
 
 #: maps a dotted field path to the source that set it (file name or ``--set ...``)
 SourceOf = Callable[[str], str]
@@ -108,14 +108,50 @@ def _unwrap_optional(tp: Any) -> tuple[Any, bool]:
 MAX_INTEGER = 2 ** 53
 
 
+def allowed_hint(tp: Any, meta: Mapping[str, Any], with_unit: bool = True) -> str:
+    """What a field accepts, in words: the one text every message and the docs use.
+
+    Parameters
+    ----------
+    tp : type
+        The field's type (``Optional`` unwrapped).
+    meta : mapping
+        The field's :func:`spec` metadata.
+    with_unit : bool
+        Append the unit to a numeric range.
+
+    Returns
+    -------
+    str
+    """
+    unit = meta.get("unit", "") if with_unit else ""
+    if dataclasses.is_dataclass(tp):
+        return "a table"
+    if tp is bool:
+        return "true, false"
+    if meta.get("choices"):
+        return "one of " + ", ".join(str(c) for c in meta["choices"])
+    if meta.get("item_choices"):
+        return "a non-empty list of " + ", ".join(str(c) for c in meta["item_choices"])
+    origin = typing.get_origin(tp)
+    if origin is tuple and typing.get_args(tp)[0] is str:
+        return "a non-empty list of names"
+    if origin is tuple:
+        return "a non-empty list, each " + meta["range"].describe(unit)
+    if tp is str:
+        return "a name (text)"
+    return meta["range"].describe(unit) + (" (integer)" if tp is int else "")
+
+
 def _check_number(value: Any, path: str, meta: Mapping[str, Any], source: SourceOf,
                   integer: bool) -> float | int:
     kind = "an integer" if integer else "a number"
     if isinstance(value, bool) or not isinstance(value, (int, float)) or \
             (integer and not isinstance(value, int)):
+        allowed = (", ".join(str(c) for c in meta["item_choices"]) if meta.get("item_choices")
+                   else meta["range"].describe(meta["unit"]))
         raise ProblemError(source(path), path,
-                           f"value {value!r} has the wrong type; expected {kind}"
-                           f" ({meta['range'].describe(meta['unit'])})")
+                           f"value {value!r} has the wrong type; expected {kind} ({allowed})")
     if isinstance(value, int) and abs(value) > MAX_INTEGER:
         raise ProblemError(source(path), path,
                            f"value has {len(str(abs(value)))} digits, far outside the allowed "
@@ -226,9 +262,9 @@ def parse_dataclass(cls: type, table: Mapping[str, Any], path: str, source: Sour
                 continue
             meta = fld.metadata
             what = meta.get("doc", "") if meta else ""
-            unit = meta["range"].describe(meta["unit"]) if meta and "range" in meta else "a table"
+            hint = allowed_hint(tp, meta) if meta else "a table"
             raise ProblemError(source(full), full,
-                               f"missing required field ({what}; allowed {unit})".replace("(; ", "("))
+                               f"missing required field ({what}; allowed {hint})".replace("(; ", "("))
         value = table[name]
         if optional and value is None:
             values[name] = None
@@ -256,18 +292,7 @@ def describe_fields(cls: type, path: str = "", defaults: Any = None
                 rows.extend(describe_fields(tp, full))
             continue
         meta = fld.metadata
-        if tp is bool:
-            allowed = "true, false"
-        elif meta.get("choices"):
-            allowed = ", ".join(meta["choices"])
-        elif meta.get("item_choices"):
-            allowed = "list of " + ", ".join(str(c) for c in meta["item_choices"])
-        elif typing.get_origin(tp) is tuple and typing.get_args(tp)[0] is str:
-            allowed = "non-empty list of names"
-        elif typing.get_origin(tp) is tuple:
-            allowed = "non-empty list, each " + meta["range"].describe("")
-        else:
-            allowed = meta["range"].describe("") + (" (integer)" if tp is int else "")
+        allowed = allowed_hint(tp, meta, with_unit=False)
         if own_default is dataclasses.MISSING:
             default = "required"
         elif own_default is None:

@@ -16,7 +16,10 @@ from .plotting import plot_certificate
 __all__ = ["write_certificate", "render_certificate"]
 
 
-def _outcome_line(name: str, c: Certificate, unit: str) -> str:
+def _outcome_line(name: str, c: Certificate, unit: str, contradicted: str = "") -> str:
+    if contradicted:
+        return (f"- **{name}: CONTRADICTED** -- the solver returned a certificate, but "
+                f"{contradicted}: not a guarantee (numerical trouble or a model mismatch)")
     if c.certified:
         what = "robustly stable" if c.kind == "stability" else f"bound {c.bound:.5g} {unit}"
         return f"- **{name}: CERTIFIED** -- {what} ({c.solver}, {c.solve_time_s:.1f} s)"
@@ -47,7 +50,7 @@ def render_certificate(r: CertifyReport) -> str:
              "## Outcome", ""]
     names = {"stability": "Robust stability", "hinf": "H-infinity", "h2": "H2"}
     for key in ("stability", "hinf", "h2"):
-        lines.append(_outcome_line(names[key], r.certificates[key], unit))
+        lines.append(_outcome_line(names[key], r.certificates[key], unit, r.contradicted(key)))
     lines += ["", "## Truth check (python-control, "
               f"{len(r.truth_loads_kg)} loads incl. between the vertices)", "",
               "| norm | certified bound | worst true norm | at load [kg] | bound >= truth | "

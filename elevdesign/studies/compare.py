@@ -16,7 +16,6 @@ import io
 import os
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,6 +43,7 @@ from ..model.signals import at_shoe, signal
 from ..problem.choices import COMPARED_CONTROLLERS
 from ..problem.loader import check_compare
 from ..problem.specs import Problem, RideScenario
+from ..process_pool import worker_pool
 from ..sim.closed_loop import simulate_closed_loop
 from ..sim.excitation import Excitation, excitation_for
 from ..sim.results import SimulationResult
@@ -288,8 +288,8 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     args = [(plants[c], act, excitations[s], cost, problem.actuator.sample_time_s)
             for c, s in jobs]
     if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            solved = list(pool.map(_bound_job, args))
+        with worker_pool(min(workers, len(jobs))) as pool:
+            solved = pool.map(_bound_job, args)
     else:
         solved = [_bound_job(a) for a in args]
     bounds = {(excitations[s].name, loads[c]): b for (c, s), b in zip(jobs, solved, strict=True)}

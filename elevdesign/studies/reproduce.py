@@ -12,7 +12,7 @@ back as a :class:`ReproduceReport`; :func:`write_reproduction` writes the figure
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -298,27 +298,35 @@ def _pulse_length_sensitivity(problem: Problem, durations: Sequence[float]
     return out
 
 
-def reproduce_study(problem: Problem) -> ReproduceReport:
+def reproduce_study(problem: Problem, progress: Callable[[str], None] | None = None
+                    ) -> ReproduceReport:
     """Run the paper's study on our model (see the module docstring).
 
     Parameters
     ----------
     problem : Problem
         The study (a validated problem file).
+    progress : callable, optional
+        Called with a line at each of the four stages.
     """
+    say = progress or (lambda _msg: None)
     t0 = time.perf_counter()
     load = problem.load.nominal_kg
     loads = list(problem.load.at_fractions(LOAD_FRACTIONS))
     plant = build_plant(problem, load)
+    say("1/4 the paper's pulses and the controller comparison (Table 2)")
     pulses = simulate(plant, [excitation_for(problem, s) for s in ("pulse_x", "pulse_y",
                                                                      "pulse_xy")])
     results, comps = compare_controllers(problem, COMPARISON_SCENARIOS, load)
     results["passive_pulses"] = pulses
+    say("2/4 the ke / ce / load sweeps")
     sweeps = {f"{c}_{k}": sweep(problem, f"{k}_N_m" if k == "ke" else f"{k}_N_s_m",
                                 STIFFNESS_GRID_N_M if k == "ke" else DAMPING_GRID_N_S_M,
                                 loads, "pulse_xy", c)
               for c in ("passive", "pd") for k in ("ke", "ce")}
+    say("3/4 the pulse-length sensitivity")
     sens = _pulse_length_sensitivity(problem, (0.2, 0.5, 1.0, 2.0))
+    say("4/4 the report")
     pulse = problem.scenario("pulse_xy")
     report = ReproduceReport(
         problem=problem.name, source=problem.source, load_kg=load,
