@@ -266,7 +266,8 @@ def test_control_cost_matches_a_hand_sum(paper):
 
 def test_a_file_without_the_default_scenarios_loads_and_compare_names_the_field():
     # [compare] and [design] default to scenario names of the bundled file; a file that has
-    # neither table nor those names still loads, and the comparison refuses it by field.
+    # neither table nor those names still loads (compare takes its own pulse by kind), and
+    # the comparison refuses it by field: it has no ride for the design's ride model.
     import pathlib
     import tomllib
 
@@ -277,5 +278,7 @@ def test_a_file_without_the_default_scenarios_loads_and_compare_names_the_field(
     for key in ("compare", "design"):
         doc.pop(key, None)
     problem = parse_problem(doc, "mine.toml")
-    with pytest.raises(ProblemError, match=r"mine\.toml: field 'compare\.scenarios\[0\]'.*bump"):
+    assert problem.compare.scenarios == ("bump",)
+    with pytest.raises(ProblemError, match=r"mine\.toml: field 'design\.ride_scenario'.*"
+                                           r"its ride scenarios: none"):
         run_comparison(problem)

@@ -323,6 +323,22 @@ def test_own_car_design_picks_scenarios_by_kind(tmp_path):
     check_design_scenarios(problem)
 
 
+def test_own_car_compare_picks_cases_by_role_and_reproduce_lists_what_it_lacks(tmp_path,
+                                                                              capsys):
+    from elevdesign import load_problem
+    from elevdesign.problem.loader import check_compare
+
+    path = _problem_file(tmp_path, _own_car)
+    problem = load_problem(path)
+    # first pulse, a pulse at another shoe (the far shoe), no step in this file, first ride
+    assert problem.compare.scenarios == ("pulse_x", "pulse_xy_shoe4", "run")
+    check_compare(problem)
+    assert main(["reproduce", str(path), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "pulse_xy (pulse), step_xy (step), ride_10 (ride)" in err
+    assert not (tmp_path / "r").exists()
+
+
 def test_own_car_lists_every_wrong_design_scenario_at_once(tmp_path, capsys):
     path = _problem_file(tmp_path, _own_car)
     argv = ["design", str(path), "--out", str(tmp_path / "d"), "--set",

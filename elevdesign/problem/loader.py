@@ -337,6 +337,7 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
     problem = Problem(name=doc["name"], description=doc.get("description", ""),
                       scenarios=scenarios, source=source, **sections)
     problem = _design_scenarios_by_kind(problem, doc.get("design", {}))
+    problem = _compare_scenarios_by_kind(problem, doc.get("compare", {}))
     _check_consistency(problem, source_of, compare_given="compare" in doc,
                        design_given="design" in doc)
     return problem
@@ -362,6 +363,28 @@ def _design_scenarios_by_kind(problem: Problem, design_table: Mapping[str, Any])
     if not changes:
         return problem
     return dataclasses.replace(problem, design=dataclasses.replace(problem.design, **changes))
+
+
+def _compare_scenarios_by_kind(problem: Problem, compare_table: Mapping[str, Any]) -> Problem:
+    """Your own car: when the file does not set ``compare.scenarios`` and the paper's names
+    are not all in it, compare the file's own cases of the same roles -- its first pulse, a
+    pulse at another shoe than that one's (the far shoe), its first step and its first ride
+    (as many as it has)."""
+    if "scenarios" in compare_table or all(n in problem.scenarios
+                                            for n in problem.compare.scenarios):
+        return problem
+    pulses = [(n, s) for n, s in problem.scenarios.items() if isinstance(s, PulseScenario)]
+    picked = []
+    if pulses:
+        picked.append(pulses[0][0])
+        far = [n for n, s in pulses[1:] if set(s.shoes).isdisjoint(pulses[0][1].shoes)]
+        picked += far[:1]
+    for kind in (StepScenario, RideScenario):
+        picked += [n for n, s in problem.scenarios.items() if isinstance(s, kind)][:1]
+    if not picked:
+        return problem            # check_compare names what is missing when compare runs
+    return dataclasses.replace(problem, compare=dataclasses.replace(problem.compare,
+                                                                    scenarios=tuple(picked)))
 
 
 def _deep_copy(data: Mapping[str, Any], depth: int = 0) -> dict[str, Any]:

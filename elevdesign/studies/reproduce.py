@@ -21,8 +21,9 @@ from ..analysis.effort import EffortMetrics, effort_metrics
 from ..analysis.metrics import signal_metrics
 from ..analysis.ride_quality import ride_quality
 from ..control.factory import actuator_model, pd_controller, sensor_model, skyhook_controller
+from ..errors import ProblemError
 from ..model.plant import build_plant
-from ..problem.specs import Problem, StepScenario, resolve_load
+from ..problem.specs import Problem, PulseScenario, RideScenario, StepScenario, resolve_load
 from ..sim.closed_loop import simulate_closed_loop
 from ..sim.excitation import excitation_for
 from ..sim.results import SimulationResult
@@ -31,7 +32,7 @@ from .sweeps import SweepResult, sweep
 
 __all__ = ["QuantityComparison", "ScenarioComparison", "TrendCheck", "ReproduceReport",
            "reproduce_study", "compare_controllers", "STIFFNESS_GRID_N_M", "DAMPING_GRID_N_S_M",
-           "LOAD_FRACTIONS"]
+           "LOAD_FRACTIONS", "REQUIRED_SCENARIOS", "check_reproduce_scenarios"]
 
 #: paper Figs 7 and 11: 1e4 ... 9e4 N/m
 STIFFNESS_GRID_N_M = tuple(float(v) for v in np.arange(1, 10) * 1e4)
@@ -43,6 +44,35 @@ LOAD_FRACTIONS = (0.0, 0.25, 0.5, 0.75, 1.0)
 TABLE2_OUTPUTS = {"x": "x_m", "y": "y_m", "yaw": "yaw_rad", "pitch": "pitch_rad",
                   "tilt": "tilt_rad"}
 COMPARISON_SCENARIOS = ("pulse_xy", "step_xy", "pulse_xy_shoe4", "ride_10")
+#: every scenario the paper's study needs, by name and kind (the paper's own cases)
+REQUIRED_SCENARIOS = {"pulse_x": PulseScenario, "pulse_y": PulseScenario,
+                      "pulse_xy": PulseScenario, "step_xy": StepScenario,
+                      "pulse_xy_shoe4": PulseScenario, "ride_10": RideScenario}
+
+
+def check_reproduce_scenarios(problem: Problem) -> None:
+    """Refuse, at once and with every missing or mistyped name, a file that lacks the paper's
+    scenarios (``reproduce`` is the paper's study: its cases are named).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+
+    Raises
+    ------
+    ProblemError
+        Listing each missing name with the kind it must have.
+    """
+    wrong = [f"{name} ({kind.__name__.removesuffix('Scenario').lower()})"
+             for name, kind in REQUIRED_SCENARIOS.items()
+             if not isinstance(problem.scenarios.get(name), kind)]
+    if wrong:
+        raise ProblemError(problem.source, "scenarios",
+                           f"reproduce runs the paper's study and needs the scenarios "
+                           f"{', '.join(wrong)}, which this file lacks or gives another kind; "
+                           f"copy them from the bundled problems/paper.toml (the file has: "
+                           f"{', '.join(problem.scenarios)})")
 
 
 def _change(new: float, old: float) -> float:
@@ -310,6 +340,7 @@ def reproduce_study(problem: Problem, progress: Callable[[str], None] | None = N
         Called with a line at each of the four stages.
     """
     say = progress or (lambda _msg: None)
+    check_reproduce_scenarios(problem)
     t0 = time.perf_counter()
     load = problem.load.nominal_kg
     loads = list(problem.load.at_fractions(LOAD_FRACTIONS))
