@@ -29,7 +29,7 @@ from .problem.choices import (
     LMI_SOLVERS,
 )
 from .problem.loader import load_problem
-from .problem.specs import Problem
+from .problem.specs import OVERLOAD_FACTOR, Problem
 from .run_output import OutputDirError, StagedOutput
 
 __all__ = ["main", "build_parser"]
@@ -182,8 +182,8 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     load = getattr(args, "load", None)
     if load is not None and load > problem.load.rated_kg:
         print(f"elevdesign: warning: --load {load:g} kg is above the rated load "
-              f"{problem.load.rated_kg:g} kg (an overload case; allowed up to 1.25 x)",
-              file=sys.stderr)
+              f"{problem.load.rated_kg:g} kg (an overload case; allowed up to "
+              f"{OVERLOAD_FACTOR:g} x)", file=sys.stderr)
     if args.command == "modes":
         from .studies.single_runs import modes_report
         report = modes_report(problem, args.load)
@@ -329,10 +329,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         name = signal.Signals(signum).name
         print(f"elevdesign: stopped by {name}; no output folder was changed", file=sys.stderr)
         return 128 + int(signum)
-    except (ProblemError, ModelError) as exc:
-        print(f"elevdesign: error: {exc}", file=sys.stderr)
-        return 2
-    except OutputDirError as exc:
+    except (ProblemError, ModelError, OutputDirError) as exc:
         print(f"elevdesign: error: {exc}", file=sys.stderr)
         return 2
     except ElevdesignError as exc:

@@ -149,39 +149,29 @@ class CertifyReport:
                           "max_relative_deviation": self.enclosure_error,
                           "checked_at_loads": self.enclosure_loads},
             "certificates": {k: c.to_dict() for k, c in self.certificates.items()},
-            "truth_check": {"loads_kg": self.truth_loads_kg,
-                            "true_hinf": [_finite_or_none(v) for v in self.true_hinf],
-                            "true_h2": [_finite_or_none(v) for v in self.true_h2],
-                            "hinf": _finite_dict(self.truth("hinf")),
-                            "h2": _finite_dict(self.truth("h2")),
+            "truth_check": {"loads_kg": self.truth_loads_kg, "true_hinf": self.true_hinf,
+                            "true_h2": self.true_h2,
+                            "hinf": self.truth("hinf"), "h2": self.truth("h2"),
                             "method": "python-control norm(method='scipy') of the "
                                       "centre-of-mass closed loop at each load"},
             "worst_vertex": self.worst_vertex,
             "labels": {k: self.label(k) for k in self.certificates},
-            "verdict": {"certified": self.verdict()[0], "reason": self.verdict()[1]},
+            "verdict": dict(zip(("certified", "reason"), self.verdict(), strict=True)),
             "synthesis": self.synthesis, "gain_N_per_state": self.gain,
             "wall_time_s": self.wall_time_s,
         })
 
 
-def _finite_or_none(value: Any) -> Any:
-    """JSON has no inf or nan: a non-finite number is written as null (``None``)."""
-    if isinstance(value, (float, np.floating)) and not np.isfinite(value):
-        return None
-    return value
-
-
-def _finite_dict(d: dict[str, Any]) -> dict[str, Any]:
-    return {k: _finite_or_none(v) for k, v in d.items()}
-
-
 def _json_safe(obj: Any) -> Any:
-    """``obj`` with every non-finite float (anywhere in dicts and lists) as ``None``."""
+    """``obj`` with every non-finite float (anywhere in dicts and lists) as ``None``: JSON
+    has no inf or nan."""
     if isinstance(obj, dict):
         return {k: _json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [_json_safe(v) for v in obj]
-    return _finite_or_none(obj)
+    if isinstance(obj, (float, np.floating)) and not np.isfinite(obj):
+        return None
+    return obj
 
 
 def run_certify(problem: Problem, controller: str = "pd", output: str = "displacement",

@@ -41,9 +41,7 @@ def expm(M: ca.MX, squarings: int, order: int = TAYLOR_ORDER) -> ca.MX:
     E = eye + X / order
     for k in range(order - 1, 0, -1):   # Horner: I + X/1 (I + X/2 (I + ...))
         E = eye + (X @ E) / k
-    for _ in range(squarings):
-        E = E @ E
-    return E
+    return matrix_power_of_two(E, squarings)
 
 
 def zoh(A: ca.MX, B: ca.MX, dt: float, squarings: int) -> tuple[ca.MX, ca.MX]:

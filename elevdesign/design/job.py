@@ -16,6 +16,7 @@ Runs, for one problem file:
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import time
 from collections.abc import Callable
@@ -38,6 +39,7 @@ from .model import (
     GAINS,
     PASSIVE,
     VARIABLES,
+    budget_kinds,
     design_function,
     parameter_vector,
     trajectory_kinds,
@@ -223,12 +225,12 @@ def budget_event_labels(problem: Problem) -> list[str]:
     -------
     list of str
     """
+    names = dict(trajectory_kinds(problem))
     words = {"pulse": "the pulse", "step": "the step", "aero": "the counterweight pass"}
-    out = [f"{words[kind]} ({name}, peak)" for kind, name in trajectory_kinds(problem)]
-    if problem.design.ride_peak_factor > 0:
-        out.append(f"the ride extreme ({problem.design.ride_peak_factor:g} x the RMS under "
-                   f"{problem.design.ride_scenario})")
-    return out
+    des = problem.design
+    return [f"the ride extreme ({des.ride_peak_factor:g} x the RMS under {des.ride_scenario})"
+            if kind == "ride" else f"{words[kind]} ({names[kind]}, peak)"
+            for kind in budget_kinds(problem)]
 
 
 def _nominal_and_grid(problem: Problem, refs: dict[str, float], smooth_refs: np.ndarray,
@@ -246,34 +248,20 @@ def _nominal_and_grid(problem: Problem, refs: dict[str, float], smooth_refs: np.
 
 
 class _SideWorker:
-    """One spawned process for the independent parts of the job (``workers >= 2``), or the
-    same calls inline (``workers == 1``; results identical). Terminated at once when the job
-    stops early (an error or Ctrl-C), so that nothing runs on after the job
-    (:func:`~elevdesign.process_pool.worker_pool`)."""
+    """The independent parts of the job in one worker process (``pool``), or the same calls
+    inline (``pool=None``; results identical). The pool comes from
+    :func:`~elevdesign.process_pool.worker_pool`, which terminates it at once when the job
+    stops early (an error or Ctrl-C)."""
 
-    def __init__(self, workers: int) -> None:
-        self._context = worker_pool(1) if workers >= 2 else None
-        self._pool = None if self._context is None else self._context.__enter__()
+    def __init__(self, pool: Any) -> None:
+        self._pool = pool
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Callable[[], Any]:
         """Start ``fn(*args)``; return a function that waits for its result."""
         if self._pool is None:
             result = fn(*args)
             return lambda: result
-        pending = self._pool.apply_async(fn, args)
-        return pending.get
-
-    def close(self, ok: bool) -> None:
-        """Release the process (``ok``: after every result was collected)."""
-        if self._context is not None:
-            if ok:
-                self._context.__exit__(None, None, None)
-            else:
-                err = RuntimeError("the design job stopped early")
-                try:
-                    self._context.__exit__(type(err), err, None)
-                except RuntimeError:
-                    pass
+        return self._pool.apply_async(fn, args).get
 
 
 def run_design(problem: Problem, *, include_active: bool = True,
@@ -299,15 +287,9 @@ def run_design(problem: Problem, *, include_active: bool = True,
         second process beside the robust -> sequential -> co-design chain; 1 runs
         everything here, in order (same results).
     """
-    side = _SideWorker(workers)
-    try:
-        report = _run_design(problem, include_active, include_grid, pareto,
-                             progress or (lambda _msg: None), side)
-    except BaseException:
-        side.close(ok=False)
-        raise
-    side.close(ok=True)
-    return report
+    with worker_pool(1) if workers >= 2 else contextlib.nullcontext() as pool:
+        return _run_design(problem, include_active, include_grid, pareto,
+                           progress or (lambda _msg: None), _SideWorker(pool))
 
 
 def _run_design(problem: Problem, include_active: bool, include_grid: bool, pareto: bool,

@@ -536,9 +536,7 @@ def _decoupled_blocks(problem: Problem, theta: ca.MX, p_base: ca.MX, A_cl: ca.MX
     from scipy.sparse.csgraph import connected_components
 
     f = ca.Function("pattern", [theta, p_base], [A_cl, B_w])
-    v = problem.design.variables
-    lo = np.array([getattr(v, n).lower for n in VARIABLES])
-    hi = np.array([getattr(v, n).upper for n in VARIABLES])
+    lo, hi = _box_corners(problem)
     rng = np.random.default_rng(1)
     samples = [(theta0, p0), (lo + rng.uniform(0.2, 0.8, lo.size) * (hi - lo),
                               parameter_vector(problem, problem.load.rated_kg))]

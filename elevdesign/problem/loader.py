@@ -199,7 +199,7 @@ def check_design_scenarios(problem: Problem, source_of: Any = None) -> None:
         name = getattr(des, field_name)
         if not isinstance(problem.scenarios.get(name), kind):
             label = kind.__name__.removesuffix("Scenario").lower()
-            of_kind = ", ".join(n for n, s in problem.scenarios.items() if isinstance(s, kind))
+            of_kind = ", ".join(_scenarios_of_kind(problem, kind))
             none = f"none; add a [scenarios.NAME] with kind = {label!r}"
             wrong.append((field_name, f"design.{field_name} = {name!r} is not a {label} "
                                       f"scenario of this file (its {label} scenarios: "
@@ -210,8 +210,7 @@ def check_design_scenarios(problem: Problem, source_of: Any = None) -> None:
                            "; ".join(text for _, text in wrong))
     if des.aero_scenario and not isinstance(problem.scenarios.get(des.aero_scenario),
                                             CounterweightPassScenario):
-        passes = [n for n, s in problem.scenarios.items()
-                  if isinstance(s, CounterweightPassScenario)]
+        passes = _scenarios_of_kind(problem, CounterweightPassScenario)
         raise ProblemError(source_of("design.aero_scenario"), "design.aero_scenario",
                            f"value {des.aero_scenario!r} is not a counterweight_pass scenario of "
                            f"this file; choose one of {', '.join(passes) or '(none defined)'}"
@@ -240,7 +239,7 @@ def check_compare(problem: Problem, source_of: Any = None) -> None:
                                f"value {name!r} is not a scenario of this file; choose from "
                                f"{', '.join(problem.scenarios)}")
         sc = problem.scenarios[name]
-        if isinstance(sc, CounterweightPassScenario) or isinstance(sc, STATIC_KINDS):
+        if isinstance(sc, (CounterweightPassScenario, *STATIC_KINDS)):
             raise ProblemError(source_of("compare.scenarios"), f"compare.scenarios[{k}]",
                                f"value {name!r} is a {sc.kind} scenario; compare runs rail "
                                "excitations only (the clairvoyant bound and the MPC's "
@@ -348,6 +347,11 @@ _DESIGN_SCENARIO_FIELDS = (("pulse_scenario", PulseScenario), ("step_scenario", 
                            ("ride_scenario", RideScenario))
 
 
+def _scenarios_of_kind(problem: Problem, kind: type | tuple[type, ...]) -> list[str]:
+    """Names of the file's scenarios of ``kind``, in file order."""
+    return [n for n, s in problem.scenarios.items() if isinstance(s, kind)]
+
+
 def _design_scenarios_by_kind(problem: Problem, design_table: Mapping[str, Any]) -> Problem:
     """Your own car: a ``[design]`` scenario field the file does not set, whose default name
     (the paper's) is not a scenario of the file, takes the file's first scenario of that
@@ -357,7 +361,7 @@ def _design_scenarios_by_kind(problem: Problem, design_table: Mapping[str, Any])
         name = getattr(problem.design, field_name)
         if field_name in design_table or isinstance(problem.scenarios.get(name), kind):
             continue
-        of_kind = [n for n, sc in problem.scenarios.items() if isinstance(sc, kind)]
+        of_kind = _scenarios_of_kind(problem, kind)
         if of_kind:
             changes[field_name] = of_kind[0]
     if not changes:
@@ -380,7 +384,7 @@ def _compare_scenarios_by_kind(problem: Problem, compare_table: Mapping[str, Any
         far = [n for n, s in pulses[1:] if set(s.shoes).isdisjoint(pulses[0][1].shoes)]
         picked += far[:1]
     for kind in (StepScenario, RideScenario):
-        picked += [n for n, s in problem.scenarios.items() if isinstance(s, kind)][:1]
+        picked += _scenarios_of_kind(problem, kind)[:1]
     if not picked:
         return problem            # check_compare names what is missing when compare runs
     return dataclasses.replace(problem, compare=dataclasses.replace(problem.compare,

@@ -95,9 +95,8 @@ def plot_six_panel(traces: Sequence[Trace], path: str | os.PathLike[str],
             if body:    # an aerodynamic scenario: the loads on the car, not the rails
                 panel_title, ylabel = "(a) body loads on the car", "force [N], moment [N m]"
             drawn = False
-            for name in body or first.result.input_names:
-                if not body and signal(name).kind != "rail":
-                    continue
+            for name in body or [n for n in first.result.input_names
+                                 if signal(n).kind == "rail"]:
                 series = first.result.signal(name, first.case, first.scenario)
                 if np.any(series != 0):
                     label = name if body else signal(name).location

@@ -165,15 +165,11 @@ def check_finite(result: SimulationResult) -> None:
         ``"... signal acc_floor_x_m_s2 is nan at t = 0.013 s (case load=0kg, scenario
         pulse_x)"``.
     """
-    bad = ~np.isfinite(result.outputs)
+    bad = ~np.isfinite(result.outputs)                       # (case, scenario, time, signal)
     if not bad.any():
         return
-    c, s, _, j = (int(v[0]) for v in np.nonzero(bad))
-    first = np.flatnonzero(bad[c, s, :, j])[0]
-    for cc, ss, jj in zip(*np.nonzero(bad.any(axis=2)), strict=True):   # earliest anywhere
-        kk = int(np.flatnonzero(bad[cc, ss, :, jj])[0])
-        if kk < first:
-            c, s, j, first = int(cc), int(ss), int(jj), kk
+    first = int(np.argmax(bad.any(axis=(0, 1, 3))))           # the earliest time anywhere
+    c, s, j = (int(v) for v in np.argwhere(bad[:, :, first, :])[0])
     value = result.outputs[c, s, first, j]
     raise ModelError(f"the simulation went non-finite: signal {result.output_names[j]} is "
                      f"{value} at t = {result.time_s[first]:.6g} s (case {result.case_labels[c]}, "
