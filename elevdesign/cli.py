@@ -14,6 +14,7 @@ import json
 import signal
 import sys
 import threading
+import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -27,6 +28,7 @@ from .problem.choices import (
     CERTIFIED_OUTPUTS,
     COMPARED_CONTROLLERS,
     LMI_SOLVERS,
+    MONTECARLO_CONTROLLERS,
 )
 from .problem.loader import load_problem
 from .problem.specs import OVERLOAD_FACTOR, Problem
@@ -128,6 +130,27 @@ def build_parser() -> argparse.ArgumentParser:
     cer.add_argument("--ce-tolerance", type=float, default=0.0, metavar="FRACTION",
                      help="relative tolerance of every shoe damper, e.g. 0.1 (default 0)")
     cer.add_argument("--out", default=None, metavar="DIR", help="output folder (default: print only)")
+
+    mc = sub.add_parser("montecarlo", help="fleet Monte Carlo on Dask: A95, stroke and force "
+                                           "statistics with confidence intervals, REPORT.md + "
+                                           "samples.parquet (resumable)")
+    _add_problem_args(mc)
+    mc.add_argument("--out", required=True, metavar="DIR",
+                    help="study folder (chunks written as they finish; --resume continues)")
+    mc.add_argument("--samples", type=int, default=None, metavar="N",
+                    help="number of samples (default: montecarlo.samples)")
+    mc.add_argument("--controller", default="passive", choices=MONTECARLO_CONTROLLERS,
+                    help="the car as simulated (default passive)")
+    mc.add_argument("--seed", type=int, default=None, metavar="S",
+                    help="study seed (default: montecarlo.seed)")
+    engine = mc.add_mutually_exclusive_group()
+    engine.add_argument("--workers", type=int, default=2, metavar="W",
+                        help="worker processes of the embedded Dask LocalCluster (default 2; "
+                             "0: this process, no Dask)")
+    engine.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="join an existing Dask cluster, e.g. tcp://10.0.0.5:8786")
+    mc.add_argument("--resume", action="store_true",
+                    help="continue the study in --out, skipping its finished chunks")
     return parser
 
 
@@ -164,6 +187,81 @@ def _progress(args: argparse.Namespace) -> Callable[[str], None]:
     return lambda msg: print(f"elevdesign {args.command}: {msg}", file=sys.stderr, flush=True)
 
 
+def _progress_bar(args: argparse.Namespace) -> Callable[[int, int, str], None]:
+    """Progress of a long job on stderr: a bar with rate and ETA on a terminal (tqdm), plain
+    lines (at most every 5 s, and at the end) otherwise, nothing with ``--quiet``."""
+    if getattr(args, "quiet", False):
+        return lambda _d, _t, _m: None
+    prefix = f"elevdesign {args.command}"
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar: dict[str, tqdm] = {}
+
+        def show(done: int, total: int, message: str) -> None:
+            if "bar" not in bar:
+                bar["bar"] = tqdm(total=total, initial=done, unit="sample", desc=prefix,
+                                  file=sys.stderr, dynamic_ncols=True)
+            if message:
+                bar["bar"].write(f"{prefix}: {message}", file=sys.stderr)
+            bar["bar"].update(done - bar["bar"].n)
+            if done >= total:
+                bar["bar"].close()
+        return show
+    state = {"t0": time.monotonic(), "last": -1e9, "start": None}
+
+    def log(done: int, total: int, message: str) -> None:
+        now = time.monotonic()
+        if message:
+            print(f"{prefix}: {message}", file=sys.stderr, flush=True)
+        if state["start"] is None:
+            state["start"] = done
+        if now - state["last"] < 5.0 and done < total:
+            return
+        state["last"] = now
+        elapsed = now - state["t0"]
+        new = done - state["start"]
+        rate = new / elapsed if elapsed > 0 and new > 0 else 0.0
+        eta = f", ETA {(total - done) / rate:.0f} s" if rate > 0 and done < total else ""
+        print(f"{prefix}: {done}/{total} samples ({done / total:.0%}), {rate:.1f} samples/s"
+              f"{eta}", file=sys.stderr, flush=True)
+    return log
+
+
+def _run_montecarlo(args: argparse.Namespace, argv: Sequence[str], problem: Problem) -> int:
+    """``elevdesign montecarlo``: the study folder is written chunk by chunk (so that a killed
+    run can resume), then its report; ``run.json`` last."""
+    from .montecarlo.study import montecarlo_study
+    from .report.montecarlo import write_montecarlo
+    from .run_output import utc_now, write_manifest
+
+    if str(args.out).strip() == "" or Path(args.out).is_file():
+        raise OutputDirError(f"--out {args.out!r}: give a folder name (not a file, not empty)")
+    started, t0 = utc_now(), time.perf_counter()
+    report = montecarlo_study(problem, args.out, samples=args.samples, controller=args.controller,
+                              seed=args.seed, workers=args.workers, scheduler=args.scheduler,
+                              resume=args.resume, progress=_progress_bar(args),
+                              command_line=["elevdesign", *argv])
+    study = json.loads((Path(args.out) / "study.json").read_text())
+    written = write_montecarlo(report, study["population"], args.out)
+    write_manifest(args.out, ["elevdesign", *argv], args.problem, args.overrides, started,
+                   time.perf_counter() - t0,
+                   [str(p.relative_to(Path(args.out))) for p in written] + ["study.json"])
+    s = report.summary
+    for e in s.exceedances:
+        p = e.probability
+        print(f"{e.event}: {p.value:.2%} ({p.low:.2%} .. {p.high:.2%}, {s.confidence:.0%} "
+              f"Wilson; {e.count} of {e.n})")
+    for name in ("a95_x_mg", "a95_y_mg"):
+        m = s.metric(name)
+        q = m.percentiles["P95"]
+        print(f"{name}: mean {m.mean.value:.2f}, P95 {q.value:.2f} ({q.low:.2f} .. {q.high:.2f})")
+    print(f"wrote {Path(args.out) / 'REPORT.md'} and {len(written)} more files "
+          f"({report.run.computed_chunks} chunks computed, {report.run.resumed_chunks} resumed, "
+          f"{report.run.wall_time_s:.1f} s on {report.run.engine})")
+    return 0
+
+
 def _write(stage: StagedOutput | None, writer: Callable[[Path], Sequence[Path]]) -> None:
     """Write a command's files into its staged folder, swap it in, and list them."""
     if stage is None:
@@ -176,9 +274,11 @@ def _write(stage: StagedOutput | None, writer: Callable[[Path], Sequence[Path]])
 
 def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     out = getattr(args, "out", None)
-    stage = (None if out is None else
+    stage = (None if out is None or args.command == "montecarlo" else
              StagedOutput(out, ["elevdesign", *argv], args.problem, args.overrides))
     problem = load_problem(args.problem or bundled_problem_path(), args.overrides)
+    if args.command == "montecarlo":
+        return _run_montecarlo(args, argv, problem)
     load = getattr(args, "load", None)
     if load is not None and load > problem.load.rated_kg:
         print(f"elevdesign: warning: --load {load:g} kg is above the rated load "
@@ -327,7 +427,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (Interrupted, KeyboardInterrupt) as exc:
         signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
         name = signal.Signals(signum).name
-        print(f"elevdesign: stopped by {name}; no output folder was changed", file=sys.stderr)
+        if args.command == "montecarlo":
+            print(f"elevdesign: stopped by {name}; the study's finished chunks are kept in "
+                  f"{args.out} (add --resume to continue it)", file=sys.stderr)
+        else:
+            print(f"elevdesign: stopped by {name}; no output folder was changed",
+                  file=sys.stderr)
         return 128 + int(signum)
     except (ProblemError, ModelError, OutputDirError) as exc:
         print(f"elevdesign: error: {exc}", file=sys.stderr)

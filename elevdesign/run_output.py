@@ -25,7 +25,8 @@ from types import TracebackType
 from .atomic_io import write_json_atomic
 from .errors import ElevdesignError
 
-__all__ = ["StagedOutput", "OutputDirError", "MANIFEST", "package_version", "file_sha256"]
+__all__ = ["StagedOutput", "OutputDirError", "MANIFEST", "package_version", "file_sha256",
+           "write_manifest", "utc_now", "check_output_dir"]
 
 #: the manifest every output folder holds
 MANIFEST = "run.json"
@@ -56,7 +57,8 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _utc_now() -> str:
+def utc_now() -> str:
+    """The time now, ISO 8601 UTC to the second."""
     return datetime.now(UTC).isoformat(timespec="seconds")
 
 
@@ -102,6 +104,44 @@ def check_output_dir(out: str | os.PathLike[str]) -> Path:
     return target
 
 
+def write_manifest(folder: str | os.PathLike[str], argv: Sequence[str],
+                   problem_path: str | os.PathLike[str] | None, overrides: Sequence[str],
+                   started_utc: str, wall_time_s: float, files: Sequence[str]) -> Path:
+    """Write the run manifest ``run.json`` into ``folder`` (atomically).
+
+    Parameters
+    ----------
+    folder : path-like
+        The output folder.
+    argv : sequence of str
+        The command line.
+    problem_path : path-like or None
+        The problem file (hashed).
+    overrides : sequence of str
+        The ``--set`` arguments.
+    started_utc : str
+        Start time, ISO 8601 UTC.
+    wall_time_s : float
+        Duration of the run, s.
+    files : sequence of str
+        Files written, relative to ``folder``.
+
+    Returns
+    -------
+    pathlib.Path
+        The manifest.
+    """
+    path = None if problem_path is None else Path(problem_path)
+    manifest = {"command": list(argv), "elevdesign_version": package_version(),
+                "python": sys.version.split()[0],
+                "problem_file": None if path is None else str(path),
+                "problem_sha256": None if path is None or not path.is_file() else file_sha256(path),
+                "overrides": list(overrides), "started_utc": started_utc,
+                "finished_utc": utc_now(), "wall_time_s": round(wall_time_s, 3),
+                "files": sorted(files)}
+    return write_json_atomic(Path(folder) / MANIFEST, manifest)
+
+
 class StagedOutput:
     """Stage a command's output folder (module docstring).
 
@@ -130,7 +170,7 @@ class StagedOutput:
         self.argv = list(argv)
         self.problem_path = None if problem_path is None else Path(problem_path)
         self.overrides = list(overrides)
-        self.started = _utc_now()
+        self.started = utc_now()
         self._t0 = time.perf_counter()
         self.path: Path | None = None
         self.committed = False
@@ -162,16 +202,8 @@ class StagedOutput:
         """
         assert self.path is not None
         files = sorted(str(Path(p).relative_to(self.path)) for p in written)
-        manifest = {"command": self.argv, "elevdesign_version": package_version(),
-                    "python": sys.version.split()[0],
-                    "problem_file": None if self.problem_path is None else str(self.problem_path),
-                    "problem_sha256": (None if self.problem_path is None
-                                       or not self.problem_path.is_file()
-                                       else file_sha256(self.problem_path)),
-                    "overrides": self.overrides, "started_utc": self.started,
-                    "finished_utc": _utc_now(),
-                    "wall_time_s": round(time.perf_counter() - self._t0, 3), "files": files}
-        write_json_atomic(self.path / MANIFEST, manifest)
+        write_manifest(self.path, self.argv, self.problem_path, self.overrides, self.started,
+                       time.perf_counter() - self._t0, files)
         check_output_dir(self.target)        # still ours to replace (nothing moved in since)
         old = None
         if self.target.exists():

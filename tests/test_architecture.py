@@ -20,7 +20,7 @@ from .conftest import PAPER
 
 PACKAGE = Path(__file__).resolve().parents[1] / "elevdesign"
 SUBPACKAGES = ("problem", "model", "sim", "analysis", "control", "design", "certify", "studies",
-               "report")
+               "montecarlo", "report")
 
 
 def test_import_elevdesign_loads_no_plotting_and_no_solver():

@@ -17,6 +17,7 @@ sample rate, run as second-order sections; :func:`wd_gain` is the formula itself
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy import signal as sps
@@ -79,10 +80,18 @@ def wd_filter(acceleration_m_s2: np.ndarray, dt_s: float) -> np.ndarray:
         raise ModelError(f"sample rate {fs:g} Hz is too low for the Wd weighting; it needs "
                          f"> {2 * WD_PARAMETERS['f2_hz']:g} Hz (use dt_s < "
                          f"{1 / (2 * WD_PARAMETERS['f2_hz']):g} s)")
+    return sps.sosfilt(_wd_sos(fs).copy(), np.asarray(acceleration_m_s2, float), axis=-1)
+
+
+@lru_cache(maxsize=16)
+def _wd_sos(fs: float) -> np.ndarray:
+    """Second-order sections of the bilinear Wd at sample rate ``fs`` (Hz); cached (a pure
+    function of ``fs``), the caller gets a copy."""
     z, p, k = wd_zpk()
     zd, pd, kd = sps.bilinear_zpk(z, p, k, fs)
     sos = sps.zpk2sos(zd, pd, kd)
-    return sps.sosfilt(sos, np.asarray(acceleration_m_s2, float), axis=-1)
+    sos.flags.writeable = False
+    return sos
 
 
 def peak_to_peak_values(x: np.ndarray) -> np.ndarray:
@@ -96,11 +105,13 @@ def peak_to_peak_values(x: np.ndarray) -> np.ndarray:
     nz = np.flatnonzero(sign)
     if nz.size == 0:
         return np.empty(0)
-    # carry the last non-zero sign over zero samples
-    filled = sign[nz][np.maximum(np.searchsorted(nz, np.arange(x.size), side="right") - 1, 0)]
-    cuts = np.flatnonzero(np.diff(filled)) + 1
-    segments = np.split(x, cuts)
-    peaks = np.array([seg.max() if seg.max() >= -seg.min() else seg.min() for seg in segments])
+    # carry the last non-zero sign over zero samples (none: the signs as they are)
+    filled = sign if nz.size == x.size else \
+        sign[nz][np.maximum(np.searchsorted(nz, np.arange(x.size), side="right") - 1, 0)]
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(filled)) + 1])
+    high = np.maximum.reduceat(x, starts)        # each half-cycle's largest and smallest
+    low = np.minimum.reduceat(x, starts)
+    peaks = np.where(high >= -low, high, low)
     return np.abs(np.diff(peaks))
 
 

@@ -124,6 +124,21 @@ class PDCompensationController:
         K[np.arange(na), 3 * na + np.arange(na)] = self.compensation_gain * gain("ce_N_s_m")
         return K
 
+    def static_gain(self, n_runs: int) -> np.ndarray | None:
+        """``K`` (n_runs, n_axes, n_measurements) with ``force = K @ measurement``, or None
+        when the law has memory (derived velocities).
+
+        Parameters
+        ----------
+        n_runs : int
+            Number of parallel runs.
+        """
+        if self.derive_velocity:
+            return None
+        per_run = any(getattr(self, n).ndim == 2 for n in ("kp_N_m", "kd_N_s_m", "ke_N_m",
+                                                          "ce_N_s_m"))
+        return np.stack([self.gains(r if per_run else 0) for r in range(n_runs)])
+
     def step(self, measurement: np.ndarray) -> np.ndarray:
         """Motor force (n_runs, n_axes), N.
 
@@ -191,6 +206,16 @@ class SkyhookController:
         """``force = K @ measurement``."""
         return -np.diag(self.c_N_s_m)
 
+    def static_gain(self, n_runs: int) -> np.ndarray:
+        """``K`` (n_runs, n_axes, n_axes) with ``force = K @ measurement`` for every run.
+
+        Parameters
+        ----------
+        n_runs : int
+            Number of parallel runs.
+        """
+        return np.broadcast_to(self.gains(), (n_runs, *self.gains().shape)).copy()
+
     def step(self, measurement: np.ndarray) -> np.ndarray:
         """Motor force (n_runs, n_axes), N.
 
@@ -241,6 +266,20 @@ class StateFeedbackController:
     def measurement_names(self) -> tuple[str, ...]:
         """The full state."""
         return self.state_names
+
+    def static_gain(self, n_runs: int) -> np.ndarray:
+        """``-K`` per run (n_runs, n_forces, n_states): ``force = static_gain @ state``.
+
+        Parameters
+        ----------
+        n_runs : int
+            Number of parallel runs.
+        """
+        if self.gain.ndim == 3:
+            if self.gain.shape[0] != n_runs:
+                raise ModelError(f"{self.gain.shape[0]} per-run gains for {n_runs} runs")
+            return -self.gain.copy()
+        return np.broadcast_to(-self.gain, (n_runs, *self.gain.shape)).copy()
 
     def reset(self) -> None:
         """Stateless."""

@@ -47,6 +47,29 @@ class SensorModel:
         return (self.displacement_noise_m == 0 and self.velocity_noise_m_s == 0
                 and self.acceleration_noise_m_s2 == 0 and self.delay_s == 0)
 
+    def noise_std(self, names: Sequence[str]) -> np.ndarray:
+        """Standard deviation of the noise on each named signal, by its unit.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Measured signal names.
+
+        Returns
+        -------
+        numpy.ndarray
+            One value per name (m, m/s or m/s^2).
+        """
+        per_unit = {"m": self.displacement_noise_m, "m_s": self.velocity_noise_m_s,
+                    "m_s2": self.acceleration_noise_m_s2}
+        std = []
+        for name in names:
+            unit = signal(name).unit
+            if unit not in per_unit and not self.ideal:
+                raise ModelError(f"sensor noise for {name!r} (unit {unit}) is not modelled")
+            std.append(per_unit.get(unit, 0.0))
+        return np.array(std)
+
     def channel(self, names: Sequence[str], sample_time_s: float) -> SensorChannel:
         """A stateful measurement channel (for any number of parallel runs).
 
@@ -64,15 +87,7 @@ class SensorChannel:
     """Applies a :class:`SensorModel` to a stream of measurements (one per controller sample)."""
 
     def __init__(self, model: SensorModel, names: tuple[str, ...], sample_time_s: float) -> None:
-        per_unit = {"m": model.displacement_noise_m, "m_s": model.velocity_noise_m_s,
-                    "m_s2": model.acceleration_noise_m_s2}
-        std = []
-        for name in names:
-            unit = signal(name).unit
-            if unit not in per_unit and not model.ideal:
-                raise ModelError(f"sensor noise for {name!r} (unit {unit}) is not modelled")
-            std.append(per_unit.get(unit, 0.0))
-        self._std = np.array(std)
+        self._std = model.noise_std(names)
         self._delay = int(round(model.delay_s / sample_time_s))
         self._rng = np.random.default_rng(model.seed)
         self._buffer: deque[np.ndarray] = deque()

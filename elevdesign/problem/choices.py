@@ -37,3 +37,6 @@ COMPARED_CONTROLLERS: dict[str, str] = {
 }
 #: axis settings of actuators and scenarios
 AXIS_CHOICES: tuple[str, ...] = ("x", "y", "xy")
+
+#: controllers ``elevdesign montecarlo`` can simulate (static laws, compiled closed loop)
+MONTECARLO_CONTROLLERS = ("passive", "pd", "skyhook")

@@ -15,6 +15,7 @@ from .specs import (
     DesignSpec,
     EccentricLoadCase,
     LoadSpec,
+    MonteCarloSpec,
     PulseScenario,
     RailOffsetCase,
     RideScenario,
@@ -85,6 +86,9 @@ def problem_file_reference() -> str:
     lines += _table("`[design]`", DesignSpec, "design")
     lines += ["`[compare]` (optional) sets up `elevdesign compare`.", ""]
     lines += _table("`[compare]`", CompareSpec, "compare")
+    lines += ["`[montecarlo]` (optional) sets up `elevdesign montecarlo` (docs/MONTECARLO.md): "
+              "the population of installations and trips.", ""]
+    lines += _table("`[montecarlo]`", MonteCarloSpec, "montecarlo")
     lines += ["## `[scenarios.NAME]`", "",
               "Each scenario is a table named by the user; `kind` selects its fields.", ""]
     lines += _table('scenario of `kind = "pulse"`', PulseScenario, "scenarios.NAME")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +28,7 @@ from .specs import (
     DesignVariables,
     EccentricLoadCase,
     LoadSpec,
+    MonteCarloSpec,
     Problem,
     PulseScenario,
     RideScenario,
@@ -41,7 +42,7 @@ from .specs import (
 )
 
 __all__ = ["load_problem", "parse_problem", "parse_override", "check_design_scenarios",
-           "check_compare"]
+           "check_compare", "check_montecarlo"]
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -288,7 +289,8 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
         return source
 
     allowed_top = {"name", "description", "car", "shoes", "load", "simulation", "scenarios",
-                   "actuator", "suspension", "sensors", "control", "design", "compare"}
+                   "actuator", "suspension", "sensors", "control", "design", "compare",
+                   "montecarlo"}
     for key in doc:
         if key not in allowed_top:
             raise ProblemError(source_of(key), key,
@@ -311,7 +313,7 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
     for key, cls in (("actuator", ActuatorSpec), ("suspension", SuspensionSpec),
                      ("sensors", SensorSpec),
                      ("control", ControlSpec), ("design", DesignSpec),
-                     ("compare", CompareSpec)):
+                     ("compare", CompareSpec), ("montecarlo", MonteCarloSpec)):
         if key in doc:  # optional sections: defaults from docs/DEFAULTS.md
             if not isinstance(doc[key], Mapping):
                 raise ProblemError(source_of(key), key,
@@ -337,8 +339,11 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
                       scenarios=scenarios, source=source, **sections)
     problem = _design_scenarios_by_kind(problem, doc.get("design", {}))
     problem = _compare_scenarios_by_kind(problem, doc.get("compare", {}))
+    problem = _montecarlo_scenario_by_kind(problem, doc.get("montecarlo", {}))
     _check_consistency(problem, source_of, compare_given="compare" in doc,
                        design_given="design" in doc)
+    if "montecarlo" in doc:
+        check_montecarlo(problem, source_of, given=set(doc["montecarlo"]))
     return problem
 
 
@@ -389,6 +394,56 @@ def _compare_scenarios_by_kind(problem: Problem, compare_table: Mapping[str, Any
         return problem            # check_compare names what is missing when compare runs
     return dataclasses.replace(problem, compare=dataclasses.replace(problem.compare,
                                                                     scenarios=tuple(picked)))
+
+
+def _montecarlo_scenario_by_kind(problem: Problem, mc_table: Mapping[str, Any]) -> Problem:
+    """Your own car: an unset ``montecarlo.scenario`` whose default name is not a ride of the
+    file takes the file's first ride."""
+    if "scenario" in mc_table or isinstance(problem.scenarios.get(problem.montecarlo.scenario),
+                                            RideScenario):
+        return problem
+    rides = _scenarios_of_kind(problem, RideScenario)
+    if not rides:
+        return problem            # check_montecarlo names what is missing when a study runs
+    return dataclasses.replace(problem, montecarlo=dataclasses.replace(problem.montecarlo,
+                                                                       scenario=rides[0]))
+
+
+def check_montecarlo(problem: Problem, source_of: Any = None,
+                     given: Collection[str] | None = None) -> None:
+    """Check ``[montecarlo]`` against the file: in full when a study runs; at load time only
+    the fields the file sets (``given``), so that a file without rides, or with a finer
+    step, can still do every other job.
+
+    Parameters
+    ----------
+    problem : Problem
+        The validated problem.
+    source_of : callable, optional
+        Maps a field path to the file (or ``--set``) it came from.
+    given : collection of str, optional
+        Only these fields of ``[montecarlo]`` (load time); None: everything.
+    """
+    source_of = source_of or (lambda _path: problem.source)
+    mc = problem.montecarlo
+    sc = problem.scenarios.get(mc.scenario)
+    if (given is None or "scenario" in given) and not isinstance(sc, RideScenario):
+        rides = _scenarios_of_kind(problem, RideScenario)
+        what = "no such scenario" if sc is None else f"a {sc.kind} scenario"
+        raise ProblemError(source_of("montecarlo.scenario"), "montecarlo.scenario",
+                           f"value {mc.scenario!r} is {what}; a Monte Carlo study samples rides: "
+                           f"choose one of the file's ride scenarios: "
+                           f"{', '.join(rides) if rides else 'none (add a [scenarios.NAME] of kind ride)'}")
+    steps = mc.duration_s / problem.simulation.dt_s
+    if (given is None or "duration_s" in given) and \
+            abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        raise ProblemError(source_of("montecarlo.duration_s"), "montecarlo.duration_s",
+                           f"value {mc.duration_s!r} is not a whole number of simulation.dt_s = "
+                           f"{problem.simulation.dt_s!r} steps")
+    if given is None and steps > 2_000_000:
+        raise ProblemError(source_of("montecarlo.duration_s"), "montecarlo.duration_s",
+                           f"value {mc.duration_s!r} gives {steps:.0f} steps per sample at "
+                           f"simulation.dt_s = {problem.simulation.dt_s!r}; allowed <= 2e6")
 
 
 def _deep_copy(data: Mapping[str, Any], depth: int = 0) -> dict[str, Any]:

@@ -25,7 +25,7 @@ __all__ = [
     "CarSpec", "ShoeOverride", "ShoeSpec", "LoadSpec", "SimulationSpec", "PulseScenario",
     "StepScenario", "RideScenario", "CounterweightPassScenario", "Scenario", "Problem",
     "SCENARIO_KINDS", "MPCSpec",
-    "CompareSpec", "SuspensionSpec", "resolve_load", "OVERLOAD_FACTOR", "EccentricLoadCase",
+    "CompareSpec", "MonteCarloSpec", "SuspensionSpec", "resolve_load", "OVERLOAD_FACTOR", "EccentricLoadCase",
     "SillLoadCase", "RailOffsetCase", "SteadyForceCase", "StaticCase", "STATIC_KINDS",
 ]
 
@@ -431,6 +431,74 @@ class CompareSpec:
 
 
 @dataclass(frozen=True)
+class MonteCarloSpec:
+    """Fleet Monte Carlo study (``elevdesign montecarlo``, docs/MONTECARLO.md).
+
+    Every sample is one installation on one trip: its own rails (a fresh realisation of the
+    ride scenario's spectrum, with its own straightness level, joint steps and static
+    misalignment), its own shoes (spring, damper and roller tyre within manufacturing
+    tolerance), its own passenger load and load position, speed, sensor noise and motor
+    derating. The spreads are **assumptions** (docs/DEFAULTS.md names the reasoning); set them
+    from your own rail surveys and suppliers' tolerances.
+    """
+
+    scenario: str = spec(default="ride_10", doc="ride scenario at the population's centre "
+                                                "(its spectrum, joints and rated speed)")
+    duration_s: float = spec("s", low=1, high=600, default=30.0,
+                             doc="length of every ride (full-length runs at the problem's dt_s)")
+    samples: int = spec(low=1, high=10_000_000, default=1000,
+                        doc="samples when --samples is not given")
+    seed: int = spec(low=0, high=2**32 - 1, default=0,
+                     doc="seed of the study (sample i draws from (seed, i) only)")
+    chunk_size: int = spec(low=1, high=100_000, default=50,
+                           doc="samples per task and per results file")
+    comfort_threshold_mg: float = spec("mg", low=0, low_open=True, high=1000, default=10.0,
+                                       doc="A95 comfort threshold per axis (exceedance "
+                                           "probability reported)")
+    confidence: float = spec(low=0.5, high=0.999, default=0.95,
+                             doc="level of every confidence interval")
+    bootstrap_resamples: int = spec(low=100, high=100_000, default=2000,
+                                    doc="bootstrap resamples of the percentile intervals")
+    psd_level_log_sigma: float = spec(low=0, high=3, default=0.5,
+                                      doc="installation-to-installation spread of the rail PSD "
+                                          "level: log-normal, median the scenario's, this "
+                                          "standard deviation of ln")
+    joint_offset_log_sigma: float = spec(low=0, high=3, default=0.5,
+                                         doc="spread of the joint-step RMS: log-normal, median "
+                                             "the scenario's, this standard deviation of ln")
+    misalignment_rms_m: float = spec("m", low=0, high=0.01, default=5e-4,
+                                     doc="static offset of each rail in x and y (normal, this "
+                                         "standard deviation): installation misalignment")
+    load_distribution: str = spec(choices=("uniform", "triangular"), default="uniform",
+                                  doc="passenger load over the envelope load.min_kg .. "
+                                      "load.rated_kg")
+    load_mode_fraction: float = spec(low=0, high=1, default=0.25,
+                                     doc="mode of the triangular load, as a fraction of the "
+                                         "envelope")
+    load_offset_sigma_fraction: float = spec(low=0, high=0.125, default=1 / 24,
+                                             doc="load centroid offset: normal, this fraction of "
+                                                 "the floor width (x) and depth (y), clipped at "
+                                                 "1/8 (EN 81-50's three-quarter floor)")
+    speed_min_fraction: float = spec(low=0.05, high=1, default=1.0,
+                                     doc="speed uniform between this fraction of the scenario's "
+                                         "speed and that speed (1: every trip at rated speed)")
+    ke_tolerance: float = spec(low=0, high=0.5, default=0.10,
+                               doc="each shoe spring (per shoe and axis) uniform within +/- this "
+                                   "fraction of its nominal value")
+    ce_tolerance: float = spec(low=0, high=0.5, default=0.20,
+                               doc="each shoe damper uniform within +/- this fraction")
+    kr_tolerance: float = spec(low=0, high=0.5, default=0.15,
+                               doc="each roller tyre stiffness uniform within +/- this fraction "
+                                   "(hardness tolerance and temperature)")
+    sensor_noise_scale_max: float = spec(low=0, high=10, default=1.0,
+                                         doc="each sample's sensor noise: [sensors] levels times "
+                                             "a factor uniform in 0 .. this")
+    force_derating: float = spec(low=0, high=0.9, default=0.10,
+                                 doc="motor force limit uniform between (1 - this) and 1 times "
+                                     "actuator.force_limit_N (supply voltage, temperature)")
+
+
+@dataclass(frozen=True)
 class PulseScenario:
     """Rail-displacement pulse at one or more shoes."""
 
@@ -633,6 +701,7 @@ class Problem:
     control: ControlSpec = ControlSpec()
     design: DesignSpec = DesignSpec()
     compare: CompareSpec = CompareSpec()
+    montecarlo: MonteCarloSpec = MonteCarloSpec()
     description: str = ""
     source: str = "<string>"
 

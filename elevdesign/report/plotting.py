@@ -28,7 +28,7 @@ from ..units import MG_M_S2
 __all__ = ["Trace", "plot_six_panel", "plot_sweep", "plot_floor_acceleration",
            "plot_objective_vs_load", "plot_controller_traces", "plot_cost_ratios",
            "plot_certificate", "plot_static_strokes", "plot_pareto", "finish_figure",
-           "save_figure"]
+           "save_figure", "plot_distributions", "plot_tornado"]
 
 #: displacements and rotations below this (m, rad) are round-off, drawn as zero
 NUMERICAL_ZERO = 1e-12
@@ -397,4 +397,88 @@ def plot_pareto(stroke_limits_mm: Sequence[float], objectives: Sequence[float],
     ax2.set_ylabel("designed shoe stiffness [kN/m]")
     ax2.grid(True, alpha=0.3)
     ax2.legend()
+    finish_figure(fig, path, title)
+
+
+def plot_distributions(values: dict[str, np.ndarray], threshold: float, xlabel: str,
+                       path: str | os.PathLike[str], confidence: float = 0.95,
+                       title: str = "") -> None:
+    """Histogram and empirical CDF (with its DKW confidence band) of one figure per label,
+    against a threshold.
+
+    Parameters
+    ----------
+    values : dict of str to numpy.ndarray
+        Label (e.g. ``"x"``) -> one value per sample, in the unit of ``xlabel``.
+    threshold : float
+        Drawn as a vertical line (e.g. the comfort threshold), same unit.
+    xlabel : str
+        Axis label with its unit.
+    path : str or path-like
+        File to write (atomically).
+    confidence : float
+        Level of the simultaneous CDF band ``sqrt(ln(2 / alpha) / (2 n))``.
+    title : str
+        Figure title.
+    """
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.3))
+    hi = max(float(np.max(v)) for v in values.values())
+    bins = np.linspace(0.0, max(hi, threshold) * 1.05, 41)
+    for label, v in values.items():
+        v = np.sort(np.asarray(v, float))
+        n = v.size
+        ax1.hist(v, bins=bins, alpha=0.55, label=f"{label} (n = {n})")
+        band = np.sqrt(np.log(2 / (1 - confidence)) / (2 * n))
+        F = np.arange(1, n + 1) / n
+        line, = ax2.step(v, F, where="post", label=label)
+        ax2.fill_between(v, np.clip(F - band, 0, 1), np.clip(F + band, 0, 1), step="post",
+                         color=line.get_color(), alpha=0.2, lw=0)
+    unit = xlabel[xlabel.rfind("[") + 1:xlabel.rfind("]")] if "[" in xlabel else ""
+    for ax in (ax1, ax2):
+        ax.axvline(threshold, color="r", ls="--", lw=1.0, label=f"limit {threshold:g} {unit}")
+        ax.set_xlabel(xlabel)
+        ax.grid(True, alpha=0.3)
+    ax1.set_ylabel("samples [-]")
+    ax2.set_ylabel(f"fraction of samples at or below [-] ({confidence:.0%} band)")
+    ax2.set_ylim(0, 1.0)
+    ax1.legend(fontsize=8)
+    ax2.legend(fontsize=8, loc="lower right")
+    finish_figure(fig, path, title)
+
+
+def plot_tornado(correlations: dict[str, dict[str, tuple[float, float, float]]],
+                 path: str | os.PathLike[str], title: str = "") -> None:
+    """Tornado chart: rank correlation of each factor with each figure, with intervals.
+
+    Parameters
+    ----------
+    correlations : dict of str to dict of str to (float, float, float)
+        Figure label -> factor -> (rho, low, high); factors drawn in the order given
+        (largest first is the convention).
+    path : str or path-like
+        File to write (atomically).
+    title : str
+        Figure title.
+    """
+    factors: list[str] = []
+    for table in correlations.values():
+        factors += [f for f in table if f not in factors]
+    n_fig = max(len(correlations), 1)
+    fig, ax = plt.subplots(figsize=(8.5, 0.42 * len(factors) + 1.6))
+    height = 0.8 / n_fig
+    y = np.arange(len(factors))[::-1]
+    for k, (label, table) in enumerate(correlations.items()):
+        rho = np.array([table.get(f, (np.nan, np.nan, np.nan))[0] for f in factors])
+        lo = np.array([table.get(f, (np.nan, np.nan, np.nan))[1] for f in factors])
+        hi = np.array([table.get(f, (np.nan, np.nan, np.nan))[2] for f in factors])
+        pos = y + (k - (n_fig - 1) / 2) * height
+        ax.barh(pos, rho, height, label=label, alpha=0.8)
+        ax.errorbar(rho, pos, xerr=[rho - lo, hi - rho], fmt="none", ecolor="k", lw=0.8,
+                    capsize=2)
+    ax.axvline(0.0, color="k", lw=0.6)
+    ax.set_yticks(y, factors, fontsize=8)
+    ax.set_xlim(-1, 1)
+    ax.set_xlabel("Spearman rank correlation with the figure [-]")
+    ax.grid(True, axis="x", alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
     finish_figure(fig, path, title)

@@ -11,7 +11,7 @@ are rounded to the nearest sample.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -32,7 +32,7 @@ from ..resources import check_memory
 from .rail_profile import PowerLawPSD, RailProfile, synthesize_profile
 
 __all__ = ["Excitation", "time_grid", "pulse", "step", "ride", "counterweight_pass",
-           "excitation_for", "pulse_energy_mm2_s"]
+           "excitation_for", "pulse_energy_mm2_s", "ride_realisations"]
 
 
 @dataclass(frozen=True)
@@ -313,6 +313,32 @@ def excitation_for(problem: Problem, name: str) -> Excitation:
         return counterweight_pass(t, scenario, problem.load.floor_height_above_bottom_shoes_m
                                   + scenario.car_face_bottom_above_floor_m, name=name)
     return ride(t, scenario, problem.car.a_m + problem.car.b_m, name=name)
+
+
+def ride_realisations(problem: Problem, name: str, seeds: Sequence[int]) -> list[Excitation]:
+    """Ride scenario ``name`` on the problem's time grid, once per rail seed.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study.
+    name : str
+        A ride scenario of the file.
+    seeds : sequence of int
+        Rail seeds (each a different realisation of the same spectrum and joints).
+
+    Returns
+    -------
+    list of Excitation
+        One per seed, named ``"<name>@<seed>"``.
+    """
+    sc = problem.scenario(name)
+    if not isinstance(sc, RideScenario):
+        raise ProblemError(problem.source, f"scenarios.{name}.kind",
+                           f"value {sc.kind!r}: realisations are drawn of ride scenarios only")
+    t = time_grid(problem.simulation)
+    return [ride(t, replace(sc, seed=int(s)), problem.car.a_m + problem.car.b_m,
+                 name=f"{name}@{int(s)}") for s in seeds]
 
 
 def pulse_energy_mm2_s(problem: Problem) -> float:

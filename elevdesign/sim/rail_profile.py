@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.fft import irfft, next_fast_len
 
 __all__ = ["PowerLawPSD", "RailProfile", "synthesize_profile"]
 
@@ -107,12 +108,20 @@ def synthesize_profile(start_m: float, length_m: float, spacing_m: float, psd: P
     freqs = np.arange(n // 2 + 1) * dn
     amplitude = np.sqrt(2.0 * psd(freqs) * dn)
     phases = rng.uniform(0.0, 2.0 * np.pi, freqs.size)
-    coeffs = 0.5 * n * amplitude * np.exp(1j * phases)
+    # The profile is the trigonometric polynomial of these n coefficients. It is sampled on
+    # a grid of n_fast >= n points over the same period (the spectrum zero-padded): the same
+    # function on a slightly finer grid, with an FFT length of small prime factors only
+    # (n itself can have factors > 100, which makes the transform several times slower).
+    n_fast = next_fast_len(n, real=True)
+    while n_fast % 2:                    # an even length keeps the layout of the n-point grid
+        n_fast = next_fast_len(n_fast + 1, real=True)
+    coeffs = np.zeros(n_fast // 2 + 1, complex)
+    coeffs[:freqs.size] = 0.5 * n_fast * amplitude * np.exp(1j * phases)
     coeffs[0] = 0.0
-    coeffs[-1] = 0.0  # Nyquist term would be a real cosine only; drop it (outside any sane band)
-    smooth = np.fft.irfft(coeffs, n=n)
+    coeffs[freqs.size - 1] = 0.0  # the Nyquist term of n would be a real cosine only; dropped
+    smooth = irfft(coeffs, n=n_fast)
     sections = int(np.ceil(length_m / section_length_m)) + 1
     offsets = rng.normal(0.0, joint_offset_rms_m, sections) if joint_offset_rms_m > 0 \
         else np.zeros(sections)
-    return RailProfile(start_m=start_m, spacing_m=spacing_m, smooth_m=smooth,
+    return RailProfile(start_m=start_m, spacing_m=spacing_m * n / n_fast, smooth_m=smooth,
                        section_length_m=section_length_m, section_offsets_m=offsets)
