@@ -1,6 +1,6 @@
 """Benchmark: the Monte Carlo ride simulators and studies, against today's simulators.
 
-Run: ``python benchmarks/bench_montecarlo.py [--cases 100] [--study 10000] [--scaling 2000]``
+Run: ``python benchmarks/bench_montecarlo.py [--cases 100] [--study 10000] [--scaling 1|0]``
 
 1. Passive ride (ride_10, 30 s at 1 ms; 5 outputs as the issue measured, and the 10 a sample
    needs: floor accelerations and the 8 strokes),
@@ -11,7 +11,7 @@ Run: ``python benchmarks/bench_montecarlo.py [--cases 100] [--study 10000] [--sc
 2. Closed-loop PD + compensation ride (300 N limit, 2 ms lag): the compiled static-gain
    loop against ``simulate_closed_loop`` (one call per pair), per case.
 3. A passive study of ``--study`` samples on a 2-worker LocalCluster (the target: under 3
-   minutes), and ``--scaling`` samples on 1 and on 2 workers (target: 2 workers >= 1.7 x).
+   minutes), and the same study on 1 worker (target: 2 workers >= 1.7 x faster).
 """
 
 from __future__ import annotations
@@ -102,7 +102,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--cases", type=int, default=100)
     parser.add_argument("--study", type=int, default=10000)
-    parser.add_argument("--scaling", type=int, default=2000)
+    parser.add_argument("--scaling", type=int, default=1,
+                        help="1: also run the study on 1 worker (the speed-up); 0: skip")
     args = parser.parse_args()
     print(f"machine: {platform.processor() or platform.machine()}, python "
           f"{platform.python_version()}")
@@ -110,15 +111,14 @@ def main() -> None:
     bench_passive(problem, args.cases, OUTPUTS[:4] + ["x_m"])     # the issue's 4-5 outputs
     bench_passive(problem, args.cases, OUTPUTS)                   # what a Monte Carlo sample needs
     bench_closed_loop(problem, args.cases)
-    if args.scaling:
-        t1 = bench_study(problem, args.scaling, 1)
-        t2 = bench_study(problem, args.scaling, 2)
-        print(f"passive study, {args.scaling} samples: 1 worker {t1:.1f} s, 2 workers {t2:.1f} s "
-              f"(speed-up {t1 / t2:.2f}x; cluster start included)")
     if args.study:
-        t = bench_study(problem, args.study, 2)
-        print(f"passive study, {args.study} samples on 2 workers: {t:.1f} s "
-              f"({1e3 * t / args.study:.1f} ms/sample wall; target < 180 s)")
+        t2 = bench_study(problem, args.study, 2)
+        print(f"passive study, {args.study} samples on 2 workers: {t2:.1f} s "
+              f"({1e3 * t2 / args.study:.1f} ms/sample wall; target < 180 s)", flush=True)
+        if args.scaling:
+            t1 = bench_study(problem, args.study, 1)
+            print(f"the same study on 1 worker: {t1:.1f} s: 2 workers {t1 / t2:.2f}x faster "
+                  "(target >= 1.7x; cluster start included)")
 
 
 if __name__ == "__main__":

@@ -151,6 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="join an existing Dask cluster, e.g. tcp://10.0.0.5:8786")
     mc.add_argument("--resume", action="store_true",
                     help="continue the study in --out, skipping its finished chunks")
+    mc.add_argument("--max-time", type=float, default=None, metavar="SECONDS",
+                    help="refuse (exit 2, before any work) a study whose run-time estimate "
+                         "exceeds this")
     return parser
 
 
@@ -241,7 +244,7 @@ def _run_montecarlo(args: argparse.Namespace, argv: Sequence[str], problem: Prob
     report = montecarlo_study(problem, args.out, samples=args.samples, controller=args.controller,
                               seed=args.seed, workers=args.workers, scheduler=args.scheduler,
                               resume=args.resume, progress=_progress_bar(args),
-                              command_line=["elevdesign", *argv])
+                              command_line=["elevdesign", *argv], max_time_s=args.max_time)
     study = json.loads((Path(args.out) / "study.json").read_text())
     written = write_montecarlo(report, study["population"], args.out)
     write_manifest(args.out, ["elevdesign", *argv], args.problem, args.overrides, started,

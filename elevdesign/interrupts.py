@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from .errors import Interrupted
 
-__all__ = ["request_stop", "raise_if_stopped", "clear_stop"]
+__all__ = ["request_stop", "raise_if_stopped", "clear_stop", "stop_requested"]
 
 _pending: list[int] = []
 
@@ -35,6 +35,11 @@ def raise_if_stopped() -> None:
     solver that may have swallowed it)."""
     if _pending:
         raise Interrupted(_pending[0])
+
+
+def stop_requested() -> bool:
+    """Whether a stop was requested (and not yet cleared)."""
+    return bool(_pending)
 
 
 def clear_stop() -> None:

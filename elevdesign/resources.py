@@ -1,4 +1,4 @@
-"""Memory a job will need, estimated before anything large is allocated.
+"""Memory (and, for fleet studies, run time) a job will need, estimated before any work.
 
 A simulation stores every output (and optionally every state) of every case and scenario at
 every step; a ride synthesises its rail profiles at a fine spatial step. Both are estimated
@@ -13,7 +13,8 @@ import os
 
 from .errors import ModelError
 
-__all__ = ["available_memory_bytes", "default_memory_limit_bytes", "check_memory"]
+__all__ = ["available_memory_bytes", "default_memory_limit_bytes", "check_memory",
+           "montecarlo_run_time_s", "check_run_time", "format_duration"]
 
 #: share of the available memory a job may plan to use by default
 DEFAULT_SHARE = 0.5
@@ -74,3 +75,77 @@ def check_memory(estimate_bytes: float, what: str, fields: str,
         raise ModelError(f"{what} would need about {estimate_bytes / 2 ** 30:.3g} GiB, more "
                          f"than the {limit / 2 ** 30:.3g} GiB allowed (half of the memory "
                          f"available, or --max-memory); shorten or coarsen it: {fields}")
+
+
+#: measured on the 2-core reference machine (benchmarks/bench_montecarlo.py): seconds per
+#: simulation step of one Monte Carlo sample (ride synthesis, simulation, figures), per worker
+MONTECARLO_SECONDS_PER_STEP = {"passive": 1.05e-6, "pd": 1.3e-6, "skyhook": 1.3e-6}
+#: starting an embedded Dask cluster, s
+CLUSTER_START_S = 3.0
+
+
+def montecarlo_run_time_s(samples: int, steps_per_sample: int, controller: str,
+                          workers: int) -> float:
+    """Estimated wall time of a Monte Carlo study (a reference-machine estimate), s.
+
+    Parameters
+    ----------
+    samples : int
+        Samples still to compute.
+    steps_per_sample : int
+        Simulation steps of one ride.
+    controller : str
+        ``"passive"``, ``"pd"`` or ``"skyhook"``.
+    workers : int
+        Worker processes (0: this process, which runs about 1.6x faster per sample than a
+        loaded worker).
+
+    Returns
+    -------
+    float
+    """
+    per = MONTECARLO_SECONDS_PER_STEP.get(controller, 1.3e-6) * steps_per_sample
+    if workers <= 0:
+        return samples * per / 1.6
+    parallel = workers if workers == 1 else 0.85 * workers   # measured 1.64-1.70x on 2 cores
+    return CLUSTER_START_S + samples * per / parallel
+
+
+def check_run_time(estimate_s: float, what: str, fields: str, limit_s: float | None) -> None:
+    """Refuse a job whose run-time estimate exceeds ``limit_s`` (no limit: None).
+
+    Parameters
+    ----------
+    estimate_s : float
+        The estimate, s.
+    what : str
+        What would run, for the message.
+    fields : str
+        The fields (and options) that set its size.
+    limit_s : float or None
+        The limit, s.
+
+    Raises
+    ------
+    ModelError
+        Naming the estimate, the limit and the fields.
+    """
+    if limit_s is not None and estimate_s > limit_s:
+        raise ModelError(f"{what} would take about {format_duration(estimate_s)} (estimate on "
+                         f"the 2-core reference machine), above --max-time "
+                         f"{format_duration(limit_s)}; reduce {fields}, or raise --max-time")
+
+
+def format_duration(seconds: float) -> str:
+    """``"45 s"``, ``"12 min"``, ``"3.4 h"``.
+
+    Parameters
+    ----------
+    seconds : float
+        A duration, s.
+    """
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"

@@ -149,6 +149,7 @@ def test_ctrl_c_stops_the_optimiser_and_its_side_process(tmp_path):
     assert time.perf_counter() - t0 < 2.5
     assert proc.returncode == 130
     assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("elevdesign: stopped")
+    assert "WARNING" not in err                        # CasADi's interrupt notice is not passed on
     assert not out.exists()
     deadline = time.perf_counter() + 3.0               # the group is gone (multiprocessing's
     while time.perf_counter() < deadline:              # resource tracker ends last)
@@ -350,3 +351,37 @@ def test_own_car_lists_every_wrong_design_scenario_at_once(tmp_path, capsys):
                  "design.step_scenario = 'step_xy'", "its ride scenarios: run, ride_6, ride_18",
                  "none; add a [scenarios.NAME] with kind = 'step'"):
         assert text in err
+
+
+def test_qpoases_prints_no_banner():
+    # qpOASES prints its copyright notice from C++ when CasADi makes its first memory, before
+    # printLevel "none" applies; the MPC makes that memory silenced. Checked at the file
+    # descriptor (a subprocess), with the result unchanged by the silencing.
+    code = ("from elevdesign import load_problem, build_plant\n"
+            "from elevdesign.control.factory import mpc_controller, actuator_model\n"
+            "from elevdesign.sim.closed_loop import simulate_closed_loop\n"
+            "from elevdesign.sim.excitation import excitation_for\n"
+            f"p = load_problem({str(PAPER)!r}, ['simulation.duration_s=2', "
+            "'control.mpc.solver=qpoases'])\n"
+            "pl = build_plant(p, 0.0, actuators=p.actuator.locations)\n"
+            "print('before', flush=True)\n"
+            "c = mpc_controller(p, pl, estimator='full_state')\n"
+            "r = simulate_closed_loop(pl, excitation_for(p, 'pulse_xy'), c, "
+            "actuator=actuator_model(p))\n"
+            "print('peak', float(abs(r.signal('x_m')).max()))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert "qpOASES" not in out and out.startswith("before\n")
+    assert float(out.split("peak")[1]) == pytest.approx(1.4743e-3, rel=1e-3)
+
+
+def test_stop_notice_filter_passes_everything_else_on(capfd):
+    from elevdesign.native_output import stop_notices_filtered
+
+    for stopped in (False, True):
+        with stop_notices_filtered(lambda s=stopped: s):
+            os.write(2, b"IPOPT says something\n")
+            os.write(2, b'CasADi WARNING("KeyboardInterruptException") [ipopt_nlp.cpp:95]\n')
+        err = capfd.readouterr().err
+        assert "IPOPT says something" in err
+        assert ("KeyboardInterruptException" in err) is (not stopped)

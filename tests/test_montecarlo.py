@@ -293,6 +293,12 @@ def test_bad_montecarlo_fields_are_refused(tmp_path, capsys):
     rc = main(["montecarlo", str(PAPER), "--samples", "0", "--out", str(tmp_path / "c"),
                "--workers", "0"])
     assert rc == 2
+    # the run-time estimate (1e6 samples of 30 s: hours) against --max-time, before any work
+    capsys.readouterr()
+    rc = main(["montecarlo", str(PAPER), "--samples", "1000000", "--out", str(tmp_path / "d"),
+               "--max-time", "60"])
+    assert rc == 2
+    assert "--max-time" in capsys.readouterr().err and not (tmp_path / "d").exists()
 
 
 # ---- statistics on known distributions ----------------------------------------------------
@@ -371,3 +377,42 @@ def test_degenerate_population_matches_the_exact_ride_h2(tmp_path):
         rms = np.sqrt(np.mean(cols[f"rms_{ax}_mg"] ** 2)) * 9.80665e-3
         assert rms == pytest.approx(h2[f"ride_acc_{ax}"], rel=0.10)
     assert np.ptp(cols["load_kg"]) == 0 and np.ptp(cols["ke_x1_N_m"]) == 0
+
+
+def test_ctrl_c_stops_a_study_at_once_and_keeps_its_chunks(tmp_path):
+    # Ctrl-C in a terminal reaches the whole process group (the Dask workers too): the study
+    # stops within 2 s with one line and exit 130, no worker prints a traceback, no process is
+    # left, the finished chunks stay and --resume completes the study.
+    out = tmp_path / "stopped"
+    cmd = [sys.executable, "-m", "elevdesign", "montecarlo", str(PAPER), "--samples", "40",
+           "--out", str(out), "--workers", "2", "--quiet",
+           *_sets(s for s in SMALL if "chunk" not in s), "--set", "montecarlo.chunk_size=1"]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if out.exists() and len(list((out / "chunks").glob("chunk_*.parquet"))) >= 2:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the study ended before it could be stopped"
+    t0 = time.perf_counter()
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert time.perf_counter() - t0 < 2.0
+    assert proc.returncode == 130
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+    assert err.strip().splitlines()[-1].startswith("elevdesign: stopped by SIGINT")
+    deadline = time.perf_counter() + 5.0
+    while time.perf_counter() < deadline:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail("a worker outlived the study")
+    done = len(list((out / "chunks").glob("chunk_*.parquet")))
+    assert 2 <= done < 40
+    problem = _problem(*(s for s in SMALL if "chunk" not in s), "montecarlo.chunk_size=1")
+    run = run_montecarlo(problem, out, samples=40, workers=0, resume=True)
+    assert run.resumed_chunks == done
+    assert np.array_equal(run.columns["sample"], np.arange(40))

@@ -35,6 +35,7 @@ from ..model.actuator import ActuatorModel, actuated_plant
 from ..model.discretize import discretize_zoh
 from ..model.plant import Plant
 from ..model.signals import BELOW, at_shoe, signal
+from ..native_output import silenced_native_stdout
 from ..problem.choices import QP_SOLVERS
 from ..problem.specs import MPCSpec
 from ..solver_stats import SolverStats
@@ -265,8 +266,9 @@ class MPCController:
                             "max_iter": 20000, "polish": True,
                             "eps_prim_inf": 1e-15, "eps_dual_inf": 1e-15}
             opts["warm_start_primal"] = True
-        self._qp = ca.conic("mpc", dense_solver, {"h": ca.DM(self._H).sparsity(),
-                                                  "a": ca.DM(A_qp).sparsity()}, opts)
+        with silenced_native_stdout():          # qpOASES's banner (printLevel comes later)
+            self._qp = ca.conic("mpc", dense_solver, {"h": ca.DM(self._H).sparsity(),
+                                                      "a": ca.DM(A_qp).sparsity()}, opts)
         self._lba = -np.inf * np.ones(A_qp.shape[0])
         # H, A and the simple bounds are constants of one CasADi function: only the vectors
         # that change (g, uba, warm start) cross from numpy at each step
@@ -275,6 +277,11 @@ class MPCController:
         sol = self._qp(h=ca.DM(self._H), a=ca.DM(A_qp), g=g_sym, lba=ca.DM(self._lba),
                        uba=uba_sym, lbx=ca.DM(self._lbx), ubx=ca.DM(self._ubx), x0=warm_sym)
         self._qp_fn = ca.Function("mpc_step", [g_sym, uba_sym, warm_sym], [sol["x"]])
+        if dense_solver == "qpoases":
+            # qpOASES prints its banner when its first memory is made (the first call), before
+            # printLevel applies: make that memory now, silenced (the result is discarded)
+            with silenced_native_stdout():
+                self._qp_fn(np.zeros(nz), np.zeros(A_qp.shape[0]), np.zeros(nz))
         self._zero_warm = np.zeros(nz)
         self._sparse = None
         if self.solver == "hpipm":       # the same QP in sparse form (module mpc_sparse)

@@ -37,8 +37,9 @@ import numpy as np
 
 from ..analysis.static import cases_at_loads, static_case_inputs
 from ..errors import ModelError
-from ..interrupts import raise_if_stopped
+from ..interrupts import raise_if_stopped, stop_requested
 from ..model.car_model import PARAMETER_NAMES
+from ..native_output import stop_notices_filtered
 from ..problem.specs import Problem
 from ..solver_stats import SolverStats
 from .eigen_callback import ModalCallback
@@ -341,8 +342,9 @@ def solve_minmax(s: ca.MX, objectives: Sequence[ca.MX], constraints: ca.MX, s0: 
     for k_start, s_init in enumerate(starts_s):
         t0 = time.perf_counter()
         t_init = float(worst(s_init)) * 1.05 + 1e-9
-        sol = solver(x0=np.r_[s_init, t_init], lbx=np.r_[np.zeros(n), -np.inf],
-                     ubx=np.r_[np.ones(n), np.inf], lbg=-np.inf, ubg=0.0)
+        with stop_notices_filtered(stop_requested):
+            sol = solver(x0=np.r_[s_init, t_init], lbx=np.r_[np.zeros(n), -np.inf],
+                         ubx=np.r_[np.ones(n), np.inf], lbg=-np.inf, ubg=0.0)
         raise_if_stopped()      # CasADi ends IPOPT on Ctrl-C but swallows the interrupt
         stats = solver.stats()
         x = np.asarray(sol["x"]).ravel()

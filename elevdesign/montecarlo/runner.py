@@ -28,6 +28,7 @@ import numpy as np
 from ..errors import ElevdesignError, ModelError
 from ..interrupts import raise_if_stopped
 from ..problem.specs import Problem
+from ..resources import check_run_time, format_duration, montecarlo_run_time_s
 from ..run_output import package_version
 from .evaluate import MONTECARLO_CONTROLLERS, evaluate_samples
 from .population import population
@@ -99,7 +100,8 @@ def run_montecarlo(problem: Problem, out: str | Path, *, samples: int | None = N
                    controller: str = "passive", seed: int | None = None, workers: int = 2,
                    scheduler: str | None = None, resume: bool = False,
                    progress: ProgressSink | None = None,
-                   command_line: Sequence[str] = ()) -> MonteCarloRun:
+                   command_line: Sequence[str] = (),
+                   max_time_s: float | None = None) -> MonteCarloRun:
     """Run (or resume) a Monte Carlo study into the folder ``out``.
 
     Parameters
@@ -125,6 +127,9 @@ def run_montecarlo(problem: Problem, out: str | Path, *, samples: int | None = N
         Called as ``progress(done, total, message)``.
     command_line : sequence of str
         Recorded in the manifest.
+    max_time_s : float, optional
+        Refuse (before any work) a study whose run-time estimate exceeds this, s (with a
+        remote scheduler the estimate assumes two workers).
 
     Returns
     -------
@@ -144,6 +149,12 @@ def run_montecarlo(problem: Problem, out: str | Path, *, samples: int | None = N
     if scheduler is None and not 0 <= workers <= 64:
         raise ModelError(f"--workers {workers}: allowed 0 (this process) .. 64")
     population(problem)                        # refuse a bad population before any work
+    steps = int(round(mc.duration_s / problem.simulation.dt_s))
+    if max_time_s is not None:
+        check_run_time(montecarlo_run_time_s(samples, steps, controller,
+                                             workers if scheduler is None else 2),
+                       f"a study of {samples} samples of {mc.duration_s:g} s", "--samples, "
+                       "montecarlo.duration_s or simulation.dt_s (or add workers)", max_time_s)
     identity = StudyIdentity(problem_sha256=problem_fingerprint(problem), controller=controller,
                              seed=seed, chunk_size=mc.chunk_size, samples=samples,
                              package_version=package_version())
@@ -156,6 +167,12 @@ def run_montecarlo(problem: Problem, out: str | Path, *, samples: int | None = N
     todo = [c for c in plan if c not in done]
     report = progress or (lambda _d, _t, _m: None)
     finished = samples - sum(c for _, c in todo)
+    estimate = montecarlo_run_time_s(samples - finished, steps, controller,
+                                     0 if scheduler is None and workers == 0 else
+                                     (workers if scheduler is None else 2))
+    if todo:
+        report(finished, samples, f"{samples - finished} samples to ride, about "
+                                  f"{format_duration(estimate)} (estimate for a 2-core machine)")
     report(finished, samples, f"{len(plan) - len(todo)} of {len(plan)} chunks already done"
            if resume else "")
     engine, dashboard = "in-process", ""

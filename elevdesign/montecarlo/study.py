@@ -94,7 +94,8 @@ def montecarlo_study(problem: Problem, out: str | Path, *, samples: int | None =
                      controller: str = "passive", seed: int | None = None, workers: int = 2,
                      scheduler: str | None = None, resume: bool = False,
                      progress: ProgressSink | None = None,
-                     command_line: Sequence[str] = ()) -> MonteCarloReport:
+                     command_line: Sequence[str] = (),
+                     max_time_s: float | None = None) -> MonteCarloReport:
     """Run (or resume) a Monte Carlo study and compute its statistics.
 
     Parameters
@@ -119,6 +120,8 @@ def montecarlo_study(problem: Problem, out: str | Path, *, samples: int | None =
         ``progress(done, total, message)``.
     command_line : sequence of str
         Recorded in the manifest.
+    max_time_s : float, optional
+        Refuse a study whose run-time estimate exceeds this, s.
 
     Returns
     -------
@@ -126,7 +129,7 @@ def montecarlo_study(problem: Problem, out: str | Path, *, samples: int | None =
     """
     run = run_montecarlo(problem, out, samples=samples, controller=controller, seed=seed,
                          workers=workers, scheduler=scheduler, resume=resume, progress=progress,
-                         command_line=command_line)
+                         command_line=command_line, max_time_s=max_time_s)
     for name, col in run.columns.items():
         if col.dtype.kind == "f" and not np.all(np.isfinite(col)):
             bad = int(run.columns["sample"][np.flatnonzero(~np.isfinite(col))[0]])
