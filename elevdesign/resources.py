@@ -79,7 +79,7 @@ def check_memory(estimate_bytes: float, what: str, fields: str,
 
 #: measured on the 2-core reference machine (benchmarks/bench_montecarlo.py): seconds per
 #: simulation step of one Monte Carlo sample (ride synthesis, simulation, figures), per worker
-MONTECARLO_SECONDS_PER_STEP = {"passive": 1.05e-6, "pd": 1.3e-6, "skyhook": 1.3e-6}
+MONTECARLO_SECONDS_PER_STEP = {"passive": 0.75e-6, "pd": 1.0e-6, "skyhook": 1.0e-6}
 #: starting an embedded Dask cluster, s
 CLUSTER_START_S = 3.0
 
@@ -97,8 +97,7 @@ def montecarlo_run_time_s(samples: int, steps_per_sample: int, controller: str,
     controller : str
         ``"passive"``, ``"pd"`` or ``"skyhook"``.
     workers : int
-        Worker processes (0: this process, which runs about 1.6x faster per sample than a
-        loaded worker).
+        Worker processes (0: this process).
 
     Returns
     -------
@@ -106,8 +105,8 @@ def montecarlo_run_time_s(samples: int, steps_per_sample: int, controller: str,
     """
     per = MONTECARLO_SECONDS_PER_STEP.get(controller, 1.3e-6) * steps_per_sample
     if workers <= 0:
-        return samples * per / 1.6
-    parallel = workers if workers == 1 else 0.85 * workers   # measured 1.64-1.70x on 2 cores
+        return samples * per
+    parallel = workers if workers == 1 else 0.83 * workers   # measured 1.66-1.88x on 2 cores
     return CLUSTER_START_S + samples * per / parallel
 
 

@@ -40,6 +40,7 @@ __all__ = ["MonteCarloRun", "run_montecarlo", "problem_fingerprint", "ProgressSi
 ProgressSink = Callable[[int, int, str], None]
 _IN_FLIGHT_PER_WORKER = 3
 _WORKER_TRIM_THRESHOLD = 256 * 2**20   # bytes of free heap a worker keeps
+_WORKER_MMAP_THRESHOLD = 64 * 2**20     # arrays below this come from the heap, not mmap
 
 
 class ClusterError(ElevdesignError):
@@ -210,8 +211,13 @@ def _run_on_dask(problem: Problem, controller: str, seed: int, todo: list[tuple[
             # Dask's nannies set MALLOC_TRIM_THRESHOLD_=64 KiB against fragmentation; the
             # ride simulation frees and reallocates multi-MB arrays every sample, and handing
             # them back to the OS each time doubled its cost (measured 38 -> 67 ms a sample).
+            # Setting any malloc threshold also fixes glibc's mmap threshold at 128 KiB (every
+            # large array then a fresh mapping, page-faulted anew): raise both (measured in a
+            # worker: 29 ms a sample with the trim threshold alone, 18.7 ms with both).
             with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_":
-                                  _WORKER_TRIM_THRESHOLD}), _workers_ignore_sigint():
+                                  _WORKER_TRIM_THRESHOLD,
+                                  "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_":
+                                  _WORKER_MMAP_THRESHOLD}), _workers_ignore_sigint():
                 cluster = LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True,
                     dashboard_address=":0" if importlib.util.find_spec("bokeh") else None,
