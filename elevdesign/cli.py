@@ -261,7 +261,8 @@ def _run_montecarlo(args: argparse.Namespace, argv: Sequence[str], problem: Prob
         print(f"{name}: mean {m.mean.value:.2f}, P95 {q.value:.2f} ({q.low:.2f} .. {q.high:.2f})")
     print(f"wrote {Path(args.out) / 'REPORT.md'} and {len(written)} more files "
           f"({report.run.computed_chunks} chunks computed, {report.run.resumed_chunks} resumed, "
-          f"{report.run.wall_time_s:.1f} s on {report.run.engine})")
+          f"{report.run.wall_time_s:.1f} s, "
+          f"{'in this process' if report.run.engine == 'in-process' else report.run.engine})")
     return 0
 
 

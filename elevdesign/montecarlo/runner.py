@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ElevdesignError, ModelError
+from ..errors import ElevdesignError, Interrupted, ModelError
 from ..interrupts import raise_if_stopped
 from ..problem.specs import Problem
 from ..resources import check_run_time, format_duration, montecarlo_run_time_s
@@ -272,10 +272,13 @@ def _run_on_dask(problem: Problem, controller: str, seed: int, todo: list[tuple[
             report(finished, samples, "")
             if pending:
                 submit(pending.pop(0))
-    except BaseException:
+    except BaseException as exc:
         # stopped or failed: do not wait for the workers' graceful shutdown (their finished
-        # chunks are on disk; what they were computing is lost and recomputed on resume)
-        _close(client, cluster, timeout_s=0.5)
+        # chunks are on disk; what they were computing is lost and recomputed on resume). A
+        # stop ends the command: Dask's loggers stay quiet for the rest of the process (its
+        # event-loop thread reports the broken comms a moment later)
+        _close(client, cluster, timeout_s=0.5,
+               stay_quiet=isinstance(exc, (Interrupted, KeyboardInterrupt)))
         raise
     _close(client, cluster, timeout_s=10.0)
     return engine, dashboard
@@ -296,9 +299,27 @@ def _workers_ignore_sigint() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
 
 
-def _close(client: Any, cluster: Any, timeout_s: float) -> None:
+def _close(client: Any, cluster: Any, timeout_s: float, stay_quiet: bool = False) -> None:
     """Close the client and the embedded cluster (its worker processes) within about
-    ``timeout_s``."""
+    ``timeout_s``; a short timeout (a stop or a failure) kills the workers and keeps Dask's
+    loggers quiet meanwhile (their comms break mid-message, which Dask logs as errors with
+    tracebacks), and afterwards too with ``stay_quiet``."""
+    if timeout_s < 1.0:
+        quiet = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
+        levels = [lg.level for lg in quiet]
+        for lg in quiet:
+            lg.setLevel(logging.CRITICAL + 1)
+        try:
+            _close_now(client, cluster, timeout_s)
+        finally:
+            if not stay_quiet:
+                for lg, level in zip(quiet, levels, strict=True):
+                    lg.setLevel(level)
+        return
+    _close_now(client, cluster, timeout_s)
+
+
+def _close_now(client: Any, cluster: Any, timeout_s: float) -> None:
     try:
         client.close(timeout=timeout_s)
     except Exception:

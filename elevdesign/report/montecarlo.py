@@ -85,9 +85,10 @@ def render_montecarlo(rep: MonteCarloReport, population: dict, files: list[str])
              f"Problem file `{rep.source}`, controller **{rep.controller}**, "
              f"**{s.n_samples} samples** (installations x trips) of the ride "
              f"`{population['scenario']}` ({population['duration_s']:g} s each at "
-             f"{population['dt_s']:g} s), seed {r.identity.seed}. Computed on {r.engine}: "
-             f"{r.computed_chunks} chunks this run, {r.resumed_chunks} from an earlier run, "
-             f"{r.wall_time_s:.1f} s.", "",
+             f"{population['dt_s']:g} s), seed {r.identity.seed}. Computed "
+             f"{'in this process' if r.engine == 'in-process' else 'on ' + r.engine}: "
+             f"{_chunks(r.computed_chunks)} this run, {_chunks(r.resumed_chunks)} from an "
+             f"earlier run, {r.wall_time_s:.1f} s.", "",
              "## Verdict", "",
              f"- **{p.value:.1%}** of trips exceed the comfort threshold "
              f"(A95 > {rep.comfort_threshold_mg:g} mg in x or y); {conf} interval "
@@ -145,6 +146,10 @@ def render_montecarlo(rep: MonteCarloReport, population: dict, files: list[str])
               "design's stroke budget treat the static load cases in full).",
               "", "## Files", ""] + [f"- `{f}`" for f in files] + [""]
     return "\n".join(lines)
+
+
+def _chunks(n: int) -> str:
+    return f"{n} chunk" + ("" if n == 1 else "s")
 
 
 def _ranked_factors(rep: MonteCarloReport) -> list[str]:
