@@ -24,6 +24,21 @@ def paper_plant(paper):
     return build_plant(paper, 0.0)
 
 
+def process_group_ends(pgid: int, seconds: float) -> bool:
+    """Whether every process of the group ``pgid`` is gone within ``seconds``."""
+    import os
+    import time
+
+    deadline = time.perf_counter() + seconds
+    while time.perf_counter() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.05)
+    return False
+
+
 def short_problem(seconds: float = 5.0, extra: tuple[str, ...] = ()):
     """The paper problem with a shorter simulation (fast tests)."""
     return load_problem(PAPER, [f"simulation.duration_s={seconds}", *extra])

@@ -15,7 +15,7 @@ import pytest
 
 from elevdesign.cli import main
 
-from .conftest import PAPER
+from .conftest import PAPER, process_group_ends
 
 SHORT = ["--set", "simulation.duration_s=2"]
 
@@ -151,15 +151,8 @@ def test_ctrl_c_stops_the_optimiser_and_its_side_process(tmp_path):
     assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("elevdesign: stopped")
     assert "WARNING" not in err                        # CasADi's interrupt notice is not passed on
     assert not out.exists()
-    deadline = time.perf_counter() + 3.0               # the group is gone (multiprocessing's
-    while time.perf_counter() < deadline:              # resource tracker ends last)
-        try:
-            os.killpg(proc.pid, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.05)
-    else:
-        pytest.fail("a process of the design outlived it")
+    # the group is gone (multiprocessing's resource tracker ends last)
+    assert process_group_ends(proc.pid, 3.0), "a process of the design outlived it"
 
 
 def _problem_file(tmp_path, transform):

@@ -29,7 +29,7 @@ from elevdesign.montecarlo.statistics import (
 from elevdesign.montecarlo.store import StudyMismatchError
 from elevdesign.sim.excitation import ride_realisations
 
-from .conftest import PAPER
+from .conftest import PAPER, process_group_ends
 
 #: a small, fast study: 6 s rides (every sample still a full, exact ride of that length)
 SMALL = ["montecarlo.duration_s=6", "montecarlo.chunk_size=3", "montecarlo.bootstrap_resamples=200"]
@@ -401,15 +401,7 @@ def test_ctrl_c_stops_a_study_at_once_and_keeps_its_chunks(tmp_path):
     assert proc.returncode == 130
     assert "Traceback" not in err and "KeyboardInterrupt" not in err
     assert err.strip().splitlines()[-1].startswith("elevdesign: stopped by SIGINT")
-    deadline = time.perf_counter() + 5.0
-    while time.perf_counter() < deadline:
-        try:
-            os.killpg(proc.pid, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.05)
-    else:
-        pytest.fail("a worker outlived the study")
+    assert process_group_ends(proc.pid, 5.0), "a worker outlived the study"
     done = len(list((out / "chunks").glob("chunk_*.parquet")))
     assert 2 <= done < 40
     problem = _problem(*(s for s in SMALL if "chunk" not in s), "montecarlo.chunk_size=1")

@@ -18,6 +18,7 @@ The figures of a sample (one row):
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -31,7 +32,7 @@ from ..model.plant import build_plants, car_parameters
 from ..model.signals import at_shoe
 from ..problem.choices import MONTECARLO_CONTROLLERS
 from ..problem.specs import Problem
-from ..sim.excitation import Excitation, ride
+from ..sim.excitation import Excitation, ride, time_grid
 from ..sim.paired import paired_runs
 from ..sim.paired_closed_loop import closed_loop_paired_runs
 from ..units import MG_M_S2
@@ -61,12 +62,6 @@ def metric_columns(problem: Problem, controller: str) -> tuple[str, ...]:
         cols += [f"peak_force_{ax}{i}_N" for ax, i in problem.actuator.locations]
         cols += ["saturated_fraction"]
     return tuple(cols)
-
-
-def _time_grid(problem: Problem) -> np.ndarray:
-    dt = problem.simulation.dt_s
-    n = int(round(problem.montecarlo.duration_s / dt))
-    return np.arange(n + 1) * dt
 
 
 def _sample_excitation(problem: Problem, pop: Population, draws: dict[str, np.ndarray], j: int,
@@ -139,7 +134,7 @@ def evaluate_samples(problem: Problem, controller: str, indices: Sequence[int], 
     pop = population(problem)
     draws = draw_samples(pop, seed, indices)
     n = len(indices)
-    time_s = _time_grid(problem)
+    time_s = time_grid(replace(problem.simulation, duration_s=problem.montecarlo.duration_s))
     dt = float(time_s[1] - time_s[0])
     params = [_parameters(problem, draws, j) for j in range(n)]
     active = controller != "passive"

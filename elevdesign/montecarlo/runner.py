@@ -31,7 +31,7 @@ from ..problem.specs import Problem
 from ..resources import check_run_time, format_duration, montecarlo_run_time_s
 from ..run_output import package_version
 from .evaluate import MONTECARLO_CONTROLLERS, evaluate_samples
-from .population import population
+from .population import Population, population
 from .store import StudyIdentity, StudyStore, chunk_plan
 
 __all__ = ["MonteCarloRun", "run_montecarlo", "problem_fingerprint", "ProgressSink"]
@@ -90,8 +90,7 @@ def problem_fingerprint(problem: Problem) -> str:
     return hashlib.sha256(repr(dataclasses.replace(problem, source="")).encode()).hexdigest()
 
 
-def _population_record(problem: Problem) -> dict[str, Any]:
-    pop = population(problem)
+def _population_record(problem: Problem, pop: Population) -> dict[str, Any]:
     return {"scenario": pop.scenario_name, "ride": dataclasses.asdict(pop.ride),
             "spreads": dataclasses.asdict(pop.spec), "duration_s": pop.spec.duration_s,
             "dt_s": problem.simulation.dt_s}
@@ -149,11 +148,11 @@ def run_montecarlo(problem: Problem, out: str | Path, *, samples: int | None = N
         raise ModelError(f"--seed {seed}: allowed 0 .. {2**32 - 1}")
     if scheduler is None and not 0 <= workers <= 64:
         raise ModelError(f"--workers {workers}: allowed 0 (this process) .. 64")
-    population(problem)                        # refuse a bad population before any work
+    pop = population(problem)                  # refuse a bad population before any work
     steps = int(round(mc.duration_s / problem.simulation.dt_s))
+    effective_workers = workers if scheduler is None else 2     # a remote cluster: assumed 2
     if max_time_s is not None:
-        check_run_time(montecarlo_run_time_s(samples, steps, controller,
-                                             workers if scheduler is None else 2),
+        check_run_time(montecarlo_run_time_s(samples, steps, controller, effective_workers),
                        f"a study of {samples} samples of {mc.duration_s:g} s", "--samples, "
                        "montecarlo.duration_s or simulation.dt_s (or add workers)", max_time_s)
     identity = StudyIdentity(problem_sha256=problem_fingerprint(problem), controller=controller,
@@ -162,15 +161,13 @@ def run_montecarlo(problem: Problem, out: str | Path, *, samples: int | None = N
     store = StudyStore(out)
     store.start(identity, resume, {"command_line": list(command_line),
                                    "problem_source": problem.source,
-                                   "population": _population_record(problem)})
+                                   "population": _population_record(problem, pop)})
     plan = chunk_plan(samples, mc.chunk_size)
     done = store.done()
     todo = [c for c in plan if c not in done]
     report = progress or (lambda _d, _t, _m: None)
     finished = samples - sum(c for _, c in todo)
-    estimate = montecarlo_run_time_s(samples - finished, steps, controller,
-                                     0 if scheduler is None and workers == 0 else
-                                     (workers if scheduler is None else 2))
+    estimate = montecarlo_run_time_s(samples - finished, steps, controller, effective_workers)
     if todo:
         report(finished, samples, f"{samples - finished} samples to ride, about "
                                   f"{format_duration(estimate)} (estimate for a 2-core machine)")

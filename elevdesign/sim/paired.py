@@ -21,7 +21,7 @@ from ..model.car_model import RAIL_INPUTS
 from ..model.plant import Plant
 from .excitation import Excitation
 from .recursion import modal_history_inplace
-from .results import SimulationResult, check_finite
+from .results import SimulationResult, check_run_finite
 from .simulator import _modal, check_batch, decoupled_blocks, input_array, simulate
 
 __all__ = ["simulate_paired", "paired_runs"]
@@ -73,12 +73,7 @@ def paired_runs(plants: Sequence[Plant], excitations: Sequence[Excitation], *,
                 y[:, fed] += u @ D[fed].T
         else:
             y = simulate(plant, exc, store_states=False).outputs[0, 0][:, rows]
-        bad = ~np.isfinite(y)
-        if bad.any():
-            k, j = np.argwhere(bad)[0]
-            raise ModelError(f"simulate_paired: run {r} ({exc.name!r}): {names[j]} is "
-                             f"non-finite from t = {exc.time_s[k]:.6g} s")
-        yield r, y
+        yield r, check_run_finite(y, names, exc.time_s, f"run {r} ({exc.name!r})")
 
 
 def simulate_paired(plants: Sequence[Plant], excitations: Sequence[Excitation], *,
@@ -103,20 +98,18 @@ def simulate_paired(plants: Sequence[Plant], excitations: Sequence[Excitation], 
     -------
     SimulationResult
         One case per run and one scenario axis of length 1: ``outputs[i, 0, k, j]``.
-        ``inputs`` holds each run's own inputs.
+        ``inputs`` holds each run's own inputs. Every run is checked finite as it ends.
     """
     plants, excitations = list(plants), list(excitations)
-    first = plants[0] if plants else None
     out = [y for _, y in paired_runs(plants, excitations, outputs=outputs)]
+    first = plants[0]
     names = tuple(first.output_names if outputs is None else outputs)
     u = np.stack([input_array(first, [e], None)[0] for e in excitations])
     labels = tuple(case_labels) if case_labels is not None else tuple(e.name for e in excitations)
-    result = SimulationResult(time_s=excitations[0].time_s.copy(), outputs=np.stack(out)[:, None],
-                              inputs=u[:, None], states=None, output_names=names,
-                              input_names=first.input_names, state_names=first.state_names,
-                              case_labels=labels, scenario_names=("paired",))
-    check_finite(result)
-    return result
+    return SimulationResult(time_s=excitations[0].time_s.copy(), outputs=np.stack(out)[:, None],
+                            inputs=u[:, None], states=None, output_names=names,
+                            input_names=first.input_names, state_names=first.state_names,
+                            case_labels=labels, scenario_names=("paired",))
 
 
 def _run_modal_blocks(plant: Plant, C: np.ndarray, blocks: list[np.ndarray], u: np.ndarray,

@@ -27,6 +27,7 @@ from .closed_loop import command_names
 from .controller import Controller
 from .excitation import Excitation
 from .recursion import static_feedback_history_inplace
+from .results import check_run_finite
 from .simulator import _modal, check_batch, input_array
 
 __all__ = ["closed_loop_paired_runs"]
@@ -146,11 +147,11 @@ def closed_loop_paired_runs(plants: Sequence[Plant], excitations: Sequence[Excit
         work = _Workspace()
         for r in range(R):
             y = _run_static(plan, r, _rails(first, excitations[r], r_idx), K[r], work)
-            yield r, _checked(y, r, plan)
+            yield r, check_run_finite(y, plan.names, plan.time_s, f"run {r}")
         return
     out = _run_stepwise(plan, _inputs(first, excitations, r_idx), controller)
     for r in range(R):
-        yield r, _checked(out[r], r, plan)
+        yield r, check_run_finite(out[r], plan.names, plan.time_s, f"run {r}")
 
 
 def _inputs(plant: Plant, excitations: list[Excitation], r_idx: np.ndarray,
@@ -189,15 +190,6 @@ class _Plan:
     force_limit_N: np.ndarray  # (r,) force limit, N
     time_s: np.ndarray
     names: list
-
-
-def _checked(y: np.ndarray, r: int, plan: _Plan) -> np.ndarray:
-    bad = ~np.isfinite(y)
-    if bad.any():
-        k, c = np.argwhere(bad)[0]
-        raise ModelError(f"closed_loop_paired_runs: run {r}: {plan.names[c]} is non-finite "
-                         f"from t = {plan.time_s[k]:.6g} s")
-    return y
 
 
 def _noise(plan: _Plan, r: int, n_ctrl: int) -> np.ndarray | None:

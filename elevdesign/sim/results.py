@@ -13,7 +13,7 @@ import numpy as np
 from ..atomic_io import write_json_atomic, write_text_atomic
 from ..errors import ModelError
 
-__all__ = ["SimulationResult", "check_finite"]
+__all__ = ["SimulationResult", "check_finite", "check_run_finite"]
 
 
 @dataclass(frozen=True)
@@ -175,3 +175,38 @@ def check_finite(result: SimulationResult) -> None:
                      f"{value} at t = {result.time_s[first]:.6g} s (case {result.case_labels[c]}, "
                      f"scenario {result.scenario_names[s]}); the model is singular or unstable "
                      "at these parameters")
+
+
+def check_run_finite(y: np.ndarray, names: Sequence[str], time_s: np.ndarray, run: str
+                     ) -> np.ndarray:
+    """Refuse one run's outputs (nt, n_signals) with a non-finite value, naming the first
+    signal and time (the streaming simulators' form of :func:`check_finite`).
+
+    Parameters
+    ----------
+    y : numpy.ndarray
+        Outputs (nt, n_signals).
+    names : sequence of str
+        Signal names, one per column.
+    time_s : numpy.ndarray
+        Sample times (nt,), s.
+    run : str
+        Which run, for the message.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``y`` itself.
+
+    Raises
+    ------
+    ModelError
+        ``"... run 3 ('sample_3'): signal delta_x1_m is nan at t = 0.013 s ..."``.
+    """
+    bad = ~np.isfinite(y)
+    if bad.any():
+        k, j = (int(v) for v in np.argwhere(bad)[0])      # row-major: the earliest time
+        raise ModelError(f"the simulation went non-finite: {run}: signal {names[j]} is "
+                         f"{y[k, j]} at t = {time_s[k]:.6g} s; the model is singular or "
+                         "unstable at these parameters")
+    return y
