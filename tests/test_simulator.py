@@ -92,7 +92,11 @@ def test_ride_starts_in_equilibrium():
     exc = step(t, [1, 4], "xy", 0.003, 0.0)
     exc = type(exc)(name="const", time_s=t, rail_m=exc.rail_m, start_at_equilibrium=True)
     res = simulate(plant, exc)
-    assert np.ptp(res.states[0, 0], axis=0).max() < 1e-15
+    # still to round-off: 2,000 steps of the exact discretisation move states of ~1.5e-3 by
+    # a few 1e-15 (3.7e-15 measured on an AMD EPYC's BLAS, < 1e-15 on others); a drift of
+    # the equilibrium would show at the 1e-6 level
+    states = res.states[0, 0]
+    assert np.ptp(states, axis=0).max() < 1e-11 * np.abs(states).max()
     assert abs(res.signal("x_m")[0]) > 1e-4
 
 

@@ -142,21 +142,28 @@ def evaluate_samples(problem: Problem, controller: str, indices: Sequence[int], 
     plants = build_plants(params, actuators=locations, load_kg=draws["load_kg"])
     delta_rows = [p.signal_matrices(_STROKES)[0] for p in plants]
     static = _static_strokes(params, delta_rows)
-    excs = [_sample_excitation(problem, pop, draws, j, time_s) for j in range(n)]
     outputs = list(_ACC + _STROKES)
     if active:
         outputs += list(motor_force_names(tuple(f"force_{ax}{i}_N" for ax, i in locations)))
         ctrl = pd_controller(problem) if controller == "pd" else skyhook_controller(problem)
-        sensors = sensor_model(problem)
-        runs = closed_loop_paired_runs(
-            plants, excs, ctrl, actuator=actuator_model(problem), sensors=sensors,
-            outputs=outputs, noise_seeds=[int(s) for s in draws["noise_seed"]],
-            noise_scales=draws["sensor_noise_scale"], force_limits_N=draws["force_limit_N"])
-    else:
-        runs = paired_runs(plants, excs, outputs=outputs)
+        sensors, actuator = sensor_model(problem), actuator_model(problem)
+
+    def run(j: int) -> np.ndarray:
+        # one sample at a time, its rails made just before its run: the ride's arrays stay
+        # in the core's cache (a chunk's rails made up front went through memory, twice)
+        exc = _sample_excitation(problem, pop, draws, j, time_s)
+        if not active:
+            return next(paired_runs(plants[j:j + 1], [exc], outputs=outputs))[1]
+        return next(closed_loop_paired_runs(
+            plants[j:j + 1], [exc], ctrl, actuator=actuator, sensors=sensors, outputs=outputs,
+            noise_seeds=[int(draws["noise_seed"][j])],
+            noise_scales=draws["sensor_noise_scale"][j:j + 1],
+            force_limits_N=draws["force_limit_N"][j:j + 1]))[1]
+
     rows = np.empty((n, len(metric_columns(problem, controller))))
     ns = len(_STROKES)
-    for j, y in runs:
+    for j in range(n):
+        y = run(j)
         strokes = np.abs(y[:, 2:2 + ns] + static[j]).max(axis=0)
         row = _ride_figures(y[:, :2], dt) + list(strokes) + [float(strokes.max())]
         if active:

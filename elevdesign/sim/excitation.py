@@ -225,7 +225,7 @@ def ride(time_s: np.ndarray, scenario: RideScenario, shoe_spacing_m: float,
     for ax in ("x", "y"):
         for shoe, side, s in ((1, "left", s_top), (2, "left", s_bottom),
                               (3, "right", s_top), (4, "right", s_bottom)):
-            rail[:, RAIL_INPUTS.index(f"rail_{ax}{shoe}_m")] = profiles[f"{side}_{ax}"](s)
+            profiles[f"{side}_{ax}"](s, out=rail[:, RAIL_INPUTS.index(f"rail_{ax}{shoe}_m")])
     return Excitation(name=name, time_s=time_s, rail_m=rail, start_at_equilibrium=True)
 
 

@@ -26,7 +26,7 @@ from .simulator import _modal, check_batch, decoupled_blocks, input_array, simul
 
 __all__ = ["simulate_paired", "paired_runs"]
 
-_TIME_CHUNK = 2048  # samples per stretch of the modal recursion
+_TIME_CHUNK = 4096  # samples per stretch of the modal recursion
 
 
 def paired_runs(plants: Sequence[Plant], excitations: Sequence[Excitation], *,

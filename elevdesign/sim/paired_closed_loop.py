@@ -26,13 +26,14 @@ from ..model.sensors import SensorModel
 from .closed_loop import command_names
 from .controller import Controller
 from .excitation import Excitation
-from .recursion import static_feedback_history_inplace
+from .recursion import StaticFeedbackLoop
 from .results import check_run_finite
 from .simulator import _modal, check_batch, input_array
 
 __all__ = ["closed_loop_paired_runs"]
 
 _CHUNK = 1000  # simulation steps per stretch (rail forcing and history held in memory)
+_STATIC_STRETCH = 4096  # steps per stretch of the compiled static-feedback loop (cache-sized)
 
 
 def closed_loop_paired_runs(plants: Sequence[Plant], excitations: Sequence[Excitation],
@@ -223,7 +224,10 @@ class _Workspace:
 
 def _run_static(plan: _Plan, r: int, ur: np.ndarray, K: np.ndarray, work: _Workspace
                 ) -> np.ndarray:
-    """One run under static output feedback, in the compiled loop; ``ur`` its rail inputs."""
+    """One run under static output feedback, in the compiled loop; ``ur`` its rail inputs.
+
+    The run goes in stretches of ``_STATIC_STRETCH`` steps: each stretch's forcing is made
+    just before the loop runs it and read out just after, while it is in the core's cache."""
     nk, f_idx, r_idx = plan.nk, plan.f_idx, plan.r_idx
     nt, nf = ur.shape[0], f_idx.size
     Bm, Cw, Dm = plan.Bm[r], plan.Cw[r], plan.Dm[r]
@@ -231,24 +235,32 @@ def _run_static(plan: _Plan, r: int, ur: np.ndarray, K: np.ndarray, work: _Works
     # complex forcing from one real product: [Re B, Im B] interleaved = complex layout
     Bri = np.empty((r_idx.size, n, 2))
     Bri[..., 0], Bri[..., 1] = Bm[:, r_idx].real.T, Bm[:, r_idx].imag.T
-    g = work.get("g", (nt, n), np.complex128)
-    np.matmul(ur, Bri.reshape(r_idx.size, 2 * n), out=g.view(np.float64))
-    d_rail = np.matmul(ur, Dm[:, r_idx].T, out=work.get("d_rail", (nt, Dm.shape[0])))
-    n_ctrl = -(-nt // plan.n_hold)
-    applied, commands = static_feedback_history_inplace(
-        plan.mu[r], g, Bm[:, f_idx].T, Cw[nk:], d_rail, Dm[:, f_idx].T, K,
-        plan.force_limit_N[r], plan.n_hold, plan.delay, _noise(plan, r, n_ctrl), plan.xi0[r],
-        applied=work.get("applied", (nt, nf)), commands=work.get("commands", (nt, nf)))
+    Bri = Bri.reshape(r_idx.size, 2 * n)
+    Dm_rail = np.ascontiguousarray(Dm[:, r_idx].T)
+    loop = StaticFeedbackLoop(plan.mu[r], Bm[:, f_idx].T, Cw[nk:], Dm[:, f_idx].T, K,
+                              plan.force_limit_N[r], plan.n_hold, plan.delay,
+                              _noise(plan, r, -(-nt // plan.n_hold)), nt, plan.xi0[r])
     Ck = Cw[:nk]
     Cri = np.empty((n, 2, nk))                  # Re(h C') = [Re h, Im h] @ [Re C'; -Im C']
     Cri[:, 0], Cri[:, 1] = Ck.real.T, -Ck.imag.T
+    Cri = Cri.reshape(2 * n, nk)
     Dk = plan.Dk[r]
-    y = work.get("y", (nt, nk + nf))
-    ys = y[:, :nk]
-    np.matmul(g.view(np.float64), Cri.reshape(2 * n, nk), out=ys)
-    ys += np.matmul(ur, Dk[:, r_idx].T, out=work.get("y_rail", (nt, nk)))
-    ys += np.matmul(applied, Dk[:, f_idx].T, out=work.get("y_force", (nt, nk)))
-    y[:, nk:] = commands
+    Dk_rail, Dk_force = np.ascontiguousarray(Dk[:, r_idx].T), np.ascontiguousarray(Dk[:, f_idx].T)
+    y = np.empty((nt, nk + nf))                 # the caller's: not reused
+    stretch = min(nt, _STATIC_STRETCH)
+    g_buf = work.get("g", (stretch, n), np.complex128)
+    extra = work.get("y_extra", (stretch, nk))
+    applied = work.get("applied", (stretch, nf))
+    for k0 in range(0, nt, stretch):
+        k1 = min(nt, k0 + stretch)
+        T = k1 - k0
+        g, u = g_buf[:T], ur[k0:k1]
+        np.matmul(u, Bri, out=g.view(np.float64))
+        loop.advance(g, u @ Dm_rail, applied[:T], y[k0:k1, nk:])
+        ys = y[k0:k1, :nk]
+        np.matmul(g.view(np.float64), Cri, out=ys)
+        ys += np.matmul(u, Dk_rail, out=extra[:T])
+        ys += np.matmul(applied[:T], Dk_force, out=extra[:T])
     return y
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.fft import irfft, next_fast_len
 
 __all__ = ["PowerLawPSD", "RailProfile", "synthesize_profile"]
@@ -71,15 +72,43 @@ class RailProfile:
     section_length_m: float
     section_offsets_m: np.ndarray
 
-    def __call__(self, s_m: np.ndarray) -> np.ndarray:
-        """Profile at positions ``s_m`` (m): linear interpolation of the smooth part
-        plus the (exact, step-wise) section offsets."""
-        s = np.asarray(s_m, float)
-        grid = self.start_m + self.spacing_m * np.arange(self.smooth_m.size)
-        smooth = np.interp(s, grid, self.smooth_m)
-        section = np.floor((s - self.start_m) / self.section_length_m).astype(int)
-        section = np.clip(section, 0, self.section_offsets_m.size - 1)
-        return smooth + self.section_offsets_m[section]
+    def __call__(self, s_m: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Profile at positions ``s_m`` (m): linear interpolation of the smooth part on its
+        uniform grid (held at the end values outside it, as :func:`numpy.interp`) plus the
+        (exact, step-wise) section offsets.
+
+        Parameters
+        ----------
+        s_m : numpy.ndarray
+            Positions, m (1-D).
+        out : numpy.ndarray, optional
+            A float64 view (for example a column of a ride's rail array) to write into.
+        """
+        s = np.ascontiguousarray(s_m, float).ravel()
+        out = np.empty(s.size) if out is None else out
+        _sample_profile(self.smooth_m, self.start_m, self.spacing_m, self.section_length_m,
+                        self.section_offsets_m, s, out)
+        return out
+
+
+@njit(cache=True, nogil=True)
+def _sample_profile(smooth, start, spacing, section_length, offsets, s, out
+                    ) -> None:  # pragma: no cover - compiled
+    last = smooth.size - 1
+    n_sections = offsets.size
+    for k in range(s.size):
+        t = (s[k] - start) / spacing
+        if t <= 0.0:
+            value = smooth[0]
+        elif t >= last:
+            value = smooth[last]
+        else:
+            j = int(t)
+            frac = t - j
+            value = smooth[j] + frac * (smooth[j + 1] - smooth[j])
+        section = int(np.floor((s[k] - start) / section_length))
+        section = min(max(section, 0), n_sections - 1)
+        out[k] = value + offsets[section]
 
 
 def synthesize_profile(start_m: float, length_m: float, spacing_m: float, psd: PowerLawPSD,
@@ -105,9 +134,13 @@ def synthesize_profile(start_m: float, length_m: float, spacing_m: float, psd: P
     n = int(np.ceil(span / spacing_m)) + 1
     n += n % 2
     dn = 1.0 / (n * spacing_m)
-    freqs = np.arange(n // 2 + 1) * dn
-    amplitude = np.sqrt(2.0 * psd(freqs) * dn)
-    phases = rng.uniform(0.0, 2.0 * np.pi, freqs.size)
+    n_freqs = n // 2 + 1
+    phases = rng.uniform(0.0, 2.0 * np.pi, n_freqs)    # one phase per frequency, band or not
+    # only the band's frequencies carry amplitude (a few hundred of ~10^4): the rest stay 0
+    lo = max(1, int(np.floor(psd.min_cycles_per_m / dn)))
+    hi = min(n_freqs - 2, int(np.ceil(psd.max_cycles_per_m / dn)))  # n_freqs - 1: Nyquist
+    band = np.arange(lo, hi + 1)
+    amplitude = np.sqrt(2.0 * psd(band * dn) * dn)
     # The profile is the trigonometric polynomial of these n coefficients. It is sampled on
     # a grid of n_fast >= n points over the same period (the spectrum zero-padded): the same
     # function on a slightly finer grid, with an FFT length of small prime factors only
@@ -116,9 +149,8 @@ def synthesize_profile(start_m: float, length_m: float, spacing_m: float, psd: P
     while n_fast % 2:                    # an even length keeps the layout of the n-point grid
         n_fast = next_fast_len(n_fast + 1, real=True)
     coeffs = np.zeros(n_fast // 2 + 1, complex)
-    coeffs[:freqs.size] = 0.5 * n_fast * amplitude * np.exp(1j * phases)
-    coeffs[0] = 0.0
-    coeffs[freqs.size - 1] = 0.0  # the Nyquist term of n would be a real cosine only; dropped
+    # the constant term and the Nyquist term of n (a real cosine only) stay 0
+    coeffs[band] = 0.5 * n_fast * amplitude * np.exp(1j * phases[band])
     smooth = irfft(coeffs, n=n_fast)
     sections = int(np.ceil(length_m / section_length_m)) + 1
     offsets = rng.normal(0.0, joint_offset_rms_m, sections) if joint_offset_rms_m > 0 \

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["modal_history_inplace", "static_feedback_history_inplace"]
+__all__ = ["StaticFeedbackLoop", "modal_history_inplace", "static_feedback_history_inplace"]
 
 
 @njit(cache=True, nogil=True)
@@ -65,16 +65,14 @@ def modal_history_inplace(mu: np.ndarray, forcing: np.ndarray, xi0: np.ndarray) 
 
 @njit(cache=True, nogil=True, fastmath=False)
 def _static_feedback(mu_re, mu_im, g, Bf_re, Bf_im, Kc_re, Kc_im, k_rail, Kf, k_noise, limit,
-                     n_hold, delay, x_re, x_im, applied, commands):  # pragma: no cover
+                     n_hold, delay, k_start, x_re, x_im, ring, wanted, force, command, applied,
+                     commands):  # pragma: no cover - compiled
     T, n = g.shape[0], mu_re.size
     nf = Bf_re.shape[0]
-    ring = np.zeros((delay + 1, nf))
-    wanted = np.zeros(nf)
-    force = np.zeros(nf)
-    command = np.zeros(nf)
-    j = 0
     for k in range(T):
-        if k % n_hold == 0:
+        kg = k_start + k                      # step of the whole run
+        if kg % n_hold == 0:
+            j = kg // n_hold                  # controller sample of the whole run
             for c in range(nf):
                 acc = k_rail[k, c] + k_noise[j, c]
                 for m in range(n):
@@ -90,7 +88,6 @@ def _static_feedback(mu_re, mu_im, g, Bf_re, Bf_im, Kc_re, Kc_im, k_rail, Kf, k_
             for c in range(nf):
                 command[c] = wanted[c]
                 force[c] = min(max(wanted[c], -limit), limit)
-            j += 1
         for f in range(nf):
             applied[k, f] = force[f]
             commands[k, f] = command[f]
@@ -106,14 +103,10 @@ def _static_feedback(mu_re, mu_im, g, Bf_re, Bf_im, Kc_re, Kc_im, k_rail, Kf, k_
             x_re[m], x_im[m] = new_re, new_im
 
 
-def static_feedback_history_inplace(mu: np.ndarray, forcing: np.ndarray, BfT: np.ndarray,
-                                    CmW: np.ndarray, d_rail: np.ndarray, DmT_f: np.ndarray,
-                                    K: np.ndarray, force_limit_N: float, n_hold: int,
-                                    delay: int, noise: np.ndarray | None, xi0: np.ndarray,
-                                    applied: np.ndarray | None = None,
-                                    commands: np.ndarray | None = None
-                                    ) -> tuple[np.ndarray, np.ndarray]:
-    """One closed-loop run of a modal plant under static output feedback ``f = K y``.
+class StaticFeedbackLoop:
+    """A closed-loop run of a modal plant under static output feedback ``f = K y``, advanced
+    stretch by stretch (so that a caller can make each stretch's forcing just before it runs,
+    while it is in the core's cache).
 
     Every ``n_hold`` steps the measurement ``y = Re(CmW xi) + d_rail[k] + DmT_f' f + noise``
     (then delayed by ``delay`` controller samples, zeros until the first arrives) gives the
@@ -121,6 +114,92 @@ def static_feedback_history_inplace(mu: np.ndarray, forcing: np.ndarray, BfT: np
     ``xi <- mu xi + g[k] + BfT' f``. The law is linear before the clip, so the loop forms
     ``K y`` directly from ``K CmW`` (and delays the product): the same numbers with the
     measurement's size out of the inner loop.
+
+    Parameters
+    ----------
+    mu : numpy.ndarray
+        Modal poles (n,), complex.
+    BfT : numpy.ndarray
+        Modal input of the force commands (nf, n), complex.
+    CmW : numpy.ndarray
+        Measured signals' modal weights (nm, n), complex (pairs counted twice).
+    DmT_f : numpy.ndarray
+        Force feed-through of the measured signals (nf, nm).
+    K : numpy.ndarray
+        Feedback gain (nf, nm), N per measurement unit.
+    force_limit_N : float
+        Saturation, N (``inf`` for none).
+    n_hold : int
+        Simulation steps per controller sample.
+    delay : int
+        Measurement delay, controller samples.
+    noise : numpy.ndarray or None
+        Measurement noise per controller sample of the whole run (n_ctrl, nm); None: none.
+    n_steps : int
+        Steps of the whole run (``noise`` must cover its ``ceil(n_steps / n_hold)`` samples).
+    xi0 : numpy.ndarray
+        Modal state at sample 0 (n,).
+    """
+
+    def __init__(self, mu: np.ndarray, BfT: np.ndarray, CmW: np.ndarray, DmT_f: np.ndarray,
+                 K: np.ndarray, force_limit_N: float, n_hold: int, delay: int,
+                 noise: np.ndarray | None, n_steps: int, xi0: np.ndarray) -> None:
+        c = np.ascontiguousarray
+        nf = BfT.shape[0]
+        n_ctrl = -(-int(n_steps) // int(n_hold))
+        if noise is not None and noise.shape[0] < n_ctrl:
+            raise ValueError("noise has fewer rows than controller samples")
+        self._K = np.asarray(K, float)
+        Kc = self._K @ CmW
+        mu = np.asarray(mu, np.complex128)
+        xi = np.asarray(xi0, np.complex128)
+        self._fixed = (c(mu.real), c(mu.imag))
+        self._force_input = (c(BfT.real), c(BfT.imag), c(Kc.real), c(Kc.imag))
+        self._k_noise = np.zeros((n_ctrl, nf)) if noise is None else c(noise @ self._K.T)
+        self._Kf = c(self._K @ DmT_f.T)
+        self._limit, self._n_hold, self._delay = float(force_limit_N), int(n_hold), int(delay)
+        self._n_steps = int(n_steps)
+        self._state = (xi.real.copy(), xi.imag.copy(), np.zeros((self._delay + 1, nf)),
+                       np.zeros(nf), np.zeros(nf), np.zeros(nf))
+        self._k = 0
+
+    def advance(self, forcing: np.ndarray, d_rail: np.ndarray, applied: np.ndarray,
+                commands: np.ndarray) -> None:
+        """Run the next ``T`` steps.
+
+        Parameters
+        ----------
+        forcing : numpy.ndarray
+            Rail forcing of the stretch (T, n), complex128, C-contiguous; overwritten with
+            the history xi[k] (the state at each step, before that step's forcing acts).
+        d_rail : numpy.ndarray
+            Rail feed-through of the measured signals over the stretch (T, nm).
+        applied, commands : numpy.ndarray
+            (T, nf) buffers: the applied (clipped) force and the command at each step.
+        """
+        if forcing.dtype != np.complex128 or not forcing.flags.c_contiguous:
+            raise ValueError("forcing must be a C-contiguous complex128 array (T, n)")
+        T = forcing.shape[0]
+        if self._k + T > self._n_steps:
+            raise ValueError(f"the run has {self._n_steps} steps; {self._k} are done and "
+                             f"{T} more were given")
+        x_re, x_im, ring, wanted, force, command = self._state
+        _static_feedback(*self._fixed, forcing.view(np.float64), *self._force_input,
+                         np.ascontiguousarray(d_rail @ self._K.T), self._Kf, self._k_noise,
+                         self._limit, self._n_hold, self._delay, self._k, x_re, x_im, ring,
+                         wanted, force, command, applied, commands)
+        self._k += T
+
+
+def static_feedback_history_inplace(mu: np.ndarray, forcing: np.ndarray, BfT: np.ndarray,
+                                    CmW: np.ndarray, d_rail: np.ndarray, DmT_f: np.ndarray,
+                                    K: np.ndarray, force_limit_N: float, n_hold: int,
+                                    delay: int, noise: np.ndarray | None, xi0: np.ndarray,
+                                    applied: np.ndarray | None = None,
+                                    commands: np.ndarray | None = None
+                                    ) -> tuple[np.ndarray, np.ndarray]:
+    """One whole closed-loop run of a modal plant under static output feedback ``f = K y``:
+    a :class:`StaticFeedbackLoop` advanced over the run at once.
 
     Parameters
     ----------
@@ -156,22 +235,10 @@ def static_feedback_history_inplace(mu: np.ndarray, forcing: np.ndarray, BfT: np
     tuple of numpy.ndarray
         The applied (clipped) force and the command, each (T, nf).
     """
-    if forcing.dtype != np.complex128 or not forcing.flags.c_contiguous:
-        raise ValueError("forcing must be a C-contiguous complex128 array (T, n)")
     T, nf = forcing.shape[0], BfT.shape[0]
-    n_ctrl = -(-T // n_hold)
-    if noise is not None and noise.shape[0] < n_ctrl:
-        raise ValueError("noise has fewer rows than controller samples")
     applied = np.empty((T, nf)) if applied is None else applied
     commands = np.empty((T, nf)) if commands is None else commands
-    K = np.asarray(K, float)
-    Kc = K @ CmW
-    k_rail = np.ascontiguousarray(d_rail @ K.T)
-    k_noise = np.zeros((n_ctrl, nf)) if noise is None else np.ascontiguousarray(noise @ K.T)
-    xi = np.asarray(xi0, np.complex128)
-    c = np.ascontiguousarray
-    _static_feedback(c(mu.real), c(mu.imag), forcing.view(np.float64), c(BfT.real),
-                     c(BfT.imag), c(Kc.real), c(Kc.imag), k_rail, c(K @ DmT_f.T),
-                     k_noise, float(force_limit_N), int(n_hold), int(delay),
-                     xi.real.copy(), xi.imag.copy(), applied, commands)
+    loop = StaticFeedbackLoop(mu, BfT, CmW, DmT_f, K, force_limit_N, n_hold, delay, noise, T,
+                              xi0)
+    loop.advance(forcing, d_rail, applied, commands)
     return applied, commands
