@@ -183,6 +183,19 @@ def _csv_columns(problem: Problem, args: argparse.Namespace) -> list[str] | None
     return names
 
 
+def _check_quasi_static_columns(problem: Problem, columns: list[str] | None,
+                                load_kg: float | None) -> None:
+    """Refuse, before the run, CSV columns that quasi-static rollers on damped tyres do not
+    define (the plant builder names them and why)."""
+    if columns is None or problem.shoes.roller_model == "inertial":
+        return
+    from .model.car_model import OUTPUT_NAMES
+    from .model.plant import build_plant
+
+    build_plant(problem, load_kg, outputs=[c for c in columns if c in OUTPUT_NAMES],
+                quasi_static_ok=True)
+
+
 def _progress(args: argparse.Namespace) -> Callable[[str], None]:
     """Progress lines on stderr (``elevdesign <command>: ...``), or none with ``--quiet``."""
     if getattr(args, "quiet", False):
@@ -297,6 +310,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         from .report.scenario import write_scenario_run
         from .studies.single_runs import run_scenario
         columns = _csv_columns(problem, args)
+        _check_quasi_static_columns(problem, columns, args.load)
         run = run_scenario(problem, args.scenario, args.load,
                            max_memory_bytes=None if args.max_memory is None
                            else args.max_memory * 2 ** 30)
@@ -307,6 +321,8 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         for name, rq in run.metrics.ride.items():
             print(f"  {name}: A95 p-p = {rq.a95_peak_to_peak_mg:.2f} mg, "
                   f"max p-p = {rq.max_peak_to_peak_mg:.2f} mg (Wd-weighted)")
+        for note in run.notes:
+            print(f"elevdesign: note: {note}", file=sys.stderr)
         _write(stage, lambda d: write_scenario_run(run, d, columns))
         return 0
     if args.command == "static":

@@ -41,9 +41,12 @@ class Mode:
         return asdict(self)
 
 
-def _mass_matrix(plant: Plant) -> np.ndarray:
+def _energy_matrix(plant: Plant) -> np.ndarray:
+    """The matrix that weighs a mode shape: the mass matrix (kinetic energy), or with
+    massless rollers the stiffness matrix (their modes carry no kinetic energy)."""
     params = ca.DM([plant.parameters[name] for name in PARAMETER_NAMES])
-    return np.asarray(build_car_model().matrices_function(params)[0])
+    M, _, K, *_ = build_car_model(rollers=plant.rollers).matrices_function(params)
+    return np.asarray(M if plant.rollers == "inertial" else K)
 
 
 def _localise(vectors: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -72,7 +75,7 @@ def modal_analysis(plant: Plant) -> list[Mode]:
     """
     lam, vec = np.linalg.eig(plant.A)
     n = len(COORDINATES)
-    mass = _mass_matrix(plant)
+    mass = _energy_matrix(plant)
     weights = np.sqrt(np.clip(np.diag(mass), 0, None))
     keep = [k for k in range(lam.size) if lam[k].imag > 0 or abs(lam[k].imag) <= 1e-12 * abs(lam[k])]
     lam, shapes = lam[keep], vec[:n, keep]

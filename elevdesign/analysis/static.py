@@ -235,7 +235,8 @@ def static_case_inputs(problem: Problem, sc: Any, load_kg: float
         mass (5, N and N m), sill point relative to the centre of mass (m) or None).
     """
     offsets = (sc.offset_x_m, sc.offset_y_m) if isinstance(sc, EccentricLoadCase) else (None, None)
-    params = car_parameters(problem, load_kg, offset_x_m=offsets[0], offset_y_m=offsets[1])
+    params = car_parameters(problem, load_kg, offset_x_m=offsets[0], offset_y_m=offsets[1],
+                            quasi_static_ok=True)     # statics: the roller model does not enter
     props = mass_properties(problem.car, problem.load, load_kg, *offsets)
     floor_z = -problem.car.b_m + problem.load.floor_height_above_bottom_shoes_m
     w = np.zeros(len(RAIL_INPUTS))

@@ -48,10 +48,12 @@ from functools import lru_cache
 
 import casadi as ca
 
+from ..problem.choices import ROLLER_MODELS
 from .lagrange import (
     EnergySystem,
     SecondOrderMatrices,
     SymbolicStateSpace,
+    quasi_static_state_space,
     second_order_matrices,
     symbolic_state_space,
 )
@@ -67,7 +69,8 @@ from .signals import (
 
 __all__ = [
     "SHOES", "AXES", "COORDINATES", "PARAMETER_NAMES", "RAIL_INPUTS", "FORCE_INPUTS",
-    "OUTPUT_NAMES", "STATE_NAMES", "BODY_LOADS", "BODY_INPUTS", "RotationSigns", "CarModel",
+    "OUTPUT_NAMES", "STATE_NAMES", "QUASI_STATIC_STATE_NAMES", "ROLLER_MODELS", "BODY_LOADS",
+    "BODY_INPUTS", "RotationSigns", "CarModel",
     "build_car_model", "per_shoe_parameter",
 ]
 
@@ -129,6 +132,13 @@ RAIL_INPUTS: tuple[str, ...] = tuple(at_shoe("rail", ax, i).name for ax in AXES 
 FORCE_INPUTS: tuple[str, ...] = tuple(at_shoe("force", ax, i).name for ax in AXES for i in SHOES)
 STATE_NAMES: tuple[str, ...] = COORDINATES + tuple(velocity_state(c).name
                                                    for c in COORDINATE_SIGNALS)
+#: massless coordinates of the quasi-static roller model: the eight rollers
+_ROLLER_INDICES: tuple[int, ...] = tuple(k for k, c in enumerate(COORDINATE_SIGNALS)
+                                         if c.kind == "roller")
+#: states with quasi-static (massless) rollers: the 13 displacements (each roller shifted by
+#: its share of the rail, ``cr / (ce + cr)``, when the tyre is damped) and the car's 5 rates
+QUASI_STATIC_STATE_NAMES: tuple[str, ...] = COORDINATES + tuple(
+    velocity_state(c).name for c in COORDINATE_SIGNALS if c.kind != "roller")
 OUTPUT_NAMES: tuple[str, ...] = (
     COORDINATES[:5]
     + tuple(at_shoe("car", ax, i).name for ax in AXES for i in SHOES)
@@ -177,6 +187,16 @@ class CarModel:
     static_function : casadi.Function
         ``params -> (K, B_w, B_b, F_0)``: the static equilibrium ``K q = F_0 + B_w w + B_b b``
         (rail offsets ``w``, m; body loads ``b`` in :data:`BODY_LOADS` order).
+    rollers : str
+        ``"inertial"`` (rollers with mass) or ``"quasi_static"`` (massless rollers, first
+        order: their forces balance at every instant; ``roller_mass_*`` is not used).
+    state_names : tuple of str
+        Names of the state: :data:`STATE_NAMES` or :data:`QUASI_STATIC_STATE_NAMES`.
+    rail_rate_function : casadi.Function
+        ``params -> E``: each output's feed-through of the rail *velocity* (n_outputs, 8),
+        zero for every output of the inertial model; quasi-static rollers on damped tyres
+        (``cr > 0``) pass the rail's velocity to the car's accelerations, so those outputs
+        are not defined by a state space driven by rail displacements.
     """
 
     system: EnergySystem
@@ -186,6 +206,9 @@ class CarModel:
     matrices_function: ca.Function
     energy_function: ca.Function
     static_function: ca.Function
+    rollers: str = "inertial"
+    state_names: tuple[str, ...] = STATE_NAMES
+    rail_rate_function: ca.Function | None = None
 
 
 def _cross_xy(phi: ca.SX, r: tuple[ca.SX, ca.SX, ca.SX]) -> tuple[ca.SX, ca.SX]:
@@ -199,19 +222,28 @@ def _cross(a: tuple, b: tuple) -> tuple:
 
 
 @lru_cache(maxsize=8)
-def build_car_model(signs: RotationSigns = RotationSigns()) -> CarModel:
+def build_car_model(signs: RotationSigns = RotationSigns(), rollers: str = "inertial"
+                    ) -> CarModel:
     """Build the symbolic car model from its energies.
 
     Parameters
     ----------
     signs : RotationSigns, optional
         Sign convention of the rotation coordinates (default: right-hand rule).
+    rollers : str
+        ``"inertial"`` (default) or ``"quasi_static"``: massless rollers (no roller kinetic
+        energy; the roller coordinates become first order,
+        :func:`~elevdesign.model.lagrange.quasi_static_state_space`), for rollers so light
+        or tyres so stiff that the roller's own mode is far above every frequency of
+        interest.
 
     Returns
     -------
     CarModel
         Symbolic in every entry of :data:`PARAMETER_NAMES`.
     """
+    if rollers not in ROLLER_MODELS:
+        raise ValueError(f"rollers must be one of {ROLLER_MODELS}, got {rollers!r}")
     p = ca.SX.sym("p", len(PARAMETER_NAMES))
     par = {name: p[k] for k, name in enumerate(PARAMETER_NAMES)}
     q = ca.SX.sym("q", len(COORDINATES))
@@ -251,7 +283,7 @@ def build_car_model(signs: RotationSigns = RotationSigns()) -> CarModel:
     )
     omega = rotation(qd)
     kinetic = 0.5 * par["mass_kg"] * (qd[0] ** 2 + qd[1] ** 2) + 0.5 * ca.dot(omega, inertia @ omega)
-    for i in SHOES:
+    for i in SHOES if rollers == "inertial" else ():
         m_i = par[per_shoe_parameter("roller_mass_kg", i)]
         kinetic += 0.5 * m_i * (roller(qd, "x", i) ** 2 + roller(qd, "y", i) ** 2)
 
@@ -316,7 +348,14 @@ def build_car_model(signs: RotationSigns = RotationSigns()) -> CarModel:
     ref_x, ref_y = point(q, (-par["cg_x_m"], -par["cg_y_m"], -par["b_m"]))
     ref_work = b_ref[0] * ref_x + b_ref[1] * ref_y + ca.dot(b_ref[2:5], phi)
     B_ref = ca.jacobian(ca.gradient(ref_work, q), b_ref)
-    ss = symbolic_state_space(system, matrices, qdd, ca.vertcat(*outputs), (b_ref, B_ref))
+    if rollers == "inertial":
+        ss = symbolic_state_space(system, matrices, qdd, ca.vertcat(*outputs), (b_ref, B_ref))
+        rate_feedthrough = ca.SX.zeros(len(outputs), len(RAIL_INPUTS))
+    else:
+        ss, rate_feedthrough = quasi_static_state_space(
+            system, matrices, qdd, ca.vertcat(*outputs), _ROLLER_INDICES, (b_ref, B_ref))
+    rail_rate_function = ca.Function("car_rail_rate_feedthrough", [p], [rate_feedthrough],
+                                     ["params"], ["E"])
     state_space_function = ca.Function("car_state_space", [p], [ss.A, ss.B, ss.C, ss.D],
                                        ["params"], ["A", "B", "C", "D"])
     matrices_function = ca.Function(
@@ -333,4 +372,6 @@ def build_car_model(signs: RotationSigns = RotationSigns()) -> CarModel:
     return CarModel(system=system, matrices=matrices, state_space=ss,
                     state_space_function=state_space_function,
                     matrices_function=matrices_function, energy_function=energy_function,
-                    static_function=static_function)
+                    static_function=static_function, rollers=rollers,
+                    state_names=STATE_NAMES if rollers == "inertial" else QUASI_STATIC_STATE_NAMES,
+                    rail_rate_function=rail_rate_function)

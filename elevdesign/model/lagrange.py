@@ -29,7 +29,7 @@ import casadi as ca
 from ..errors import ModelError
 
 __all__ = ["EnergySystem", "SecondOrderMatrices", "SymbolicStateSpace", "second_order_matrices",
-           "symbolic_state_space"]
+           "symbolic_state_space", "quasi_static_state_space"]
 
 
 @dataclass(frozen=True)
@@ -157,6 +157,18 @@ def second_order_matrices(system: EnergySystem) -> SecondOrderMatrices:
     return SecondOrderMatrices(**out)
 
 
+def _inputs_and_forces(system: EnergySystem, matrices: SecondOrderMatrices,
+                       extra_inputs: tuple[ca.SX, ca.SX] | None) -> tuple[ca.SX, ca.SX]:
+    """The input vector ``[w; f (; e)]`` and the generalised force it applies."""
+    u = ca.vertcat(system.w, system.f)
+    applied = matrices.B_w @ system.w + matrices.B_f @ system.f
+    if extra_inputs is not None:
+        symbols, B_extra = extra_inputs
+        u = ca.vertcat(u, symbols)
+        applied = applied + B_extra @ symbols
+    return u, applied
+
+
 def symbolic_state_space(system: EnergySystem, matrices: SecondOrderMatrices,
                          qdd: ca.SX, outputs: ca.SX,
                          extra_inputs: tuple[ca.SX, ca.SX] | None = None) -> SymbolicStateSpace:
@@ -193,18 +205,12 @@ def symbolic_state_space(system: EnergySystem, matrices: SecondOrderMatrices,
     Minv_Bwd = ca.solve(M, matrices.B_wd)
     v = ca.SX.sym("v", n)
     z = ca.vertcat(system.q, v)
-    u = ca.vertcat(system.w, system.f)
-    applied = matrices.B_w @ system.w + matrices.B_f @ system.f
-    if extra_inputs is not None:
-        symbols, B_extra = extra_inputs
-        u = ca.vertcat(u, symbols)
-        applied = applied + B_extra @ symbols
+    u, applied = _inputs_and_forces(system, matrices, extra_inputs)
     qd_of_z = v + Minv_Bwd @ system.w
     vdot = ca.solve(M, -C @ qd_of_z - K @ system.q + applied)
     zdot = ca.vertcat(qd_of_z, vdot)
     # q̈ = v̇ + M⁻¹ B_wd ẇ: outputs may only use the part that does not need ẇ.
-    leak = ca.jacobian(outputs, qdd) @ Minv_Bwd
-    if leak.nnz() and not all(leak.nz[k].is_zero() for k in range(leak.nnz())):
+    if not _structurally_zero(ca.jacobian(outputs, qdd) @ Minv_Bwd):
         raise ModelError("an output uses an acceleration driven by the excitation rate "
                          "(ẇ); outputs may only use accelerations of coordinates that no "
                          "damper ties to the excitation")
@@ -214,3 +220,82 @@ def symbolic_state_space(system: EnergySystem, matrices: SecondOrderMatrices,
     Cy = ca.jacobian(y, z)
     Dy = ca.jacobian(y, u)
     return SymbolicStateSpace(A=A, B=B, C=Cy, D=Dy)
+
+
+def _structurally_zero(expr: ca.SX) -> bool:
+    return not expr.nnz() or all(expr.nz[k].is_zero() for k in range(expr.nnz()))
+
+
+def quasi_static_state_space(system: EnergySystem, matrices: SecondOrderMatrices, qdd: ca.SX,
+                             outputs: ca.SX, massless: tuple[int, ...],
+                             extra_inputs: tuple[ca.SX, ca.SX] | None = None
+                             ) -> tuple[SymbolicStateSpace, ca.SX]:
+    """First-order form when some coordinates carry no mass (quasi-static: their forces
+    balance at every instant).
+
+    With the coordinates split into massive ``c`` and massless ``r`` (``M_rr = M_rc = 0``),
+    the massless rows are first order, ``C_rc q̇_c + C_rr q̇_r + K_rc q_c + K_rr q_r =
+    (applied)_r + B_wd,r ẇ``, and need damping across each massless coordinate (``C_rr``
+    invertible). The excitation's rate is kept out of the state equations by the shifts
+    ``s = q_r - H w`` (``H = C_rr⁻¹ B_wd,r``) and ``v = q̇_c - M_cc⁻¹ G w``
+    (``G = B_wd,c - C_cr H``); the state is ``z = [q_c, s (in coordinate order); v]``.
+
+    Parameters
+    ----------
+    system, matrices, qdd, outputs, extra_inputs
+        As :func:`symbolic_state_space`; ``matrices.M`` has zero rows and columns at
+        ``massless``.
+    massless : tuple of int
+        Indices of the massless coordinates in ``system.q``.
+
+    Returns
+    -------
+    tuple of (SymbolicStateSpace, casadi.SX)
+        The state space (``y = C z + D u`` for the part of the outputs that does not need
+        ``ẇ``) and the outputs' remaining feed-through of the excitation rate ``ẇ``
+        (n_outputs, n_w): with damping between a massless coordinate and the excitation the
+        accelerations (and the massless coordinates' rates) follow the rail's velocity
+        directly, which a state space driven by ``w`` cannot express; a caller keeps only
+        the outputs whose row of it is zero at its parameters.
+
+    Raises
+    ------
+    ModelError
+        If a massless coordinate has mass or an output uses its acceleration.
+    """
+    n = system.q.numel()
+    r = list(massless)
+    c = [k for k in range(n) if k not in set(r)]
+    M, C, K = matrices.M, matrices.C, matrices.K
+    if not (_structurally_zero(M[r, :]) and _structurally_zero(M[:, r])):
+        raise ModelError("quasi_static_state_space: a massless coordinate has mass")
+    if not _structurally_zero(ca.jacobian(outputs, qdd[r])):
+        raise ModelError("an output uses the acceleration of a massless coordinate")
+    M_cc, C_rr, B_wd = M[c, c], C[r, r], matrices.B_wd
+    H = ca.solve(C_rr, B_wd[r, :])
+    G_m = ca.solve(M_cc, B_wd[c, :] - C[c, r] @ H)
+    u, applied = _inputs_and_forces(system, matrices, extra_inputs)
+    q_c, s, v = ca.SX.sym("q_c", len(c)), ca.SX.sym("s", len(r)), ca.SX.sym("v", len(c))
+    q_r = s + H @ system.w
+    qd_c = v + G_m @ system.w
+    s_rate = ca.solve(C_rr, applied[r] - C[r, c] @ qd_c - K[r, c] @ q_c - K[r, r] @ q_r)
+    v_rate = ca.solve(M_cc, applied[c] - C[c, c] @ qd_c - C[c, r] @ s_rate - K[c, c] @ q_c
+                      - K[c, r] @ q_r)
+
+    def in_order(massive: ca.SX, massless_part: ca.SX) -> ca.SX:
+        entries = [None] * n
+        for k, i in enumerate(c):
+            entries[i] = massive[k]
+        for k, i in enumerate(r):
+            entries[i] = massless_part[k]
+        return ca.vertcat(*entries)
+
+    leak = ca.jacobian(outputs, system.qd[r]) @ H + ca.jacobian(outputs, qdd[c]) @ G_m
+    y = ca.substitute([outputs], [system.q, system.qd, qdd],
+                      [in_order(q_c, q_r), in_order(qd_c, s_rate),
+                       in_order(v_rate, ca.SX.zeros(len(r)))])[0]
+    z = ca.vertcat(in_order(q_c, s), v)
+    zdot = ca.vertcat(in_order(qd_c, s_rate), v_rate)
+    ss = SymbolicStateSpace(A=ca.jacobian(zdot, z), B=ca.jacobian(zdot, u),
+                            C=ca.jacobian(y, z), D=ca.jacobian(y, u))
+    return ss, leak

@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ModelError
+from ..problem.choices import QUASI_STATIC_COMMANDS
 from ..problem.specs import Problem, resolve_load
 from .car_model import (
     AXES,
@@ -25,7 +26,6 @@ from .car_model import (
     PARAMETER_NAMES,
     RAIL_INPUTS,
     SHOES,
-    STATE_NAMES,
     CarModel,
     build_car_model,
     per_shoe_parameter,
@@ -34,7 +34,7 @@ from .load_model import mass_properties
 from .signals import at_shoe, signal
 
 __all__ = ["Plant", "car_parameters", "build_plant", "build_plants", "actuator_inputs",
-           "Actuator", "uniform_shoe_parameters", "case_labels"]
+           "Actuator", "uniform_shoe_parameters", "case_labels", "require_inertial_rollers"]
 
 #: an actuator location: (axis, shoe), e.g. ("x", 1)
 Actuator = tuple[str, int]
@@ -83,9 +83,31 @@ def case_labels(plants: Sequence[Plant]) -> tuple[str, ...]:
                  for c, p in enumerate(plants))
 
 
+def require_inertial_rollers(problem: Problem) -> None:
+    """Refuse a problem with quasi-static rollers in a computation built on the inertial
+    model (everything but ``simulate``, ``modes`` and ``static``), with the reason.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study.
+
+    Raises
+    ------
+    ModelError
+        If ``shoes.roller_model`` is not ``"inertial"``.
+    """
+    if problem.shoes.roller_model != "inertial":
+        raise ModelError(
+            f"{problem.source}: shoes.roller_model = {problem.shoes.roller_model!r} (massless "
+            f"rollers) is supported by {', '.join(QUASI_STATIC_COMMANDS)} only; the design, "
+            "the controllers, the certificates and the Monte Carlo study are built on rollers "
+            "with mass: set shoes.roller_model = 'inertial' (a roller mass of 10 g or more)")
+
+
 def car_parameters(problem: Problem, load_kg: float | None = None, *,
                    offset_x_m: float | None = None, offset_y_m: float | None = None,
-                   **replace_values: float) -> dict[str, float]:
+                   quasi_static_ok: bool = False, **replace_values: float) -> dict[str, float]:
     """Model parameters (SI, named as :data:`PARAMETER_NAMES`) of the car at a load.
 
     Parameters
@@ -97,6 +119,10 @@ def car_parameters(problem: Problem, load_kg: float | None = None, *,
         :func:`~elevdesign.problem.specs.resolve_load`).
     offset_x_m, offset_y_m : float, optional
         Load placement offset from the floor centre, m (default from the problem).
+    quasi_static_ok : bool
+        The caller builds the model the problem's ``shoes.roller_model`` names (default
+        False: a problem with quasi-static rollers is refused,
+        :func:`require_inertial_rollers`).
     **replace_values : float
         Parameters to replace after the load model, by name, e.g. ``ke_x1_N_m=5e4``.
 
@@ -104,6 +130,8 @@ def car_parameters(problem: Problem, load_kg: float | None = None, *,
     -------
     dict of str to float
     """
+    if not quasi_static_ok:
+        require_inertial_rollers(problem)
     load = resolve_load(problem, load_kg)
     props = mass_properties(problem.car, problem.load, load, offset_x_m, offset_y_m).as_dict()
     params: dict[str, float] = {k: float(v) for k, v in props.items() if k in PARAMETER_NAMES}
@@ -149,6 +177,8 @@ class Plant:
         The parameter point (SI), see :data:`~elevdesign.model.car_model.PARAMETER_NAMES`.
     load_kg : float
         Passenger load the parameters were made for (``nan`` if not from a load).
+    rollers : str
+        Roller model, ``"inertial"`` or ``"quasi_static"`` (massless rollers; 18 states).
     """
 
     A: np.ndarray
@@ -160,6 +190,7 @@ class Plant:
     output_names: tuple[str, ...]
     parameters: Mapping[str, float] = field(default_factory=dict)
     load_kg: float = float("nan")
+    rollers: str = "inertial"
 
     @property
     def n_states(self) -> int:
@@ -278,7 +309,7 @@ def _input_selection(actuators: Sequence[Actuator], body_loads: bool
 def build_plants(parameter_sets: Sequence[Mapping[str, float]],
                  actuators: Sequence[Actuator] = (), outputs: Sequence[str] | None = None,
                  model: CarModel | None = None, load_kg: Sequence[float] | None = None,
-                 body_loads: bool = False) -> list[Plant]:
+                 body_loads: bool = False, rollers: str = "inertial") -> list[Plant]:
     """Evaluate the symbolic model at many parameter points in one CasADi call.
 
     Parameters
@@ -295,8 +326,16 @@ def build_plants(parameter_sets: Sequence[Mapping[str, float]],
         Load of each parameter set, recorded in the plants.
     body_loads : bool
         Keep the five body-load inputs (after the forces), for aerodynamic scenarios.
+    rollers : str
+        ``"inertial"`` (default) or ``"quasi_static"`` (massless rollers: 18 states). With
+        quasi-static rollers on damped tyres (``cr > 0``) the accelerations and the stroke
+        rates follow the rail's velocity directly and are not defined for a rail given as
+        displacements: by default those outputs are left out, and asking for one is refused.
     """
-    model = model or build_car_model()
+    model = model or build_car_model(rollers=rollers)
+    if model.rollers != rollers:
+        raise ModelError(f"build_plants: the model given has {model.rollers} rollers, "
+                         f"rollers={rollers!r} was asked for")
     n = len(parameter_sets)
     if n == 0:
         return []
@@ -308,14 +347,26 @@ def build_plants(parameter_sets: Sequence[Mapping[str, float]],
         pmat[:, j] = [ps[name] for name in PARAMETER_NAMES]
     if not np.all(np.isfinite(pmat)):
         raise ModelError("a model parameter is not finite")
+    if rollers == "quasi_static":
+        _check_massless_rollers(pmat)
     fmap = model.state_space_function.map(n)
     A, B, C, D = (np.asarray(ca.DM(m)) for m in fmap(ca.DM(pmat)))
-    nx = len(STATE_NAMES)
+    nx = len(model.state_names)
     nu = len(RAIL_INPUTS) + len(FORCE_INPUTS) + len(BODY_INPUTS)
-    ny = len(OUTPUT_NAMES)
     cols, input_names = _input_selection(actuators, body_loads)
-    rows = list(range(ny)) if outputs is None else [OUTPUT_NAMES.index(_known(o)) for o in outputs]
-    out_names = OUTPUT_NAMES if outputs is None else tuple(outputs)
+    rate_fed = _rail_rate_outputs(model, pmat)
+    if outputs is None:
+        out_names = tuple(o for o in OUTPUT_NAMES if o not in rate_fed)
+    else:
+        out_names = tuple(_known(o) for o in outputs)
+        refused = [o for o in out_names if o in rate_fed]
+        if refused:
+            raise ModelError(
+                f"outputs {', '.join(refused)}: with massless (quasi-static) rollers on damped "
+                "tyres (cr > 0) they follow the rail's velocity directly, which a simulation "
+                "driven by rail displacements does not define; ask for displacements and car "
+                "velocities only, set the tyre damping cr to 0, or use inertial rollers")
+    rows = [OUTPUT_NAMES.index(o) for o in out_names]
     loads = [float("nan")] * n if load_kg is None else [float(v) for v in load_kg]
     plants = []
     for j in range(n):
@@ -324,10 +375,33 @@ def build_plants(parameter_sets: Sequence[Mapping[str, float]],
         Cj = C[:, j * nx:(j + 1) * nx][rows]
         Dj = D[:, j * nu:(j + 1) * nu][rows][:, cols]
         plants.append(Plant(A=Aj.copy(), B=Bj.copy(), C=Cj.copy(), D=Dj.copy(),
-                            state_names=STATE_NAMES, input_names=input_names,
+                            state_names=model.state_names, input_names=input_names,
                             output_names=out_names, parameters=dict(parameter_sets[j]),
-                            load_kg=loads[j]))
+                            load_kg=loads[j], rollers=model.rollers))
     return plants
+
+
+def _check_massless_rollers(pmat: np.ndarray) -> None:
+    """A massless roller moves only through the dampers across it: refuse ce + cr = 0."""
+    for i in SHOES:
+        for ax in AXES:
+            damping = sum(pmat[PARAMETER_NAMES.index(per_shoe_parameter(kind, i, ax))]
+                          for kind in ("ce_N_s_m", "cr_N_s_m"))
+            if np.any(damping <= 0):
+                raise ModelError(
+                    f"quasi-static rollers: roller {ax}{i} has no damping across it (ce + cr = "
+                    "0), so a massless roller has no dynamics of its own (it would jump with "
+                    "every rail step); give the shoe damper ce or the tyre damping cr a "
+                    "positive value, or use inertial rollers")
+
+
+def _rail_rate_outputs(model: CarModel, pmat: np.ndarray) -> set[str]:
+    """Outputs with a feed-through of the rail velocity at any of the parameter points."""
+    if model.rollers == "inertial":
+        return set()
+    E = np.asarray(ca.DM(model.rail_rate_function.map(pmat.shape[1])(ca.DM(pmat))))
+    fed = np.any(E != 0, axis=1)
+    return {name for name, f in zip(OUTPUT_NAMES, fed, strict=True) if f}
 
 
 def name_hint(name: str) -> str:
@@ -344,7 +418,7 @@ def _known(name: str) -> str:
 def build_plant(problem: Problem, load_kg: float | None = None,
                 actuators: Sequence[Actuator] = (), outputs: Sequence[str] | None = None,
                 model: CarModel | None = None, body_loads: bool = False,
-                **replace_values: float) -> Plant:
+                quasi_static_ok: bool = False, **replace_values: float) -> Plant:
     """The car of ``problem`` at ``load_kg`` as a numeric :class:`Plant`.
 
     Parameters
@@ -361,9 +435,14 @@ def build_plant(problem: Problem, load_kg: float | None = None,
         A prebuilt symbolic model.
     body_loads : bool
         Keep the body-load inputs (forces and moments on the car, after the actuator forces).
+    quasi_static_ok : bool
+        Build the roller model the problem names (``shoes.roller_model``); default False:
+        a problem with quasi-static rollers is refused (:func:`require_inertial_rollers`),
+        for callers whose computations assume rollers with mass.
     **replace_values : float
         Model parameters to replace by name (see :func:`car_parameters`).
     """
     load = resolve_load(problem, load_kg)
-    params = car_parameters(problem, load, **replace_values)
-    return build_plants([params], actuators, outputs, model, [load], body_loads)[0]
+    params = car_parameters(problem, load, quasi_static_ok=quasi_static_ok, **replace_values)
+    rollers = problem.shoes.roller_model if quasi_static_ok else "inertial"
+    return build_plants([params], actuators, outputs, model, [load], body_loads, rollers)[0]

@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import ElevdesignError, Interrupted, ModelError
 from ..interrupts import raise_if_stopped
+from ..model.plant import require_inertial_rollers
 from ..problem.specs import Problem
 from ..resources import check_run_time, format_duration, montecarlo_run_time_s
 from ..run_output import package_version
@@ -148,6 +149,7 @@ def run_montecarlo(problem: Problem, out: str | Path, *, samples: int | None = N
         raise ModelError(f"--seed {seed}: allowed 0 .. {2**32 - 1}")
     if scheduler is None and not 0 <= workers <= 64:
         raise ModelError(f"--workers {workers}: allowed 0 (this process) .. 64")
+    require_inertial_rollers(problem)          # the samples' cars have rollers with mass
     pop = population(problem)                  # refuse a bad population before any work
     steps = int(round(mc.duration_s / problem.simulation.dt_s))
     effective_workers = workers if scheduler is None else 2     # a remote cluster: assumed 2

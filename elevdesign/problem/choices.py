@@ -7,7 +7,8 @@ allowed values from here, so a new solver or controller is added once.
 from __future__ import annotations
 
 __all__ = ["QP_SOLVERS", "MPC_ESTIMATORS", "LMI_SOLVERS", "CERTIFIED_CONTROLLERS",
-           "CERTIFIED_OUTPUTS", "COMPARED_CONTROLLERS", "AXIS_CHOICES"]
+           "CERTIFIED_OUTPUTS", "COMPARED_CONTROLLERS", "AXIS_CHOICES", "ROLLER_MODELS",
+           "QUASI_STATIC_COMMANDS"]
 
 #: conic QP solvers of the MPC (through CasADi; each tested against a reference solution)
 QP_SOLVERS: tuple[str, ...] = ("daqp", "qpoases", "osqp", "hpipm")
@@ -40,3 +41,8 @@ AXIS_CHOICES: tuple[str, ...] = ("x", "y", "xy")
 
 #: controllers ``elevdesign montecarlo`` can simulate (static laws, compiled closed loop)
 MONTECARLO_CONTROLLERS = ("passive", "pd", "skyhook")
+
+#: roller models of the car: with mass (the paper's), or massless (quasi-static, first order)
+ROLLER_MODELS: tuple[str, ...] = ("inertial", "quasi_static")
+#: commands that take quasi-static rollers (the others are built on the inertial model)
+QUASI_STATIC_COMMANDS: tuple[str, ...] = ("simulate", "modes", "static")

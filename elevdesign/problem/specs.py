@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ModelError, ProblemError
-from .choices import AXIS_CHOICES, MPC_ESTIMATORS, QP_SOLVERS
+from .choices import AXIS_CHOICES, MPC_ESTIMATORS, QP_SOLVERS, ROLLER_MODELS
 from .schema import spec
 
 __all__ = [
@@ -95,6 +95,11 @@ class ShoeSpec:
     roller_preload_N: float = spec("N", low=0, low_open=True, high=1e6, default=2000.0,
                                    doc="roller preload against the rail: static + dynamic "
                                        "roller force above it lifts the roller off")
+    roller_model: str = spec(choices=ROLLER_MODELS, default="inertial",
+                             doc="'inertial' (rollers with mass) or 'quasi_static' (massless "
+                                 "rollers, first order; for very stiff tyres or very light "
+                                 "rollers; roller_mass_kg then unused; simulate, modes and "
+                                 "static only)")
     shoe1: ShoeOverride | None = None
     shoe2: ShoeOverride | None = None
     shoe3: ShoeOverride | None = None

@@ -93,8 +93,9 @@ def check_stiffness(plant: Plant, dt: float) -> None:
                          f"{dt:g} s; the exact discretisation is accurate only up to "
                          f"{MAX_STIFFNESS_RATIO:.0e} (measured), so the result would be wrong. "
                          "Usually a very light roller (shoes.roller_mass_kg) on a stiff or "
-                         "heavily damped tyre (shoes.kr_*, shoes.cr_*): raise the roller mass "
-                         "or lower kr / cr")
+                         "heavily damped tyre (shoes.kr_*, shoes.cr_*): raise the roller mass, "
+                         "lower kr / cr, or (simulate, modes) model the rollers as massless: "
+                         "shoes.roller_model = 'quasi_static'")
 
 
 def input_array(plant: Plant, excitations: Sequence[Excitation],

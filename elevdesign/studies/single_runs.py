@@ -11,6 +11,7 @@ from typing import Any
 
 from ..analysis.metrics import RunMetrics, run_metrics
 from ..analysis.modal import Mode, modal_analysis
+from ..model.car_model import OUTPUT_NAMES
 from ..model.plant import build_plant
 from ..problem.specs import Problem, resolve_load
 from ..sim.excitation import excitation_for
@@ -26,6 +27,7 @@ class ModesReport:
     problem: str
     load_kg: float
     modes: list[Mode]
+    roller_model: str = "inertial"
 
     def to_dict(self) -> dict[str, Any]:
         """``{"modes": [...]}`` sorted by frequency (the ``modes --json`` format)."""
@@ -33,7 +35,9 @@ class ModesReport:
 
     def to_text(self) -> str:
         """A table for people."""
-        lines = [f"modes of '{self.problem}' at load {self.load_kg:g} kg",
+        rollers = "" if self.roller_model == "inertial" else \
+            " (quasi-static rollers: a roller's own mode is first order, damping 1)"
+        lines = [f"modes of '{self.problem}' at load {self.load_kg:g} kg{rollers}",
                  f"{'#':>3} {'frequency [Hz]':>15} {'damping ratio [-]':>18} "
                  f"{'dominant':>10} {'energy share [-]':>17}"]
         for k, m in enumerate(self.modes, 1):
@@ -53,8 +57,9 @@ def modes_report(problem: Problem, load_kg: float | None = None) -> ModesReport:
         Passenger load, kg (default ``load.nominal_kg``).
     """
     load = resolve_load(problem, load_kg)
-    return ModesReport(problem=problem.name, load_kg=load,
-                       modes=modal_analysis(build_plant(problem, load)))
+    plant = build_plant(problem, load, quasi_static_ok=True)
+    return ModesReport(problem=problem.name, load_kg=load, modes=modal_analysis(plant),
+                       roller_model=plant.rollers)
 
 
 @dataclass(frozen=True)
@@ -66,10 +71,13 @@ class ScenarioRun:
     load_kg: float
     result: SimulationResult
     metrics: RunMetrics
+    notes: tuple[str, ...] = ()
+    roller_model: str = "inertial"
 
     def metrics_dict(self) -> dict[str, Any]:
         """Metrics as written to ``metrics.json``."""
         return {"problem": self.problem, "scenario": self.scenario, "load_kg": self.load_kg,
+                "roller_model": self.roller_model, "notes": list(self.notes),
                 **self.metrics.to_dict()}
 
 
@@ -91,7 +99,13 @@ def run_scenario(problem: Problem, scenario: str, load_kg: float | None = None,
     """
     load = resolve_load(problem, load_kg)
     excitation = excitation_for(problem, scenario)
-    result = simulate(build_plant(problem, load, body_loads=excitation.has_body_loads),
-                      excitation, max_memory_bytes=max_memory_bytes)
+    plant = build_plant(problem, load, body_loads=excitation.has_body_loads,
+                        quasi_static_ok=True)
+    result = simulate(plant, excitation, max_memory_bytes=max_memory_bytes)
+    left_out = tuple(o for o in OUTPUT_NAMES if o not in plant.output_names)
+    notes = () if not left_out else (
+        f"quasi-static rollers on damped tyres: {', '.join(left_out)} follow the rail's "
+        "velocity directly and are not computed (see docs/MODEL.md)",)
     return ScenarioRun(problem=problem.name, scenario=scenario, load_kg=load, result=result,
-                       metrics=run_metrics(result))
+                       metrics=run_metrics(result), notes=notes,
+                       roller_model=plant.rollers)
