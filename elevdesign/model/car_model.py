@@ -187,16 +187,14 @@ class CarModel:
     static_function : casadi.Function
         ``params -> (K, B_w, B_b, F_0)``: the static equilibrium ``K q = F_0 + B_w w + B_b b``
         (rail offsets ``w``, m; body loads ``b`` in :data:`BODY_LOADS` order).
-    rollers : str
-        ``"inertial"`` (rollers with mass) or ``"quasi_static"`` (massless rollers, first
-        order: their forces balance at every instant; ``roller_mass_*`` is not used).
-    state_names : tuple of str
-        Names of the state: :data:`STATE_NAMES` or :data:`QUASI_STATIC_STATE_NAMES`.
     rail_rate_function : casadi.Function
         ``params -> E``: each output's feed-through of the rail *velocity* (n_outputs, 8),
         zero for every output of the inertial model; quasi-static rollers on damped tyres
         (``cr > 0``) pass the rail's velocity to the car's accelerations, so those outputs
         are not defined by a state space driven by rail displacements.
+    rollers : str
+        ``"inertial"`` (rollers with mass) or ``"quasi_static"`` (massless rollers, first
+        order: their forces balance at every instant; ``roller_mass_*`` is not used).
     """
 
     system: EnergySystem
@@ -206,9 +204,14 @@ class CarModel:
     matrices_function: ca.Function
     energy_function: ca.Function
     static_function: ca.Function
+    rail_rate_function: ca.Function
     rollers: str = "inertial"
-    state_names: tuple[str, ...] = STATE_NAMES
-    rail_rate_function: ca.Function | None = None
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the state: :data:`STATE_NAMES`, or :data:`QUASI_STATIC_STATE_NAMES` with
+        massless rollers."""
+        return STATE_NAMES if self.rollers == "inertial" else QUASI_STATIC_STATE_NAMES
 
 
 def _cross_xy(phi: ca.SX, r: tuple[ca.SX, ca.SX, ca.SX]) -> tuple[ca.SX, ca.SX]:
@@ -372,6 +375,5 @@ def build_car_model(signs: RotationSigns = RotationSigns(), rollers: str = "iner
     return CarModel(system=system, matrices=matrices, state_space=ss,
                     state_space_function=state_space_function,
                     matrices_function=matrices_function, energy_function=energy_function,
-                    static_function=static_function, rollers=rollers,
-                    state_names=STATE_NAMES if rollers == "inertial" else QUASI_STATIC_STATE_NAMES,
-                    rail_rate_function=rail_rate_function)
+                    static_function=static_function, rail_rate_function=rail_rate_function,
+                    rollers=rollers)

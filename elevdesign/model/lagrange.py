@@ -265,7 +265,7 @@ def quasi_static_state_space(system: EnergySystem, matrices: SecondOrderMatrices
     """
     n = system.q.numel()
     r = list(massless)
-    c = [k for k in range(n) if k not in set(r)]
+    c = [k for k in range(n) if k not in massless]
     M, C, K = matrices.M, matrices.C, matrices.K
     if not (_structurally_zero(M[r, :]) and _structurally_zero(M[:, r])):
         raise ModelError("quasi_static_state_space: a massless coordinate has mass")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["StaticFeedbackLoop", "modal_history_inplace", "static_feedback_history_inplace"]
+__all__ = ["StaticFeedbackLoop", "modal_history_inplace"]
 
 
 @njit(cache=True, nogil=True)
@@ -153,8 +153,8 @@ class StaticFeedbackLoop:
         Kc = self._K @ CmW
         mu = np.asarray(mu, np.complex128)
         xi = np.asarray(xi0, np.complex128)
-        self._fixed = (c(mu.real), c(mu.imag))
-        self._force_input = (c(BfT.real), c(BfT.imag), c(Kc.real), c(Kc.imag))
+        self._poles = (c(mu.real), c(mu.imag))
+        self._force_and_gain = (c(BfT.real), c(BfT.imag), c(Kc.real), c(Kc.imag))
         self._k_noise = np.zeros((n_ctrl, nf)) if noise is None else c(noise @ self._K.T)
         self._Kf = c(self._K @ DmT_f.T)
         self._limit, self._n_hold, self._delay = float(force_limit_N), int(n_hold), int(delay)
@@ -184,61 +184,8 @@ class StaticFeedbackLoop:
             raise ValueError(f"the run has {self._n_steps} steps; {self._k} are done and "
                              f"{T} more were given")
         x_re, x_im, ring, wanted, force, command = self._state
-        _static_feedback(*self._fixed, forcing.view(np.float64), *self._force_input,
+        _static_feedback(*self._poles, forcing.view(np.float64), *self._force_and_gain,
                          np.ascontiguousarray(d_rail @ self._K.T), self._Kf, self._k_noise,
                          self._limit, self._n_hold, self._delay, self._k, x_re, x_im, ring,
                          wanted, force, command, applied, commands)
         self._k += T
-
-
-def static_feedback_history_inplace(mu: np.ndarray, forcing: np.ndarray, BfT: np.ndarray,
-                                    CmW: np.ndarray, d_rail: np.ndarray, DmT_f: np.ndarray,
-                                    K: np.ndarray, force_limit_N: float, n_hold: int,
-                                    delay: int, noise: np.ndarray | None, xi0: np.ndarray,
-                                    applied: np.ndarray | None = None,
-                                    commands: np.ndarray | None = None
-                                    ) -> tuple[np.ndarray, np.ndarray]:
-    """One whole closed-loop run of a modal plant under static output feedback ``f = K y``:
-    a :class:`StaticFeedbackLoop` advanced over the run at once.
-
-    Parameters
-    ----------
-    mu : numpy.ndarray
-        Modal poles (n,), complex.
-    forcing : numpy.ndarray
-        Rail forcing (T, n), complex128, C-contiguous; overwritten with the history xi[k].
-    BfT : numpy.ndarray
-        Modal input of the force commands (nf, n), complex.
-    CmW : numpy.ndarray
-        Measured signals' modal weights (nm, n), complex (pairs counted twice).
-    d_rail : numpy.ndarray
-        Rail feed-through of the measured signals (T, nm).
-    DmT_f : numpy.ndarray
-        Force feed-through of the measured signals (nf, nm).
-    K : numpy.ndarray
-        Feedback gain (nf, nm), N per measurement unit.
-    force_limit_N : float
-        Saturation, N (``inf`` for none).
-    n_hold : int
-        Simulation steps per controller sample.
-    delay : int
-        Measurement delay, controller samples.
-    noise : numpy.ndarray or None
-        Measurement noise per controller sample (at least ceil(T / n_hold), nm); None: none.
-    xi0 : numpy.ndarray
-        Modal state at sample 0 (n,).
-    applied, commands : numpy.ndarray, optional
-        Buffers (T, nf) to write into (fresh arrays if not given).
-
-    Returns
-    -------
-    tuple of numpy.ndarray
-        The applied (clipped) force and the command, each (T, nf).
-    """
-    T, nf = forcing.shape[0], BfT.shape[0]
-    applied = np.empty((T, nf)) if applied is None else applied
-    commands = np.empty((T, nf)) if commands is None else commands
-    loop = StaticFeedbackLoop(mu, BfT, CmW, DmT_f, K, force_limit_N, n_hold, delay, noise, T,
-                              xi0)
-    loop.advance(forcing, d_rail, applied, commands)
-    return applied, commands
