@@ -111,7 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--out", required=True, metavar="DIR", help="output folder")
     cmp.add_argument("--controllers", default=None, metavar="LIST",
                      help="comma-separated subset of: " + ", ".join(
-                         k for k in COMPARED_CONTROLLERS if k != "clairvoyant") + " (default: all)")
+                         k for k in COMPARED_CONTROLLERS if not k.startswith("clairvoyant"))
+                     + " (default: all)")
 
     cer = sub.add_parser("certify", help="LMI certificates over the load envelope, checked "
                                          "against python-control: certificate.json + "

@@ -153,7 +153,8 @@ def test_reproduce_passes_set_values_to_every_sweep_and_run(monkeypatch, tmp_pat
     seen: list = []
     _spy(monkeypatch, "elevdesign.studies.reproduce.sweep", seen, stop=False)
     _spy(monkeypatch, "elevdesign.studies.reproduce.compare_controllers", seen, stop=False)
-    assert main(["reproduce", str(PAPER), "--out", str(tmp_path / "r")] + SET) == 0
+    assert main(["reproduce", str(PAPER), "--out", str(tmp_path / "r")] + SET
+                + ["--set", "ride_evaluation.realisations=2"]) == 0
     assert len(seen) == 1 + 4 + 4        # comparison, the four sweeps, four pulse lengths
     assert all(p.shoes.ke_x == 55555.0 and p.simulation.duration_s == 12.0 for p in seen)
 

@@ -17,8 +17,11 @@ from elevdesign.problem.specs import MPCSpec
 from elevdesign.sim.closed_loop import simulate_closed_loop
 from elevdesign.sim.simulator import input_array
 from elevdesign.studies.compare import CONTROLLERS, run_comparison
+from elevdesign.studies.ride_protocol import RideProtocol
 
 from .conftest import PAPER
+
+PAPER_PROBLEM = load_problem(PAPER)
 
 XY1 = (("x", 1), ("y", 1))
 
@@ -67,7 +70,7 @@ def test_clairvoyant_qp_equals_the_riccati_recursion_without_constraints():
     exc = excitation_for(problem, "pulse_xy_shoe4")
     cost = ControlCost(default_weights(), force_weight=1e-4, stroke_limit_m=1.0,
                        stroke_penalty=1e6)
-    bound = clairvoyant_bound(plant, act, exc, cost, 1e-3)
+    bound = clairvoyant_bound(plant, act, exc, cost, 1e-3, method="qp")
     reference = _lq_tracking_cost(plant, act, exc, cost)
     assert bound.cost == pytest.approx(reference, rel=1e-6)
     # replaying the forces through the closed-loop simulator gives the same cost
@@ -82,7 +85,8 @@ def short_comparison():
         "scenarios.pulse_xy_shoe4.start_s=0.2", "scenarios.pulse_xy.start_s=0.2",
         "compare.duration_s=1.0", "compare.load_fractions=[0.5]",
         "compare.scenarios=['pulse_xy', 'pulse_xy_shoe4', 'ride_10']"])
-    return run_comparison(problem)
+    # a short ride protocol (the file asks for >= 30 s; the report says SHORT)
+    return run_comparison(problem, protocol=RideProtocol(duration_s=1.0, realisations=2))
 
 
 def test_no_controller_beats_the_clairvoyant_bound(short_comparison):
@@ -92,17 +96,28 @@ def test_no_controller_beats_the_clairvoyant_bound(short_comparison):
     ran = {r.controller for r in cmp.rows}
     assert ran == set(CONTROLLERS)                       # preview ran on the ride
     for r in cmp.rows:
-        bound = cmp.bounds[(r.scenario, r.load_kg)].cost
-        assert r.cost >= bound * (1 - 1e-7), (r.controller, r.scenario)
-    assert all(c.passed for c in cmp.checks if "clairvoyant bound" in c.statement
-               and "beats" in c.statement)
+        runs = [f"{r.scenario}@{s}" for s in cmp.protocol.seeds(PAPER_PROBLEM, r.scenario)] \
+            if r.scenario in cmp.rides else [r.scenario]
+        for name in runs:           # every run against its own bound, both costs
+            assert r.min_cost_ratio_to_bound >= 1 - 1e-7, (r.controller, name)
+            assert r.min_comfort_cost_ratio_to_bound >= 1 - 1e-7, (r.controller, name)
+            assert (name, r.load_kg) in cmp.bounds and (name, r.load_kg) in cmp.comfort_bounds
+        if r.realisations == 1:
+            assert r.cost >= cmp.bounds[(r.scenario, r.load_kg)].cost * (1 - 1e-7)
+            assert r.comfort_cost >= cmp.comfort_bounds[(r.scenario, r.load_kg)].cost \
+                * (1 - 1e-7)
+    assert all(c.passed for c in cmp.checks if "beats" in c.statement)
+    assert sum("beats" in c.statement for c in cmp.checks) == 2
+    ride = cmp.row("pd", "ride_10", cmp.loads_kg[0])
+    assert ride.realisations == 2 and ride.run_length_s == 1.0
 
 
 def test_comparison_reports_timing_force_and_files(short_comparison, tmp_path):
     from elevdesign.report.compare import write_comparison
 
     cmp = short_comparison
-    for key in ("mpc_full_state", "mpc_kf", "mpc_kf_no_disturbance", "mpc_kf_preview:ride_10"):
+    for key in ("mpc_full_state", "mpc_kf", "mpc_kf_no_disturbance", "mpc_kf_preview:ride_10",
+                "mpc_comfort", "mpc_comfort:ride_10"):
         t = cmp.timing[key]
         assert t["failures"] == 0 and 0 < t["median_s"] <= t["p99_s"] <= t["max_s"]
         assert t["steps"] > 0 and t["setup_s"] > 0
@@ -110,9 +125,10 @@ def test_comparison_reports_timing_force_and_files(short_comparison, tmp_path):
     paths = write_comparison(cmp, tmp_path)
     names = {p.name for p in paths}
     assert {"REPORT.md", "comparison.csv", "comparison.json", "cost_ratio.png",
-            "traces_pulse_xy_shoe4.png", "floor_acc_ride_10.png"} <= names
+            "traces_pulse_xy_shoe4.png", "floor_acc_ride_10.png", "ride_a95_ride_10.png"} <= names
     text = (tmp_path / "REPORT.md").read_text()
     assert "Per-step solve time" in text and "clairvoyant" in text
+    assert "Comfort cost / comfort bound" in text and "SHORT: not a ride statistic" in text
     header = (tmp_path / "comparison.csv").read_text().splitlines()[0]
     assert "cost_ratio_to_bound" in header and "peak_force_N" in header
 

@@ -1,6 +1,7 @@
 """Acceptance of the MPC on the paper problem: the full comparison at empty, half and full
-load on the pulse at shoe 1, the far-shoe pulse, the step and the 10 m/s ride (~75 s, marked
-slow: outside CI, run with ``pytest -m slow``).
+load on the pulse at shoe 1, the far-shoe pulse, the step and the 10 m/s ride (the ride
+through the full ride protocol; a few minutes, marked slow: outside CI, run with
+``pytest -m slow``).
 
 Every figure is recomputed here from the raw simulated signals (the cost with its own
 formula, the peaks with numpy), not read from the flags or rows the library computed."""
@@ -12,7 +13,7 @@ import pytest
 
 from elevdesign.studies.compare import run_comparison
 
-pytestmark = pytest.mark.slow   # ~75 s: run with `pytest -m slow`
+pytestmark = pytest.mark.slow   # minutes: run with `pytest -m slow`
 
 STROKES = [f"delta_{ax}{i}_m" for ax in "xy" for i in range(1, 5)]
 
@@ -22,16 +23,20 @@ def comparison(paper):
     return run_comparison(paper, ["passive", "pd", "skyhook", "mpc_kf"])
 
 
-def _run(cmp, controller: str, scenario: str, load_kg: float):
-    """(result, case, scenario index) of one run; preview runs are stored per scenario."""
+def _runs(cmp, controller: str, scenario: str, load_kg: float):
+    """[(result, case, scenario index)] of the runs behind a row: one for a pulse or step,
+    one per realisation of the ride protocol on a ride."""
     case = cmp.loads_kg.index(load_kg)
-    return cmp.results[controller], case, cmp.scenarios.index(scenario)
+    if scenario in cmp.rides:
+        res = cmp.ride_results[(controller, scenario)]
+        return [(res, case, j) for j in range(len(res.scenario_names))]
+    res = cmp.results[controller]
+    return [(res, case, res.scenario_names.index(scenario))]
 
 
-def _cost(cmp, controller: str, scenario: str, load_kg: float) -> float:
+def _run_cost(cmp, res, c, s) -> float:
     """The comparison cost from the signals: sum_t [sum_j w_j y_j^2 + r |f|^2
     + p max(0, max_i |delta_i| - limit)] dt, written out independently of ControlCost."""
-    res, c, s = _run(cmp, controller, scenario, load_kg)
     dt = res.time_s[1] - res.time_s[0]
     cost = cmp.cost
     total = 0.0
@@ -46,9 +51,15 @@ def _cost(cmp, controller: str, scenario: str, load_kg: float) -> float:
     return float(total)
 
 
+def _cost(cmp, controller: str, scenario: str, load_kg: float) -> float:
+    """The row's cost recomputed: the run's, or the mean over the ride's realisations."""
+    return float(np.mean([_run_cost(cmp, *run) for run in _runs(cmp, controller, scenario,
+                                                                 load_kg)]))
+
+
 def _peak(cmp, controller: str, scenario: str, load_kg: float, output: str) -> float:
-    res, c, s = _run(cmp, controller, scenario, load_kg)
-    return float(np.abs(res.outputs[c, s, :, res.output_names.index(output)]).max())
+    return max(float(np.abs(res.outputs[c, s, :, res.output_names.index(output)]).max())
+               for res, c, s in _runs(cmp, controller, scenario, load_kg))
 
 
 def test_recomputed_costs_equal_the_reported_rows(comparison):
@@ -84,9 +95,14 @@ def test_far_shoe_peaks_cut_by_half(comparison):
 
 
 def test_no_controller_beats_the_clairvoyant_bound(comparison):
-    for (s, load), bound in comparison.bounds.items():
-        for ctrl in ("passive", "pd", "skyhook", "mpc_kf"):
-            assert _cost(comparison, ctrl, s, load) >= bound.cost * (1 - 1e-6), (ctrl, s, load)
+    # every run against its own bound (a ride realisation is named "<ride>@<seed>")
+    for scenario in comparison.scenarios:
+        for load in comparison.loads_kg:
+            for ctrl in ("passive", "pd", "skyhook", "mpc_kf"):
+                for res, c, s in _runs(comparison, ctrl, scenario, load):
+                    bound = comparison.bounds[(res.scenario_names[s], load)].cost
+                    assert _run_cost(comparison, res, c, s) >= bound * (1 - 1e-6), \
+                        (ctrl, res.scenario_names[s], load)
 
 
 @pytest.mark.xfail(strict=True, reason="measured: the MPC + filter's far-shoe cost is 2.31-2.76x "

@@ -73,7 +73,8 @@ def test_reproduce_end_to_end(tmp_path, capsys):
     # carries the paper's Table 2 beside ours, the far-shoe and ride comparisons, and a
     # verdict on every sweep statement.
     out = tmp_path / "repro"
-    assert main(["reproduce", "--out", str(out), "--set", "simulation.duration_s=12"]) == 0
+    assert main(["reproduce", "--out", str(out), "--set", "simulation.duration_s=12",
+                 "--set", "ride_evaluation.realisations=2"]) == 0
     stdout = capsys.readouterr().out
     assert "Table 2 on our model" in stdout
     names = {p.name for p in out.iterdir()}

@@ -123,8 +123,11 @@ def test_load_off_the_floor(tmp_path, capsys):
 
 
 def test_pulse_past_the_end(tmp_path, capsys):
-    _refused(tmp_path, TEXT.replace("duration_s = 30.0", "duration_s = 1.1"),
-             "scenarios.pulse_x.start_s", capsys)
+    # every run 1.1 s long but the ride protocol's (which the file requires >= 30 s)
+    text = TEXT.replace("duration_s = 30.0", "duration_s = 1.1").replace(
+        "[ride_evaluation]\nduration_s = 1.1", "[ride_evaluation]\nduration_s = 30.0")
+    assert "[ride_evaluation]\nduration_s = 30.0" in text
+    _refused(tmp_path, text, "scenarios.pulse_x.start_s", capsys)
 
 
 def test_bad_override_names_the_argument(capsys):

@@ -6,7 +6,7 @@ from .._lazy import lazy_exports
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "metrics": ['SignalMetrics', 'signal_metrics', 'RunMetrics', 'run_metrics'],
-    "ride_quality": ['RideQuality', 'ride_quality', 'wd_filter', 'wd_gain', 'wd_zpk'],
+    "ride_quality": ['RideQuality', 'ride_quality', 'wd_filter', 'wd_filter_sections', 'wd_gain', 'wd_zpk'],
     "effort": ['MotorEffort', 'EffortMetrics', 'effort_metrics'],
     "modal": ['Mode', 'modal_analysis'],
     "static": ['StaticResult', 'StaticReport', 'static_response', 'static_load_cases'],

@@ -25,7 +25,7 @@ from scipy import signal as sps
 from ..errors import ModelError
 from ..units import MG_M_S2
 
-__all__ = ["WD_PARAMETERS", "wd_gain", "wd_zpk", "wd_filter", "peak_to_peak_values",
+__all__ = ["WD_PARAMETERS", "wd_gain", "wd_zpk", "wd_filter_sections", "wd_filter", "peak_to_peak_values",
            "nearest_rank_percentile", "RideQuality", "ride_quality"]
 
 #: ISO 2631-1 Wd parameters: f1, f2, f3, f4 (Hz), Q4, and the Butterworth Q of Hh, Hl
@@ -63,6 +63,29 @@ def wd_zpk() -> tuple[np.ndarray, np.ndarray, float]:
     return sps.tf2zpk(num, den)
 
 
+def wd_filter_sections(dt_s: float) -> np.ndarray:
+    """Second-order sections (scipy ``sos`` layout) of the discrete Wd filter at sample time
+    ``dt_s``: the bilinear transform of :func:`wd_zpk`. The filter of :func:`wd_filter`, and
+    of the controllers' comfort cost (:mod:`elevdesign.control.comfort`).
+
+    Parameters
+    ----------
+    dt_s : float
+        Sample time, s.
+
+    Raises
+    ------
+    ModelError
+        If the sample rate is not above twice the band limit f2 (200 Hz).
+    """
+    fs = 1.0 / dt_s
+    if fs <= 2 * WD_PARAMETERS["f2_hz"]:
+        raise ModelError(f"sample rate {fs:g} Hz is too low for the Wd weighting; it needs "
+                         f"> {2 * WD_PARAMETERS['f2_hz']:g} Hz (use dt_s < "
+                         f"{1 / (2 * WD_PARAMETERS['f2_hz']):g} s)")
+    return _wd_sos(fs).copy()
+
+
 def wd_filter(acceleration_m_s2: np.ndarray, dt_s: float) -> np.ndarray:
     """Wd-weighted acceleration (m/s^2) of a signal sampled every ``dt_s`` s.
 
@@ -75,12 +98,7 @@ def wd_filter(acceleration_m_s2: np.ndarray, dt_s: float) -> np.ndarray:
     dt_s : float
         Sample time, s.
     """
-    fs = 1.0 / dt_s
-    if fs <= 2 * WD_PARAMETERS["f2_hz"]:
-        raise ModelError(f"sample rate {fs:g} Hz is too low for the Wd weighting; it needs "
-                         f"> {2 * WD_PARAMETERS['f2_hz']:g} Hz (use dt_s < "
-                         f"{1 / (2 * WD_PARAMETERS['f2_hz']):g} s)")
-    return sps.sosfilt(_wd_sos(fs).copy(), np.asarray(acceleration_m_s2, float), axis=-1)
+    return sps.sosfilt(wd_filter_sections(dt_s), np.asarray(acceleration_m_s2, float), axis=-1)
 
 
 @lru_cache(maxsize=16)

@@ -9,8 +9,12 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "laws": ['PDCompensationController', 'SkyhookController', 'StateFeedbackController'],
     "mpc": ['MPCController', 'lqr_gain'],
     "estimator": ['DisturbanceKalmanFilter'],
+    "comfort": ['WeightedModel', 'weighted_model', 'wd_discrete_state_space', 'wd_weighted',
+                'unweighted', 'COMFORT_OUTPUTS'],
+    "lqg": ['LQDesign', 'lq_design', 'ShapedLQGController'],
     "cost": ['ControlCost', 'CostBreakdown'],
     "clairvoyant": ['ClairvoyantBound', 'clairvoyant_bound'],
     "factory": ['actuator_model', 'sensor_model', 'pd_controller', 'skyhook_controller', 'passive_controller',
-                'control_cost', 'mpc_controller', 'lqr_controller'],
+                'control_cost', 'mpc_controller', 'lqr_controller', 'lqg_controller',
+                'comfort_cost', 'preset_cost'],
 })

@@ -25,15 +25,20 @@ import scipy.sparse as sp
 
 from ..errors import ModelError, SolverError
 from ..model.actuator import ActuatorModel, actuated_plant
-from ..model.discretize import discretize_zoh
 from ..model.plant import Plant
 from ..sim.excitation import Excitation
 from ..sim.simulator import input_array, simulate, starting_states
 from ..solver_stats import SolverStats
+from .comfort import WeightedModel, weighted_model
 from .cost import STROKE_SIGNALS, ControlCost
 from .open_loop import ForcePlayback
 
-__all__ = ["ClairvoyantBound", "clairvoyant_bound"]
+__all__ = ["ClairvoyantBound", "clairvoyant_bound", "BOUND_METHODS"]
+
+#: how the bound is found: the sweep when it breaks no constraint, else the QP (up to
+#: ``max_qp_steps``) or the relaxed sweep ("auto"); the QP; the sweep only when no constraint
+#: binds ("riccati"); the sweep whatever binds ("relaxed", a looser lower bound)
+BOUND_METHODS = ("auto", "qp", "riccati", "relaxed")
 
 
 @dataclass(frozen=True)
@@ -58,6 +63,14 @@ class ClairvoyantBound:
         Wall time of the solve, s.
     n_variables : int
         Size of the QP.
+    method : str
+        ``"qp"`` (Clarabel), ``"riccati"`` (the exact unconstrained optimum, which broke
+        no constraint, so it is the QP's optimum too) or ``"relaxed"`` (the unconstrained
+        optimum where a limit binds: still a lower bound on every controller's cost, looser;
+        its forces may exceed the limit).
+    feasible_cost : float
+        Cost of the bound's force trajectory limited to the motor (an upper bound on the
+        exact optimum): equals ``cost`` unless relaxed.
     """
 
     cost: float
@@ -68,6 +81,17 @@ class ClairvoyantBound:
     iterations: int
     solve_time_s: float
     n_variables: int
+    method: str = "qp"
+    feasible_cost: float = float("nan")
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.feasible_cost):
+            object.__setattr__(self, "feasible_cost", self.cost)
+
+    @property
+    def relaxed(self) -> bool:
+        """The force or stroke limit binds and the bound is the unconstrained optimum."""
+        return self.method == "relaxed"
 
     @property
     def solver_stats(self) -> SolverStats:
@@ -82,24 +106,40 @@ class ClairvoyantBound:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (without the force trajectory)."""
-        return {"cost": self.cost, "status": self.status, "iterations": self.iterations,
+        return {"cost": self.cost, "status": self.status, "method": self.method,
+                "feasible_cost": self.feasible_cost,
+                "iterations": self.iterations,
                 "solve_time_s": self.solve_time_s, "n_variables": self.n_variables,
                 "peak_force_N": float(np.abs(self.forces_N).max()) if self.forces_N.size else 0.0}
 
 
-def _state_scale(plant: Plant, excitation: Excitation, n_aug: int, force_limit: float
+def _state_scale(plant: Plant, excitation: Excitation, wm: WeightedModel, force_limit: float
                  ) -> np.ndarray:
-    """Per-state scale: the passive response's largest magnitude (motor states: the limit)."""
+    """Per-state scale: the passive response's largest magnitude (motor states: the limit;
+    Wd filter states: theirs on the passive response)."""
     passive = simulate(plant, excitation, store_states=True)
-    size = np.abs(passive.states[0, 0]).max(axis=0)
+    states = passive.states[0, 0]
+    size = np.abs(states).max(axis=0)
     size = np.maximum(size, 1e-3 * size.max() + 1e-12)
     motor = force_limit if np.isfinite(force_limit) else 1e3
-    return np.r_[size, np.full(n_aug - size.size, motor)]
+    n_motor = wm.n_plant - size.size
+    scales = [size, np.full(n_motor, motor)]
+    if wm.channels:
+        x = np.hstack([states, np.zeros((states.shape[0], n_motor))])
+        xw = np.zeros(wm.n_states - wm.n_plant)
+        u = np.zeros(wm.B.shape[1])
+        peak = np.zeros_like(xw)
+        for k in range(x.shape[0]):
+            xw = wm.filter_step(xw, x[k], u)
+            np.maximum(peak, np.abs(xw), out=peak)
+        scales.append(np.maximum(peak, 1e-3 * peak.max() + 1e-12))
+    return np.concatenate(scales)
 
 
 def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitation,
                       cost: ControlCost, sample_time_s: float, *,
-                      tolerance: float = 1e-9) -> ClairvoyantBound:
+                      tolerance: float = 1e-9, method: str = "auto",
+                      max_qp_steps: int = 8000) -> ClairvoyantBound:
     """Optimal forces and cost with the whole disturbance known in advance.
 
     Parameters
@@ -116,6 +156,17 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
         Controller sample time: forces are held over it.
     tolerance : float
         Clarabel's gap and feasibility tolerances.
+    method : str
+        ``"auto"`` (default): with forces changing every simulation step, first the exact
+        unconstrained optimum by a backward Riccati sweep (O(K n^3), seconds for a 30 s
+        ride); if it keeps every force within the limit and every stroke within the soft
+        limit it is the QP's optimum too, else the QP is solved. ``"qp"``: always the QP.
+        ``"riccati"``: the sweep only (refused when a constraint would bind). ``"relaxed"``:
+        the sweep whatever binds (a valid lower bound, looser when a limit binds; the cost of
+        its trajectory limited to the motor is ``feasible_cost``).
+    max_qp_steps : int
+        With ``"auto"``: a run longer than this many steps whose sweep breaks a limit gets
+        the relaxed bound instead of the QP (a 30 s QP needs ~6 GB and many minutes).
 
     Returns
     -------
@@ -136,23 +187,67 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
     K = time_s.size
     M = -(-K // hold)
     f_idx, r_idx = model.force_input_indices, model.rail_input_indices
-    nf, n = f_idx.size, model.n_states
-    d = discretize_zoh(model.A, model.B, model.C, model.D, dt)
-    A, Bf, Bw = d.Ad, d.Bd[:, f_idx], d.Bd[:, r_idx]
+    names = cost.output_names
+    wm = weighted_model(model, dt, names)          # Wd filter states for wd_* outputs
+    nf, n = f_idx.size, wm.n_states
+    A, Bf, Bw = wm.A, wm.B[:, f_idx], wm.B[:, r_idx]
     u_all = input_array(plant, [excitation], None)[0]                 # (K, nu) of the plant
     w = u_all[:, r_idx]
-    x0 = np.zeros(n)
+    x0 = np.zeros(n)             # the filters start from rest, as the metric's
     x0[:plant.n_states] = starting_states(plant, u_all[None], [excitation.start_at_equilibrium])[0]
 
-    names = cost.output_names
-    Cy, Dy = model.signal_matrices(list(names))
+    Cy, Dy = wm.rows(list(names))
     sw = np.sqrt(np.array([cost.output_weights[k] for k in names]))
     Cy, Dyf, Dyw = sw[:, None] * Cy, sw[:, None] * Dy[:, f_idx], sw[:, None] * Dy[:, r_idx]
-    Cd, Dd = model.signal_matrices(list(STROKE_SIGNALS))
+    Cd, Dd = wm.rows(list(STROKE_SIGNALS))
     Ddw = Dd[:, r_idx]
     if np.any(Dd[:, f_idx]):
         raise ModelError("a stroke signal depends directly on the force; not supported")
     nd = Cd.shape[0]
+    F = actuator.force_limit_N
+    lim = cost.stroke_limit_m
+    if method not in BOUND_METHODS:
+        raise ModelError(f"method {method!r}: choose one of {BOUND_METHODS}")
+    if method != "qp":
+        if hold != 1:
+            if method == "riccati":
+                raise ModelError("the Riccati bound needs the controller sample time equal to "
+                                 "the simulation step; use method='qp'")
+        else:
+            t0 = time.perf_counter()
+            forces, states = _unconstrained_optimum(A, Bf, Bw, Cy, Dyf, Dyw, w, x0,
+                                                    cost.force_weight)
+            stroke = np.abs(states @ Cd.T + w @ Ddw.T).max()
+            if np.abs(forces).max() <= F and stroke <= lim:
+                y = states @ Cy.T + forces @ Dyf.T + w @ Dyw.T
+                value = dt * float(np.sum(y ** 2) + cost.force_weight * np.sum(forces ** 2))
+                return ClairvoyantBound(
+                    cost=value, forces_N=forces,
+                    force_names=tuple(model.input_names[k] for k in f_idx),
+                    sample_time_s=float(sample_time_s),
+                    status="Solved (Riccati sweep: no constraint active)", iterations=0,
+                    solve_time_s=time.perf_counter() - t0, n_variables=K * (n + nf + 1),
+                    method="riccati")
+            broken = (f"peak force {np.abs(forces).max():.1f} N of {F:g} N, peak stroke "
+                      f"{1e3 * stroke:.2f} mm of {1e3 * lim:g} mm")
+            if method == "riccati":
+                raise ModelError(f"the unconstrained optimum breaks a constraint ({broken}): "
+                                 "use method='qp' (or 'auto')")
+            if method == "relaxed" or K > max_qp_steps:
+                # a valid, looser bound: the optimum without the limits is below the optimum
+                # with them; the clipped trajectory's cost is above it (the gap: how tight)
+                y = states @ Cy.T + forces @ Dyf.T + w @ Dyw.T
+                value = dt * float(np.sum(y ** 2) + cost.force_weight * np.sum(forces ** 2))
+                feasible = _clipped_cost(A, Bf, Bw, Cy, Dyf, Dyw, Cd, Ddw, w, x0, forces, F,
+                                         lim, cost, dt)
+                return ClairvoyantBound(
+                    cost=value, forces_N=forces,
+                    force_names=tuple(model.input_names[k] for k in f_idx),
+                    sample_time_s=float(sample_time_s),
+                    status=f"Relaxed (Riccati sweep; the limits bind: {broken}; the limited "
+                           f"trajectory costs {100 * (feasible / value - 1):+.2f} %)",
+                    iterations=0, solve_time_s=time.perf_counter() - t0,
+                    n_variables=K * (n + nf + 1), method="relaxed", feasible_cost=feasible)
 
     E = sp.csr_matrix((np.ones(K), (np.arange(K), np.arange(K) // hold)), shape=(K, M))
     IK = sp.identity(K, format="csr")
@@ -182,8 +277,6 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
         return sp.csr_matrix((r, c))
 
     dw = (w @ Ddw.T).ravel()
-    lim = cost.stroke_limit_m
-    F = actuator.force_limit_N
     rows = [sp.hstack([Cdk, zeros(K * nd, nu_), -slack]),
             sp.hstack([-Cdk, zeros(K * nd, nu_), -slack]),
             sp.hstack([zeros(ns, nx), zeros(ns, nu_), -sp.identity(ns)])]
@@ -196,7 +289,7 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
     A_in = sp.vstack(rows)
 
     # scaling: z = D zs (states by the passive response, forces by the limit, slack in mm)
-    sx = _state_scale(plant, excitation, n, F)
+    sx = _state_scale(plant, excitation, wm, F)
     Dz = np.r_[np.tile(sx, K), np.full(nu_, F if np.isfinite(F) else 1e3), np.full(ns, 1e-3)]
     row_eq = 1.0 / np.tile(sx, K)
     Ds = sp.diags(Dz)
@@ -229,4 +322,63 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
                             force_names=tuple(model.input_names[k] for k in f_idx),
                             sample_time_s=float(sample_time_s), status=status,
                             iterations=int(sol.iterations), solve_time_s=elapsed,
-                            n_variables=int(P.shape[0]))
+                            n_variables=int(P.shape[0]), method="qp")
+
+
+def _clipped_cost(A: np.ndarray, Bf: np.ndarray, Bw: np.ndarray, Cy: np.ndarray,
+                  Dyf: np.ndarray, Dyw: np.ndarray, Cd: np.ndarray, Ddw: np.ndarray,
+                  w: np.ndarray, x0: np.ndarray, forces: np.ndarray, limit: float,
+                  stroke_limit: float, cost: ControlCost, dt: float) -> float:
+    """The run's cost (stroke penalty included) with ``forces`` clipped to the limit."""
+    u = np.clip(forces, -limit, limit)
+    x = x0.copy()
+    c = w @ Bw.T
+    states = np.empty((w.shape[0], x0.size))
+    for k in range(w.shape[0]):
+        states[k] = x
+        x = A @ x + Bf @ u[k] + c[k]
+    y = states @ Cy.T + u @ Dyf.T + w @ Dyw.T
+    stroke = np.abs(states @ Cd.T + w @ Ddw.T).max(axis=1)
+    excess = np.maximum(stroke - stroke_limit, 0.0)
+    return dt * float(np.sum(y ** 2) + cost.force_weight * np.sum(u ** 2)
+                      + cost.stroke_penalty * np.sum(excess))
+
+
+def _unconstrained_optimum(A: np.ndarray, B: np.ndarray, Bw: np.ndarray, C: np.ndarray,
+                           Df: np.ndarray, Dw: np.ndarray, w: np.ndarray, x0: np.ndarray,
+                           r: float) -> tuple[np.ndarray, np.ndarray]:
+    """The exact minimiser of ``sum_k |C x_k + Df u_k + Dw w_k|^2 + r |u_k|^2`` over the run
+    (k = 0 .. K-1; ``x_{k+1} = A x_k + B u_k + Bw w_k``, ``x_0`` given, the whole ``w``
+    known): dynamic programming with ``V_k(x) = x'P_k x + 2 q_k'x + c``, ``V_K = 0``,
+    swept backwards, then the optimal forces forwards. Returns (forces (K, nf), states (K, n)).
+    """
+    K, n, nf = w.shape[0], A.shape[0], B.shape[1]
+    Q, S = C.T @ C, C.T @ Df
+    R = Df.T @ Df + r * np.eye(nf)
+    e = w @ Dw.T                       # output offset of each step
+    c = w @ Bw.T                       # state offset of each step
+    gains = np.empty((K, nf, n))
+    feed = np.empty((K, nf))
+    P = np.zeros((n, n))
+    q = np.zeros(n)
+    for k in range(K - 1, -1, -1):
+        PA, PB = P @ A, P @ B
+        G = R + B.T @ PB
+        H = S.T + PB.T @ A                           # (nf, n)
+        h = Df.T @ e[k] + PB.T @ c[k] + B.T @ q      # (nf,)
+        sol = np.linalg.solve(G, np.column_stack([H, h]))
+        Kk, vk = sol[:, :n], sol[:, n]
+        gains[k], feed[k] = Kk, vk
+        M = S + A.T @ PB                             # (n, nf)
+        q = C.T @ e[k] + A.T @ (P @ c[k] + q) - M @ vk
+        P = Q + A.T @ PA - M @ Kk
+        P = 0.5 * (P + P.T)
+    forces = np.empty((K, nf))
+    states = np.empty((K, n))
+    x = x0.copy()
+    for k in range(K):
+        states[k] = x
+        u = -gains[k] @ x - feed[k]
+        forces[k] = u
+        x = A @ x + B @ u + c[k]
+    return forces, states

@@ -5,7 +5,9 @@ For a run sampled every ``dt`` (the simulation step)::
     J = dt * sum_k [ sum_j w_j y_j[k]^2 + r * sum_i f_i[k]^2 + p * s[k] ]
     s[k] = max(0, max_i |delta_i[k]| - stroke_limit)
 
-with ``y_j`` the weighted outputs (floor accelerations, car displacements ...), ``f_i`` the
+with ``y_j`` the weighted outputs (floor accelerations, car displacements ...; a name
+``wd_<output>`` is ``<output>`` through the ride metric's Wd filter, from rest:
+:mod:`elevdesign.control.comfort`), ``f_i`` the
 force commands actually applied (after the limit) and ``delta_i`` the relative car-to-roller
 travel at every shoe and axis. It is the MPC's stage cost integrated over the run; the MPC
 minimises it over its horizon, the clairvoyant bound over the whole run.
@@ -18,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..analysis.ride_quality import wd_filter
 from ..errors import ModelError
 from ..model.car_model import AXES, SHOES
 from ..model.signals import signal
@@ -27,6 +30,8 @@ __all__ = ["ControlCost", "CostBreakdown", "STROKE_SIGNALS"]
 
 #: relative travel at every shoe and axis (the soft stroke limit applies to each)
 STROKE_SIGNALS = tuple(f"delta_{ax}{i}_m" for ax in AXES for i in SHOES)
+#: prefix of a Wd-weighted output (:mod:`elevdesign.control.comfort`)
+WD_PREFIX = "wd_"
 
 
 @dataclass(frozen=True)
@@ -92,7 +97,8 @@ class ControlCost:
             Index of the scenario (excitation) in the batch.
         """
         dt = float(result.time_s[1] - result.time_s[0])
-        y = sum(w * result.signal(n, case, scenario) ** 2 for n, w in self.output_weights.items())
+        y = sum(w * self._output(result, n, case, scenario, dt) ** 2
+                for n, w in self.output_weights.items())
         forces = [n for n in result.input_names if signal(n).kind == "force"]
         f2 = sum(result.signal(n, case, scenario) ** 2 for n in forces) if forces else 0.0
         stroke = np.max([np.abs(result.signal(n, case, scenario)) for n in STROKE_SIGNALS], axis=0)
@@ -100,3 +106,19 @@ class ControlCost:
         parts = (dt * float(np.sum(y)), dt * self.force_weight * float(np.sum(f2)),
                  dt * self.stroke_penalty * float(np.sum(excess)))
         return CostBreakdown(total=sum(parts), outputs=parts[0], force=parts[1], stroke=parts[2])
+
+    @staticmethod
+    def _output(result: SimulationResult, name: str, case: int, scenario: int, dt: float
+                ) -> np.ndarray:
+        """A weighted output of a run: the signal, or (``wd_*``) its Wd-weighted version."""
+        base = name[len(WD_PREFIX):] if name.startswith(WD_PREFIX) else None
+        if base is None:
+            return result.signal(name, case, scenario)
+        return wd_filter(result.signal(base, case, scenario), dt)
+
+    @property
+    def simulated_outputs(self) -> tuple[str, ...]:
+        """The outputs a simulation must record to evaluate this cost (``wd_*`` outputs
+        are computed from the output they weight)."""
+        return tuple(dict.fromkeys(n[len(WD_PREFIX):] if n.startswith(WD_PREFIX) else n
+                                   for n in self.output_weights))

@@ -19,7 +19,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 from ..errors import ModelError
 from ..model.actuator import ActuatorModel, actuated_plant
@@ -27,6 +26,7 @@ from ..model.car_model import AXES, SHOES
 from ..model.discretize import discretize_zoh
 from ..model.plant import Plant
 from ..model.signals import signal
+from .riccati import solve_dare
 
 __all__ = ["DisturbanceKalmanFilter", "DEFAULT_SENSORS"]
 
@@ -87,7 +87,8 @@ class DisturbanceKalmanFilter:
         q = np.r_[np.full(n, self.state_noise ** 2), np.full(nw, self.rail_step_m ** 2)]
         r = np.array([self.acceleration_noise_m_s2 ** 2 if signal(s).unit == "m_s2"
                       else self.displacement_noise_m ** 2 for s in self.sensors])
-        P = scipy.linalg.solve_discrete_are(self.A.T, self.C.T, np.diag(q), np.diag(r))
+        P = solve_dare(self.A.T, self.C.T, np.diag(q), np.diag(r),
+                       what="the Kalman filter's gain")
         S = self.C @ P @ self.C.T + np.diag(r)
         self.L = P @ self.C.T @ np.linalg.inv(S)          # filtered (current) estimate gain
         err = (np.eye(self.A.shape[0]) - self.L @ self.C) @ self.A

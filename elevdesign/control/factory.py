@@ -7,20 +7,23 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..errors import ModelError
 from ..model.actuator import ActuatorModel, actuated_plant
-from ..model.discretize import discretize_zoh
 from ..model.plant import Plant
 from ..model.sensors import SensorModel
+from ..problem.choices import COST_PRESETS, MPC_ESTIMATORS
 from ..problem.specs import PDSpec, Problem
-from .cost import ControlCost
+from .comfort import COMFORT_OUTPUTS
+from .cost import STROKE_SIGNALS, ControlCost
 from .estimator import DisturbanceKalmanFilter
 from .laws import PDCompensationController, SkyhookController, StateFeedbackController
-from .mpc import MPCController, lqr_gain
+from .lqg import LQDesign, ShapedLQGController, lq_design
+from .mpc import MPCController
 from .open_loop import PassiveController
 
 __all__ = ["actuator_model", "sensor_model", "pd_controller", "skyhook_controller",
            "passive_controller", "active_axes", "control_cost", "mpc_controller",
-           "lqr_controller"]
+           "lqr_controller", "lqg_controller", "comfort_cost", "preset_cost"]
 
 
 def active_axes(problem: Problem) -> tuple[str, ...]:
@@ -141,9 +144,48 @@ def control_cost(problem: Problem) -> ControlCost:
                        stroke_penalty=m.stroke_penalty)
 
 
+def comfort_cost(problem: Problem) -> ControlCost:
+    """The comfort cost: Wd-weighted floor acceleration (x, y; the A95 signals), every shoe's
+    stroke at ``[control.mpc] comfort_stroke_weight`` (the suspension stays a spring), the
+    motor force at ``[control.mpc] comfort_force_scale_N`` (that force costs as much as
+    1 m/s^2 of weighted acceleration), with the actuator's soft stroke limit at
+    ``comfort_stroke_penalty``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    """
+    m = problem.control.mpc
+    weights = dict.fromkeys(COMFORT_OUTPUTS, 1.0)
+    if m.comfort_stroke_weight > 0:
+        weights |= dict.fromkeys(STROKE_SIGNALS, m.comfort_stroke_weight)
+    return ControlCost(output_weights=weights,
+                       force_weight=1.0 / m.comfort_force_scale_N ** 2,
+                       stroke_limit_m=problem.actuator.stroke_limit_m,
+                       stroke_penalty=m.comfort_stroke_penalty)
+
+
+def preset_cost(problem: Problem, preset: str | None = None) -> ControlCost:
+    """The cost of a preset: ``"displacement"`` (:func:`control_cost`) or ``"comfort"``
+    (:func:`comfort_cost`); default ``[control.mpc] cost``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    preset : str, optional
+        ``"displacement"`` or ``"comfort"``.
+    """
+    preset = problem.control.mpc.cost if preset is None else preset
+    if preset not in COST_PRESETS:
+        raise ModelError(f"cost preset {preset!r}: choose one of {COST_PRESETS}")
+    return comfort_cost(problem) if preset == "comfort" else control_cost(problem)
+
+
 def mpc_controller(problem: Problem, plant: Plant, *, estimator: str | None = None,
                    disturbance_model: bool | None = None, preview_delay_s: float | None = None,
-                   solver: str | None = None) -> MPCController:
+                   solver: str | None = None, cost: str | None = None) -> MPCController:
     """The problem's MPC on prediction model ``plant`` (built with the actuator's forces).
 
     Keyword arguments override ``[control.mpc]`` (``estimator``: ``"kalman"`` or
@@ -165,6 +207,8 @@ def mpc_controller(problem: Problem, plant: Plant, *, estimator: str | None = No
         Top-to-bottom-shoe delay ``(a + b) / v``, s: turns preview on.
     solver : str, optional
         QP solver (default: ``[control.mpc] solver``).
+    cost : str, optional
+        Cost preset, ``"displacement"`` or ``"comfort"`` (default: ``[control.mpc] cost``).
     """
     m = problem.control.mpc
     act = actuator_model(problem)
@@ -172,20 +216,22 @@ def mpc_controller(problem: Problem, plant: Plant, *, estimator: str | None = No
     dist = m.disturbance_model if disturbance_model is None else disturbance_model
     kf = None
     if kind == "kalman":
-        kf = DisturbanceKalmanFilter(plant, act, sample_time_s=problem.actuator.sample_time_s,
-                                     rail_step_m=m.rail_step_m,
-                                     rail_time_constant_s=m.rail_time_constant_s)
-    cost = control_cost(problem)
+        kf = _kalman_filter(problem, plant, act)
+    weights = preset_cost(problem, cost)
     settings = m if solver is None else replace(m, solver=solver)
+    settings = replace(settings, force_weight=weights.force_weight,
+                       stroke_penalty=weights.stroke_penalty)
     return MPCController(
-        plant, act, cost.output_weights, settings, sample_time_s=problem.actuator.sample_time_s,
-        stroke_limit_m=cost.stroke_limit_m, estimator=kf,
+        plant, act, weights.output_weights, settings,
+        sample_time_s=problem.actuator.sample_time_s, stroke_limit_m=weights.stroke_limit_m,
+        estimator=kf,
         use_disturbance=dist if kf is not None else False, preview_delay_s=preview_delay_s)
 
 
 def lqr_controller(problem: Problem, plant: Plant) -> StateFeedbackController:
-    """Full-state LQR of the MPC's cost at the controller's sample time (infinite horizon,
-    no constraints; saturated by the actuator's limit in the loop).
+    """Full-state LQR of the MPC's cost (the ``displacement`` preset) at the controller's
+    sample time (infinite horizon, no constraints; saturated by the actuator's limit in the
+    loop).
 
     Parameters
     ----------
@@ -194,18 +240,53 @@ def lqr_controller(problem: Problem, plant: Plant) -> StateFeedbackController:
     plant : Plant
         The car with force inputs at the actuator's locations (the design model).
     """
-    act = actuator_model(problem)
-    cost = control_cost(problem)
-    dt = problem.actuator.sample_time_s
-    model = actuated_plant(plant, act)
-    f_idx = model.force_input_indices
-    sysd = discretize_zoh(model.A, model.B, model.C, model.D, dt)
-    Cy, Dy = model.signal_matrices(list(cost.output_weights))
-    W = np.diag(list(cost.output_weights.values()))
-    Dy = Dy[:, f_idx]
-    Q, S = Cy.T @ W @ Cy, Cy.T @ W @ Dy
-    R = Dy.T @ W @ Dy + cost.force_weight * np.eye(f_idx.size)
-    K, _ = lqr_gain(sysd.Ad, sysd.Bd[:, f_idx], Q, R, S)
-    return StateFeedbackController(gain=K, state_names=model.state_names,
-                                   force_names=tuple(model.input_names[k] for k in f_idx),
+    design = _lq_of_preset(problem, plant, "displacement")
+    model, dt = design.model.plant, design.model.step_s
+    return StateFeedbackController(gain=design.gain, state_names=model.state_names,
+                                   force_names=tuple(model.input_names[k]
+                                                     for k in design.force_columns),
                                    sample_time_s=dt)
+
+
+def lqg_controller(problem: Problem, plant: Plant, *, cost: str = "comfort",
+                   estimator: str = "kalman") -> ShapedLQGController:
+    """Frequency-shaped LQG of a cost preset: the infinite-horizon optimum of the comfort
+    cost (Wd-weighted floor acceleration, :func:`comfort_cost`) on the Kalman filter's
+    estimate (``estimator="kalman"``) or the full state; saturated at the force limit.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    plant : Plant
+        The car with force inputs at the actuator's locations (the design model).
+    cost : str
+        Cost preset, ``"comfort"`` (default) or ``"displacement"``.
+    estimator : str
+        ``"kalman"`` (default) or ``"full_state"``.
+    """
+    if estimator not in MPC_ESTIMATORS:
+        raise ModelError(f"estimator {estimator!r}: choose one of {MPC_ESTIMATORS}")
+    act = actuator_model(problem)
+    design = _lq_of_preset(problem, plant, cost)
+    dt = design.model.step_s
+    kf = _kalman_filter(problem, plant, act) if estimator == "kalman" else None
+    return ShapedLQGController(design=design, sample_time_s=dt, force_limit_N=act.force_limit_N,
+                               estimator=kf)
+
+
+def _lq_of_preset(problem: Problem, plant: Plant, preset: str) -> LQDesign:
+    """The LQ design of a cost preset on the plant with the problem's actuator."""
+    weights = preset_cost(problem, preset)
+    return lq_design(actuated_plant(plant, actuator_model(problem)),
+                     problem.actuator.sample_time_s, weights.output_weights,
+                     weights.force_weight)
+
+
+def _kalman_filter(problem: Problem, plant: Plant, act: ActuatorModel) -> DisturbanceKalmanFilter:
+    """The problem's Kalman filter (``[control.mpc]`` rail model) on the design plant."""
+    m = problem.control.mpc
+    return DisturbanceKalmanFilter(plant, act, sample_time_s=problem.actuator.sample_time_s,
+                                   rail_step_m=m.rail_step_m,
+                                   rail_time_constant_s=m.rail_time_constant_s)
+

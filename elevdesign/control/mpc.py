@@ -1,15 +1,21 @@
 """Linear MPC of the active shoe: a condensed QP solved through CasADi's conic interface.
 
 Prediction model: the plant with the actuator's current loop, discretised exactly (ZOH) at
-the controller's sample time. Stage cost ``sum_j w_j y_j^2 + r |u|^2`` on weighted outputs
-``y = C x + D u`` (floor accelerations, car displacements ...), terminal cost ``x' P x`` with
-``P`` the discrete algebraic Riccati solution of the same stage cost, so that with no active
-constraint the first move *is* the infinite-horizon LQR move. Hard force limits; soft stroke
-limits ``|delta_i| <= limit + s_k`` with slacks ``s_k >= 0`` and an exact (L1) penalty plus a
-tiny quadratic term, so the QP is always feasible.
+the controller's sample time; with ``wd_*`` outputs weighted (a comfort cost), the ride
+metric's Wd filter appended as states (:mod:`elevdesign.control.comfort`), which the
+controller runs itself on its estimate of the floor acceleration. Stage cost
+``sum_j w_j y_j^2 + r |u|^2`` on weighted outputs ``y = C x + D u`` (floor accelerations, car
+displacements ...), terminal cost ``x' P x`` with ``P`` the discrete algebraic Riccati
+solution of the same stage cost, so that with no active constraint the first move *is* the
+infinite-horizon LQR move. Hard force limits; soft stroke limits ``|delta_i| <= limit + s_k``
+with slacks ``s_k >= 0`` and an exact (L1) penalty plus a tiny quadratic term, so the QP is
+always feasible.
 
 The QP's matrices are built once; each step only its linear term and constraint bounds
-change (parameters: the state). Decision variables are forces scaled by the force limit.
+change (parameters: the state). Each step first tries the QP's unconstrained minimiser (one
+product with the pre-inverted Hessian): when it keeps every force and stroke constraint it
+*is* the optimum of the convex QP, and the solver is not called (on a ride, most steps).
+Decision variables are forces scaled by the force limit.
 A solver failure never crashes the loop: the step falls back to the previous plan's next
 move (or zero force), and is counted.
 
@@ -32,14 +38,15 @@ import scipy.linalg
 
 from ..errors import ModelError
 from ..model.actuator import ActuatorModel, actuated_plant
-from ..model.discretize import discretize_zoh
 from ..model.plant import Plant
 from ..model.signals import BELOW, at_shoe, signal
 from ..native_output import silenced_native_stdout
 from ..problem.choices import QP_SOLVERS
 from ..problem.specs import MPCSpec
 from ..solver_stats import SolverStats
+from .comfort import weighted_model
 from .mpc_sparse import SparseMPCQP
+from .riccati import solve_dare
 
 __all__ = ["MPCController", "lqr_gain"]
 
@@ -61,7 +68,7 @@ def lqr_gain(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np
     S : numpy.ndarray
         State-input cross weight.
     """
-    P = scipy.linalg.solve_discrete_are(Ad, Bd, Q, R, s=S)
+    P = solve_dare(Ad, Bd, Q, R, S, what="the LQR gain")
     K = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad + S.T)
     return K, P
 
@@ -115,6 +122,7 @@ class MPCController:
     preview_delay_s: float | None = None
     solve_times_s: list[float] = field(default_factory=list, init=False, repr=False)
     failures: int = field(default=0, init=False)
+    unconstrained_steps: int = field(default=0, init=False)
     setup_time_s: float = field(default=0.0, init=False)
     #: QP conditioning: stroke rows in mm, stroke slack in units of 10 um
     _STROKE_ROW_SCALE: ClassVar[float] = 1e3
@@ -176,6 +184,7 @@ class MPCController:
         model = actuated_plant(self.plant, self.actuator)
         f_idx, r_idx = model.force_input_indices, model.rail_input_indices
         self.force_names = tuple(model.input_names[k] for k in f_idx)
+        self._force_columns = f_idx
         self._rail_names = tuple(model.input_names[k] for k in r_idx)
         self.measurement_names = (model.state_names if self.estimator is None
                                   else tuple(self.estimator.sensors))
@@ -183,11 +192,17 @@ class MPCController:
         if step < self.sample_time_s * (1 - 1e-9):
             raise ModelError(f"prediction_step_s {step!r} is shorter than the sample time")
         self._step = step
-        sysd = discretize_zoh(model.A, model.B, model.C, model.D, step)
-        A, B, Bw = sysd.Ad, sysd.Bd[:, f_idx], sysd.Bd[:, r_idx]
-        self._A, self._B = A, B
         names = list(self.output_weights)
-        Cy, Dy = model.signal_matrices(names)
+        wm = weighted_model(model, step, names)
+        if wm.channels and abs(step - self.sample_time_s) > 1e-9 * self.sample_time_s:
+            raise ModelError(f"a Wd-weighted (comfort) cost needs the prediction step equal to "
+                             f"the sample time (the filter runs at the controller's rate); got "
+                             f"prediction_step_s = {step!r} s, sample time "
+                             f"{self.sample_time_s!r} s: set prediction_step_s = 0")
+        self._weighted = wm
+        A, B, Bw = wm.A, wm.B[:, f_idx], wm.B[:, r_idx]
+        self._A, self._B = A, B
+        Cy, Dy = wm.rows(names)
         if np.any(Dy[:, r_idx]):
             raise ModelError("a weighted output depends directly on the rail; not supported")
         Dy = Dy[:, f_idx]
@@ -198,7 +213,7 @@ class MPCController:
         K, P = lqr_gain(A, B, Q, R, S)
         self._Q, self._S, self._R, self._P = Q, S, R, P
         self.lqr_K = K
-        self.lqr_state_names = model.state_names
+        self.lqr_state_names = wm.state_names
         # condensed prediction X = Psi x0 + Omega U + OmegaW Wseq, X = [x_0; ...; x_N]
         Psi = np.zeros(((N + 1) * n, n))
         Omega = np.zeros(((N + 1) * n, N * nu))
@@ -229,7 +244,7 @@ class MPCController:
         # soft stroke constraints |C_d x_k| <= limit + s_c at the check steps (slack in 10 um)
         checks = np.unique(np.round(np.linspace(N / self.stroke_check_steps, N,
                                                 self.stroke_check_steps)).astype(int))
-        Cd, _ = model.signal_matrices([f"delta_{ax}{i}_m" for ax in "xy" for i in range(1, 5)])
+        Cd, _ = wm.rows([f"delta_{ax}{i}_m" for ax in "xy" for i in range(1, 5)])
         nd, nc = Cd.shape[0], checks.size
         self._Cd = Cd
         self._Au = np.vstack([Cd @ Omega[k * n:(k + 1) * n] * scale[None, :] for k in checks])
@@ -251,6 +266,8 @@ class MPCController:
         H[:N * nu, :N * nu] = Hu
         H[N * nu:, N * nu:] = 1e-6 * np.abs(Hu).max() * np.eye(nc)
         self._H = 0.5 * (H + H.T)
+        factor = scipy.linalg.cho_factor(self._H[:N * nu, :N * nu])     # refuses a non-PD H
+        self._hu_inverse = scipy.linalg.cho_solve(factor, np.eye(N * nu))
         self._g_slack = np.full(nc, self.stroke_penalty * N / nc * self._SLACK_UNIT_M)
         self._A_qp = A_qp
         self._nu, self._nw, self._N, self._nd, self._nc = nu, nw, N, nd, nc
@@ -291,7 +308,7 @@ class MPCController:
             self._sparse = SparseMPCQP(A, B, Bw, Q, S, R, P, Cd, checks, N,
                                        self.actuator.force_limit_N, self.stroke_limit_m,
                                        float(self._g_slack[0]), self._SLACK_UNIT_M,
-                                       model.state_names)
+                                       wm.state_names)
         self._preview_map = self._bottom_from_top() if self.preview_delay_s is not None else None
         self.reset()
         self.setup_time_s = time.perf_counter() - t_setup
@@ -309,12 +326,14 @@ class MPCController:
     def reset(self) -> None:
         """Forget warm starts, the previous plan, timing and failure counts."""
         self._plans: dict[int, np.ndarray] = {}
+        self._wd_states: dict[int, np.ndarray] = {}
         self._applied: dict[int, np.ndarray] = {}
         self._rail_history: dict[int, list[np.ndarray]] = {}
         if self.estimator is not None:
             self.estimator.reset()
         self.solve_times_s = []
         self.failures = 0
+        self.unconstrained_steps = 0
 
     def qp_data(self, x0: np.ndarray, rail_m: np.ndarray | None = None,
                 last_force_N: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -349,7 +368,7 @@ class MPCController:
             if last_force_N is not None:
                 first[:nu] = np.asarray(last_force_N) / self._scale[:nu]
             uba += [room + first, room - first]
-        return {"h": self._H, "g": np.r_[gu, self._g_slack], "a": self._A_qp,
+        return {"h": self._H, "g": np.concatenate([gu, self._g_slack]), "a": self._A_qp,
                 "lba": self._lba, "uba": np.concatenate(uba), "lbx": self._lbx,
                 "ubx": self._ubx}
 
@@ -391,6 +410,12 @@ class MPCController:
                 seq = np.tile(rail_m, (self._N, 1)) if rail_m.ndim == 1 else rail_m
             return self._sparse.solve(x0, seq)
         d = self.qp_data(x0, rail_m, last_force_N)
+        # the unconstrained minimiser, when it keeps every constraint, is the QP's optimum
+        # (convex QP; the stroke slacks cost > 0 and are zero there): one pre-factored solve
+        zu = -(self._hu_inverse @ d["g"][:self._N * self._nu])
+        if np.abs(zu).max() <= 1.0 and np.all(self._A_qp[:, :zu.size] @ zu <= d["uba"]):
+            self.unconstrained_steps += 1
+            return self.forces_of(zu), True
         z = self._qp_fn(d["g"], d["uba"], self._zero_warm if warm is None else warm)
         ok = bool(self._qp_fn.stats().get("success", False))
         return self.forces_of(z), ok
@@ -406,13 +431,18 @@ class MPCController:
         """
         m = np.atleast_2d(measurement)
         out = np.zeros((m.shape[0], self._nu))
+        wm = self._weighted
         for r in range(m.shape[0]):
-            x0, rail = self._state_of(r, m[r])
+            x_plant, rail = self._state_of(r, m[r])
+            xw = self._wd_states.get(r)
+            if xw is None:
+                xw = np.zeros(wm.n_states - wm.n_plant)
+            x0 = np.concatenate([x_plant, xw])
             prev = self._plans.get(r)
             warm = None
             if prev is not None:
                 shifted = np.vstack([prev[1:], prev[-1:]]) / self._scale.reshape(self._N, -1)
-                warm = np.r_[shifted.ravel(), np.zeros(self._nc)]
+                warm = np.concatenate([shifted.ravel(), np.zeros(self._nc)])
             t0 = time.perf_counter()
             try:
                 plan, ok = self.solve(x0, warm, rail, self._applied.get(r))
@@ -426,6 +456,10 @@ class MPCController:
             self._plans[r] = plan
             out[r] = np.clip(plan[0], -self.actuator.force_limit_N, self.actuator.force_limit_N)
             self._applied[r] = out[r].copy()
+            if wm.channels:         # the controller's own Wd filter, fed its acceleration
+                u = np.zeros(wm.B.shape[1])
+                u[self._force_columns] = out[r]
+                self._wd_states[r] = wm.filter_step(xw, x_plant, u)
         return out
 
     def _state_of(self, run: int, measurement: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
@@ -458,7 +492,8 @@ class MPCController:
     def timing(self) -> dict[str, float]:
         """Per-step solve time statistics, s (median, p99, max), setup time and failures."""
         t = np.asarray(self.solve_times_s)
-        stats = {"setup_s": self.setup_time_s, "steps": int(t.size), "failures": self.failures}
+        stats = {"setup_s": self.setup_time_s, "steps": int(t.size), "failures": self.failures,
+                 "unconstrained_steps": self.unconstrained_steps}
         if t.size == 0:
             return stats | {"median_s": float("nan"), "p99_s": float("nan"),
                             "max_s": float("nan")}

@@ -7,7 +7,8 @@ from .._lazy import lazy_exports
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "specs": ['Problem', 'CarSpec', 'ShoeSpec', 'ShoeOverride', 'LoadSpec', 'SimulationSpec', 'ActuatorSpec',
               'SensorSpec', 'PDSpec', 'SkyhookSpec', 'MPCSpec', 'ControlSpec', 'DesignSpec', 'DesignVariable',
-              'DesignVariables', 'DesignWeights', 'CompareSpec', 'PulseScenario', 'StepScenario',
+              'DesignVariables', 'DesignWeights', 'CompareSpec', 'RideEvaluationSpec',
+              'PulseScenario', 'StepScenario',
               'RideScenario', 'CounterweightPassScenario', 'Scenario', 'SCENARIO_KINDS',
               'resolve_load', 'OVERLOAD_FACTOR',
               'SuspensionSpec', 'EccentricLoadCase', 'SillLoadCase', 'RailOffsetCase',

@@ -6,12 +6,17 @@ allowed values from here, so a new solver or controller is added once.
 
 from __future__ import annotations
 
-__all__ = ["QP_SOLVERS", "MPC_ESTIMATORS", "LMI_SOLVERS", "CERTIFIED_CONTROLLERS",
+__all__ = ["COST_PRESETS", "QP_SOLVERS", "MPC_ESTIMATORS", "LMI_SOLVERS", "CERTIFIED_CONTROLLERS",
            "CERTIFIED_OUTPUTS", "COMPARED_CONTROLLERS", "AXIS_CHOICES", "ROLLER_MODELS",
            "QUASI_STATIC_COMMANDS"]
 
 #: conic QP solvers of the MPC (through CasADi; each tested against a reference solution)
 QP_SOLVERS: tuple[str, ...] = ("daqp", "qpoases", "osqp", "hpipm")
+#: cost presets of the MPC and the LQG (``[control.mpc] cost``), with their meaning
+COST_PRESETS: dict[str, str] = {
+    "displacement": "floor acceleration and car displacement, unweighted (clearance first)",
+    "comfort": "ISO 2631-1 Wd-weighted floor acceleration (what passengers feel; the A95 signal)",
+}
 #: where the MPC's state comes from
 MPC_ESTIMATORS: tuple[str, ...] = ("kalman", "full_state")
 #: SDP solvers of the LMI certificates (through cvxpy)
@@ -34,7 +39,10 @@ COMPARED_CONTROLLERS: dict[str, str] = {
     "mpc_kf_no_disturbance": "MPC + Kalman filter, no rail model",
     "mpc_kf": "MPC + Kalman filter + rail estimate",
     "mpc_kf_preview": "MPC + Kalman filter + rail estimate + preview",
+    "lqg_comfort": "comfort LQG (Wd-weighted, Kalman filter), saturated",
+    "mpc_comfort": "comfort MPC (Wd-weighted, Kalman filter + rail estimate)",
     "clairvoyant": "clairvoyant bound",
+    "clairvoyant_comfort": "comfort bound (clairvoyant, comfort cost)",
 }
 #: axis settings of actuators and scenarios
 AXIS_CHOICES: tuple[str, ...] = ("x", "y", "xy")

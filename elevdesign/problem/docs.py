@@ -18,6 +18,7 @@ from .specs import (
     MonteCarloSpec,
     PulseScenario,
     RailOffsetCase,
+    RideEvaluationSpec,
     RideScenario,
     SensorSpec,
     ShoeOverride,
@@ -86,6 +87,9 @@ def problem_file_reference() -> str:
     lines += _table("`[design]`", DesignSpec, "design")
     lines += ["`[compare]` (optional) sets up `elevdesign compare`.", ""]
     lines += _table("`[compare]`", CompareSpec, "compare")
+    lines += ["`[ride_evaluation]` (optional) is the one protocol every ride figure of "
+              "`reproduce` and `compare` comes from.", ""]
+    lines += _table("`[ride_evaluation]`", RideEvaluationSpec, "ride_evaluation")
     lines += ["`[montecarlo]` (optional) sets up `elevdesign montecarlo` (docs/MONTECARLO.md): "
               "the population of installations and trips.", ""]
     lines += _table("`[montecarlo]`", MonteCarloSpec, "montecarlo")

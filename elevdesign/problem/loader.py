@@ -31,6 +31,7 @@ from .specs import (
     MonteCarloSpec,
     Problem,
     PulseScenario,
+    RideEvaluationSpec,
     RideScenario,
     Scenario,
     SensorSpec,
@@ -290,7 +291,7 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
 
     allowed_top = {"name", "description", "car", "shoes", "load", "simulation", "scenarios",
                    "actuator", "suspension", "sensors", "control", "design", "compare",
-                   "montecarlo"}
+                   "ride_evaluation", "montecarlo"}
     for key in doc:
         if key not in allowed_top:
             raise ProblemError(source_of(key), key,
@@ -313,7 +314,8 @@ def parse_problem(data: Mapping[str, Any], source: str = "<string>",
     for key, cls in (("actuator", ActuatorSpec), ("suspension", SuspensionSpec),
                      ("sensors", SensorSpec),
                      ("control", ControlSpec), ("design", DesignSpec),
-                     ("compare", CompareSpec), ("montecarlo", MonteCarloSpec)):
+                     ("compare", CompareSpec), ("ride_evaluation", RideEvaluationSpec),
+                     ("montecarlo", MonteCarloSpec)):
         if key in doc:  # optional sections: defaults from docs/DEFAULTS.md
             if not isinstance(doc[key], Mapping):
                 raise ProblemError(source_of(key), key,

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ModelError, ProblemError
-from .choices import AXIS_CHOICES, MPC_ESTIMATORS, QP_SOLVERS, ROLLER_MODELS
+from .choices import AXIS_CHOICES, COST_PRESETS, MPC_ESTIMATORS, QP_SOLVERS, ROLLER_MODELS
 from .schema import spec
 
 __all__ = [
@@ -25,7 +25,8 @@ __all__ = [
     "CarSpec", "ShoeOverride", "ShoeSpec", "LoadSpec", "SimulationSpec", "PulseScenario",
     "StepScenario", "RideScenario", "CounterweightPassScenario", "Scenario", "Problem",
     "SCENARIO_KINDS", "MPCSpec",
-    "CompareSpec", "MonteCarloSpec", "SuspensionSpec", "resolve_load", "OVERLOAD_FACTOR", "EccentricLoadCase",
+    "CompareSpec", "RideEvaluationSpec", "MonteCarloSpec", "SuspensionSpec", "resolve_load",
+    "OVERLOAD_FACTOR", "EccentricLoadCase",
     "SillLoadCase", "RailOffsetCase", "SteadyForceCase", "StaticCase", "STATIC_KINDS",
 ]
 
@@ -391,7 +392,28 @@ class MPCSpec:
     displacement_weight: float = spec("1/m^2", low=0, high=1e14, default=1e8,
                                       doc="weight of each car displacement (x, y) squared")
     force_weight: float = spec("1/N^2", low=0, high=1e6, default=1e-4,
-                               doc="weight of each motor force squared")
+                               doc="weight of each motor force squared (displacement preset)")
+    cost: str = spec(choices=tuple(COST_PRESETS), default="displacement",
+                     doc="cost preset of the MPC: 'displacement' (the weights above) or "
+                         "'comfort' (Wd-weighted floor acceleration, the A95 signal, and "
+                         "comfort_force_scale_N)")
+    comfort_force_scale_N: float = spec("N", low=0, low_open=True, high=1e7, default=1.0e4,
+                                        doc="comfort preset: the motor force that costs as "
+                                            "much as 1 m/s^2 (102 mg) of Wd-weighted floor "
+                                            "acceleration")
+    comfort_stroke_weight: float = spec("1/m^2", low=0, high=1e12, default=1e4,
+                                        doc="comfort preset: weight of each shoe's stroke "
+                                            "(car-to-roller travel, x and y) squared: keeps "
+                                            "the suspension a spring (an acceleration-only "
+                                            "cost softens it to a barely controlled ~0.5 Hz "
+                                            "mode that a 3 % mass error destabilises; 1e4 "
+                                            "keeps the nominal design stable over the whole "
+                                            "load envelope)")
+    comfort_stroke_penalty: float = spec("1/m", low=0, high=1e12, default=1e4,
+                                         doc="comfort preset: exact (L1) penalty on stroke "
+                                             "beyond actuator.stroke_limit_m, in the comfort "
+                                             "cost's units (1e4: 1 mm of excess for 1 s costs "
+                                             "as much as a 3 m/s^2 weighted ride for 1 s)")
     stroke_penalty: float = spec("1/m", low=0, high=1e12, default=1e6,
                                  doc="exact (L1) penalty on stroke beyond actuator.stroke_limit_m")
     stroke_check_steps: int = spec(low=1, high=200, default=4,
@@ -433,6 +455,21 @@ class CompareSpec:
                                                  "(0: load.min_kg, 1: load.rated_kg)")
     duration_s: float = spec("s", low=0, low_open=True, high=600, default=4.0,
                              doc="length of each compared run (the clairvoyant QP grows with it)")
+
+
+@dataclass(frozen=True)
+class RideEvaluationSpec:
+    """The one ride-evaluation protocol (``reproduce``, ``compare``): every ride figure is a
+    statistic over ``realisations`` full-length runs, each a fresh rail of the scenario's
+    spectrum (seeds ``seed, seed + 1, ...`` of the scenario), reported as mean, spread and
+    worst."""
+
+    duration_s: float = spec("s", low=30, high=3600, default=30.0,
+                             doc="length of every ride run (at least 30 s: an A95 over a few "
+                                 "seconds of one rail is not a statistic)")
+    realisations: int = spec(low=2, high=100, default=5,
+                             doc="rail realisations per ride, controller and load (seeds "
+                                 "scenario.seed + 0, 1, ...)")
 
 
 @dataclass(frozen=True)
@@ -706,6 +743,7 @@ class Problem:
     control: ControlSpec = ControlSpec()
     design: DesignSpec = DesignSpec()
     compare: CompareSpec = CompareSpec()
+    ride_evaluation: RideEvaluationSpec = RideEvaluationSpec()
     montecarlo: MonteCarloSpec = MonteCarloSpec()
     description: str = ""
     source: str = "<string>"

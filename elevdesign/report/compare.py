@@ -7,27 +7,29 @@ from pathlib import Path
 
 from ..atomic_io import write_text_atomic
 from ..studies.compare import CONTROLLERS, MAIN_MPC, Comparison
-from .plotting import Trace, plot_controller_traces, plot_cost_ratios, plot_floor_acceleration
+from .plotting import (
+    Trace,
+    plot_controller_traces,
+    plot_cost_ratios,
+    plot_floor_acceleration,
+    plot_ride_a95,
+)
 
 __all__ = ["write_comparison", "render_comparison"]
 
 #: controllers drawn in the time-trace figures
-_TRACED = ("passive", "pd", "skyhook", "lqr", MAIN_MPC, "clairvoyant")
+_TRACED = ("passive", "pd", "skyhook", "lqr", MAIN_MPC, "mpc_comfort", "clairvoyant",
+           "clairvoyant_comfort")
 
 
 def _keys(cmp: Comparison, scenario: str) -> list[str]:
-    """Result keys present for a scenario, in table order (preview results carry ':scenario')."""
-    keys = []
-    for k in CONTROLLERS:
-        if k == "mpc_kf_preview":
-            if f"mpc_kf_preview:{scenario}" in cmp.results:
-                keys.append(k)
-        elif k in cmp.results:
-            keys.append(k)
-    return keys
+    """Controllers with a result on ``scenario``, in table order (rides: the protocol's)."""
+    if scenario in cmp.rides:
+        return [k for k in CONTROLLERS if (k, scenario) in cmp.ride_results]
+    return [k for k in CONTROLLERS if k in cmp.results]
 
 
-def _ratio_table(cmp: Comparison) -> list[str]:
+def _ratio_table(cmp: Comparison, attr: str) -> list[str]:
     cols = [(s, load) for s in cmp.scenarios for load in cmp.loads_kg]
     lines = ["| controller | " + " | ".join(f"{s} @ {load:g} kg" for s, load in cols) + " |",
              "|---|" + "---|" * len(cols)]
@@ -35,7 +37,7 @@ def _ratio_table(cmp: Comparison) -> list[str]:
         cells, any_row = [], False
         for s, load in cols:
             try:
-                cells.append(f"{cmp.row(key, s, load).cost_ratio_to_bound:.2f}")
+                cells.append(f"{getattr(cmp.row(key, s, load), attr):.2f}")
                 any_row = True
             except KeyError:
                 cells.append("--")
@@ -44,11 +46,20 @@ def _ratio_table(cmp: Comparison) -> list[str]:
     return lines
 
 
+def _a95(r: object, ax: str) -> str:
+    mean = getattr(r, f"a95_pp_floor_acc_{ax}_mg")
+    if r.realisations == 1:
+        return f"{mean:.2f}"
+    return (f"{mean:.2f} +/- {getattr(r, f'a95_pp_floor_acc_{ax}_std_mg'):.2f} "
+            f"({getattr(r, f'a95_pp_floor_acc_{ax}_worst_mg'):.2f})")
+
+
 def _detail_table(cmp: Comparison, scenario: str) -> list[str]:
-    lines = ["| controller | load [kg] | cost | / bound | max x [mm] | max y [mm] | "
-             "IAE x [mm s] | IAE y [mm s] | peak floor acc x / y [m/s^2] | "
-             "A95 p-p x / y [mg] | peak force [N] | energy in [J] | peak stroke [mm] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| controller | load [kg] | cost | / bound | comfort cost | / comfort bound | "
+             "max x [mm] | max y [mm] | IAE x [mm s] | IAE y [mm s] | "
+             "A95 p-p x [mg] | A95 p-p y [mg] | max p-p x / y [mg] | peak force [N] | "
+             "energy in [J] | peak stroke [mm] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for key in CONTROLLERS:
         for load in cmp.loads_kg:
             try:
@@ -57,11 +68,11 @@ def _detail_table(cmp: Comparison, scenario: str) -> list[str]:
                 continue
             lines.append(
                 f"| {CONTROLLERS[key]} | {load:g} | {r.cost:.4g} | {r.cost_ratio_to_bound:.2f} | "
+                f"{r.comfort_cost:.4g} | {r.comfort_cost_ratio_to_bound:.2f} | "
                 f"{r.max_x_m * 1e3:.3f} | {r.max_y_m * 1e3:.3f} | {r.iae_x_m_s * 1e3:.3f} | "
-                f"{r.iae_y_m_s * 1e3:.3f} | {r.peak_floor_acc_x_m_s2:.3f} / "
-                f"{r.peak_floor_acc_y_m_s2:.3f} | {r.a95_pp_floor_acc_x_mg:.2f} / "
-                f"{r.a95_pp_floor_acc_y_mg:.2f} | {r.peak_force_N:.0f} | {r.energy_in_J:.3f} | "
-                f"{r.peak_stroke_m * 1e3:.2f} |")
+                f"{r.iae_y_m_s * 1e3:.3f} | {_a95(r, 'x')} | {_a95(r, 'y')} | "
+                f"{r.max_pp_floor_acc_x_mg:.2f} / {r.max_pp_floor_acc_y_mg:.2f} | "
+                f"{r.peak_force_N:.0f} | {r.energy_in_J:.3f} | {r.peak_stroke_m * 1e3:.2f} |")
     return lines
 
 
@@ -88,28 +99,53 @@ def render_comparison(cmp: Comparison) -> str:
         The comparison's result.
     """
     w = cmp.cost.output_weights
+    cw = cmp.comfort_cost.output_weights
+    short = [s for s in cmp.scenarios if s not in cmp.rides]
     lines = [f"# Controller comparison: {cmp.problem}", "",
              f"From `{cmp.source}`; {cmp.wall_time_s:.0f} s on this machine. Every controller "
              f"drives the same {cmp.force_limit_N:g} N two-axis motor (limit, lag and sample "
-             "time from [actuator]) on runs of "
-             f"{cmp.duration_s:g} s at loads {', '.join(f'{v:g}' for v in cmp.loads_kg)} kg. "
-             f"LQR, MPC and its Kalman filter are built at the nominal load "
-             f"({cmp.model_load_kg:g} kg) and tested over the envelope.", "",
-             "Cost of a run (the MPC's own stage cost integrated over the run):", "",
-             "    J = integral of [ " + " + ".join(f"{v:g} {k}^2" for k, v in w.items())
+             "time from [actuator]) at loads "
+             f"{', '.join(f'{v:g}' for v in cmp.loads_kg)} kg. LQR, LQG, the MPCs and their "
+             f"Kalman filter are built at the nominal load ({cmp.model_load_kg:g} kg) and "
+             "tested over the envelope.", "",
+             f"- Pulses and steps ({', '.join(short) or 'none'}): one run of "
+             f"{cmp.duration_s:g} s each.",
+             f"- Rides ({', '.join(cmp.rides) or 'none'}): the ride protocol, "
+             f"**{cmp.protocol.describe()}** per controller and load (seeds scenario.seed + "
+             "0, 1, ...; every controller on the same rails): every figure is the mean over "
+             "the realisations; A95 columns give mean +/- standard deviation (worst).", "",
+             "Two costs score every run; each is a controller's stage cost integrated over "
+             "the run:", "",
+             "    J (displacement; the MPCs' [control.mpc] weights) = integral of [ "
+             + " + ".join(f"{v:g} {k}^2" for k, v in w.items())
              + f" + {cmp.cost.force_weight:g} |f|^2 + {cmp.cost.stroke_penalty:g} * stroke "
              f"excess beyond {cmp.cost.stroke_limit_m * 1e3:g} mm ] dt", "",
-             "The **clairvoyant bound** minimises the same J with the whole rail input known in "
-             "advance (one QP per scenario and load, on the true plant, forces held over each "
-             "controller sample and within the limit): no causal controller can do better, so "
-             "`cost / bound` is what each one leaves on the table (1 = physically best).", "",
+             "    J (comfort) = integral of [ |Wd-weighted floor acceleration x, y|^2 "
+             f"(m/s^2)^2 + {next(iter(v for k, v in cw.items() if k.startswith('delta')), 0):g} "
+             f"sum of stroke^2 + {cmp.comfort_cost.force_weight:g} |f|^2 + "
+             f"{cmp.comfort_cost.stroke_penalty:g} * stroke excess ] dt", "",
+             "(Wd: ISO 2631-1, the same discrete filter the A95 metric uses.) Each "
+             "**clairvoyant bound** minimises its cost with the whole rail input known in "
+             "advance (on the true plant, forces held over each controller sample and within "
+             "the limit): no causal controller can do better, so `cost / bound` is what each "
+             "one leaves on the table (1 = physically best). The comfort bound's row shows "
+             "the A95 that the best force trajectory of this motor achieves.", "",
              "## Acceptance statements", ""]
     for c in cmp.checks:
         lines.append(f"- **{'PASS' if c.passed else 'FAIL'}** {c.statement}: {c.detail}")
-    lines += ["", "## Cost / clairvoyant bound", "", *_ratio_table(cmp), "",
-              "![cost ratios](cost_ratio.png)", ""]
+    lines += ["", "## Cost / clairvoyant bound (displacement cost)", "",
+              *_ratio_table(cmp, "cost_ratio_to_bound"), "",
+              "![cost ratios](cost_ratio.png)", "",
+              "## Comfort cost / comfort bound", "",
+              *_ratio_table(cmp, "comfort_cost_ratio_to_bound"), ""]
+    if cmp.rides:
+        lines += ["## Ride comfort (the ride protocol)", "",
+                  f"Wd-weighted A95 of the floor acceleration, {cmp.protocol.describe()}: "
+                  "bars the mean, error bars one standard deviation, triangles the worst "
+                  "realisation.", ""]
+        lines += [f"![ride A95 {r}](ride_a95_{r}.png)" for r in cmp.rides] + [""]
     full = [s for s in cmp.scenarios]
-    rides = [s for s in cmp.scenarios if f"mpc_kf_preview:{s}" in cmp.results]
+    rides = [s for s in cmp.rides if ("mpc_kf_preview", s) in cmp.ride_results]
     lines += ["## What estimation, the rail model and preview are worth", "",
               f"- Kalman filter from the car's sensors (accelerometers and gap sensors at every "
               f"shoe) instead of the full state, both without a rail model: "
@@ -124,43 +160,55 @@ def render_comparison(cmp: Comparison) -> str:
                      f"{', '.join(rides)}): {_mean_ratio(cmp, 'mpc_kf_preview', 'mpc_kf', rides)}.")
     lines += ["", "Ratios below 1 mean the first controller is better.", ""]
     lines += ["## Per-step solve time of the MPC", "",
-              "| controller | steps | median [ms] | p99 [ms] | max [ms] | setup [ms] | "
-              "solver failures |", "|---|---|---|---|---|---|---|"]
+              "| controller | steps | unconstrained steps | median [ms] | p99 [ms] | max [ms] | "
+              "setup [ms] | solver failures |", "|---|---|---|---|---|---|---|---|"]
     for key, t in cmp.timing.items():
         base = key.split(":")[0]
         label = CONTROLLERS.get(base, key) + (f" ({key.split(':')[1]})" if ":" in key else "")
-        lines.append(f"| {label} | {t['steps']} | {t['median_s'] * 1e3:.3f} | "
-                     f"{t['p99_s'] * 1e3:.3f} | {t['max_s'] * 1e3:.3f} | {t['setup_s'] * 1e3:.1f} | "
-                     f"{t['failures']} |")
-    lines += ["", "Solve time is the QP alone (including CasADi's call overhead), measured "
-              "around every call in the closed-loop runs; setup (matrices, Riccati, solver "
-              "construction) is separate. A failed step falls back to the previous plan's "
-              "next move (or zero) and is counted.", ""]
-    lines += ["## Clairvoyant QPs", "",
-              "| scenario | load [kg] | bound | Clarabel status | iterations | variables | "
-              "solve [s] | peak force [N] |", "|---|---|---|---|---|---|---|---|"]
-    for (s, load), b in cmp.bounds.items():
-        lines.append(f"| {s} | {load:g} | {b.cost:.4g} | {b.status} | {b.iterations} | "
-                     f"{b.n_variables} | {b.solve_time_s:.1f} | "
-                     f"{abs(b.forces_N).max():.0f} |")
-    lines += ["", f"Each optimal force trajectory, replayed through the closed-loop simulator, "
-              f"reproduces the QP's cost to {cmp.replay_mismatch:.1e} relative.", ""]
+        lines.append(f"| {label} | {t['steps']} | {t.get('unconstrained_steps', 0)} | "
+                     f"{t['median_s'] * 1e3:.3f} | {t['p99_s'] * 1e3:.3f} | "
+                     f"{t['max_s'] * 1e3:.3f} | {t['setup_s'] * 1e3:.1f} | {t['failures']} |")
+    lines += ["", "Solve time is the QP step alone, measured around every call in the "
+              "closed-loop runs: first the QP's unconstrained minimiser (one product with the "
+              "pre-inverted Hessian), which *is* the optimum when it keeps every constraint "
+              "(the 'unconstrained steps'); otherwise the QP solver through CasADi. Setup "
+              "(matrices, Riccati, solver construction) is separate. A failed step falls back "
+              "to the previous plan's next move (or zero) and is counted.", ""]
+    for title, table in (("Clairvoyant bounds (displacement cost)", cmp.bounds),
+                         ("Comfort bounds", cmp.comfort_bounds)):
+        lines += [f"## {title}", "",
+                  "| scenario | load [kg] | bound | method | status | iterations | variables | "
+                  "solve [s] | peak force [N] |", "|---|---|---|---|---|---|---|---|---|"]
+        for (s, load), b in table.items():
+            lines.append(f"| {s} | {load:g} | {b.cost:.4g} | {b.method} | {b.status} | "
+                         f"{b.iterations} | {b.n_variables} | {b.solve_time_s:.1f} | "
+                         f"{abs(b.forces_N).max():.0f} |")
+        lines.append("")
+    lines += ["Method `riccati`: the exact unconstrained optimum (a backward Riccati sweep), "
+              "which kept every force and stroke within its limit and is therefore the QP's "
+              "optimum too; `qp`: Clarabel on the sparse QP. Each optimal force trajectory, "
+              "replayed through the closed-loop simulator, reproduces its bound to "
+              f"{cmp.replay_mismatch:.1e} relative.", ""]
     for s in cmp.scenarios:
         lines += [f"## {s}", "", *_detail_table(cmp, s), "", f"![{s}](traces_{s}.png)", ""]
-        if s in rides:
-            lines += [f"![{s} floor acceleration](floor_acc_{s}.png)", ""]
+        if s in cmp.rides:
+            lines += ["Traces: the first realisation (the scenario's own seed).", "",
+                      f"![{s} floor acceleration](floor_acc_{s}.png)", ""]
     return "\n".join(lines) + "\n"
 
 
 def _traces(cmp: Comparison, scenario: str, load: float, keys: tuple[str, ...]) -> list[Trace]:
     out = []
+    case = [abs(v - load) < 1e-9 for v in cmp.loads_kg].index(True)
     for key in keys:
-        name = f"mpc_kf_preview:{scenario}" if key == "mpc_kf_preview" else key
-        if name not in cmp.results:
-            continue
-        res = cmp.results[name]
-        case = [abs(v - load) < 1e-9 for v in cmp.loads_kg].index(True)
-        out.append(Trace(res, CONTROLLERS[key], case, res.scenario_names.index(scenario)))
+        if scenario in cmp.rides:
+            res = cmp.ride_results.get((key, scenario))
+            index = 0                                    # the first realisation
+        else:
+            res = cmp.results.get(key)
+            index = res.scenario_names.index(scenario) if res is not None else 0
+        if res is not None:
+            out.append(Trace(res, CONTROLLERS[key], case, index))
     return out
 
 
@@ -186,17 +234,26 @@ def write_comparison(cmp: Comparison, out_dir: str | os.PathLike[str]) -> list[P
     plot_cost_ratios(ratios, out / "cost_ratio.png",
                      title=f"{cmp.problem}: cost / clairvoyant bound")
     paths.append(out / "cost_ratio.png")
+    for ride in cmp.rides:
+        a95 = {ax: {CONTROLLERS[k]: {load: (
+            getattr(cmp.row(k, ride, load), f"a95_pp_floor_acc_{ax}_mg"),
+            getattr(cmp.row(k, ride, load), f"a95_pp_floor_acc_{ax}_std_mg"),
+            getattr(cmp.row(k, ride, load), f"a95_pp_floor_acc_{ax}_worst_mg"))
+            for load in cmp.loads_kg} for k in _keys(cmp, ride)} for ax in ("x", "y")}
+        plot_ride_a95(a95, out / f"ride_a95_{ride}.png", title=f"{cmp.problem}: {ride}",
+                      protocol=cmp.protocol.describe())
+        paths.append(out / f"ride_a95_{ride}.png")
     load = min(cmp.loads_kg, key=lambda v: abs(v - cmp.model_load_kg))
     for s in cmp.scenarios:
-        keys = _TRACED + (("mpc_kf_preview",) if f"mpc_kf_preview:{s}" in cmp.results else ())
+        keys = _TRACED + (("mpc_kf_preview",) if s in cmp.rides else ())
         plot_controller_traces(_traces(cmp, s, load, keys), out / f"traces_{s}.png",
                                title=f"{s} at {load:g} kg")
         paths.append(out / f"traces_{s}.png")
-        if f"mpc_kf_preview:{s}" in cmp.results:
+        if s in cmp.rides:
             plot_floor_acceleration(
-                _traces(cmp, s, load, ("passive", "pd", MAIN_MPC, "mpc_kf_preview",
-                                       "clairvoyant")),
-                out / f"floor_acc_{s}.png", title=f"{s} at {load:g} kg")
+                _traces(cmp, s, load, ("passive", "pd", "mpc_comfort", "lqg_comfort",
+                                       "clairvoyant_comfort")),
+                out / f"floor_acc_{s}.png", title=f"{s} at {load:g} kg (first realisation)")
             paths.append(out / f"floor_acc_{s}.png")
     write_text_atomic(out / "REPORT.md", render_comparison(cmp))
     paths.append(out / "REPORT.md")

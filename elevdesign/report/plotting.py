@@ -299,6 +299,45 @@ def plot_cost_ratios(ratios: dict[str, dict[str, dict[float, float]]],
     finish_figure(fig, path, title)
 
 
+def plot_ride_a95(a95: dict[str, dict[str, dict[float, tuple[float, float, float]]]],
+                  path: str | os.PathLike[str], title: str = "",
+                  protocol: str = "") -> None:
+    """Ride A95 per controller: mean (bar), spread (error bar: one standard deviation) and
+    worst (marker) over the ride protocol's realisations, one panel per axis, bars by load.
+
+    Parameters
+    ----------
+    a95 : dict
+        ``a95[axis][controller label][load_kg] = (mean, std, worst)``, mg.
+    path : str or path-like
+        File to write (atomically).
+    title : str
+        Figure title.
+    protocol : str
+        The protocol, for the axis label (e.g. ``"5 rail realisations x 30 s"``).
+    """
+    fig, axes = plt.subplots(1, len(a95), figsize=(6.5 * len(a95), 5), sharey=True,
+                             squeeze=False)
+    for ax, (axis, by_ctrl) in zip(axes[0], a95.items(), strict=True):
+        labels = list(by_ctrl)
+        loads = sorted({load for v in by_ctrl.values() for load in v})
+        width = 0.8 / max(len(loads), 1)
+        for j, load in enumerate(loads):
+            x = np.arange(len(labels)) + (j - (len(loads) - 1) / 2) * width
+            vals = np.array([by_ctrl[c].get(load, (np.nan,) * 3) for c in labels])
+            bars = ax.bar(x, vals[:, 0], width, yerr=vals[:, 1], capsize=2,
+                          label=f"{load:g} kg")
+            ax.plot(x, vals[:, 2], "v", color=bars.patches[0].get_facecolor(), ms=4)
+        ax.set_xticks(np.arange(len(labels)))
+        ax.set_xticklabels(labels, rotation=60, ha="right", fontsize=7)
+        ax.set_title(f"floor {axis}", fontsize=9)
+        ax.grid(True, axis="y", alpha=0.3)
+    axes[0, 0].set_ylabel("Wd-weighted A95 peak-to-peak [mg]")
+    axes[0, 0].legend(fontsize=7, title="load")
+    note = "bars: mean, error bars: +/-1 std, triangles: worst realisation"
+    finish_figure(fig, path, f"{title}\n{note}" + (f" ({protocol})" if protocol else ""))
+
+
 def plot_certificate(loads_kg: Sequence[float], panels: Sequence[tuple[str, Sequence[float],
                                                                     float | None, str]],
                      path: str | os.PathLike[str], title: str = "") -> None:

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..atomic_io import write_json_atomic, write_text_atomic
 from ..studies.paper_reference import PAPER_ABSTRACT_CLAIMS, PAPER_TABLE2
-from ..studies.reproduce import COMPARISON_SCENARIOS, ReproduceReport, ScenarioComparison
+from ..studies.reproduce import ReproduceReport, ScenarioComparison
 from .plotting import Trace, plot_floor_acceleration, plot_six_panel, plot_sweep
 
 __all__ = ["write_reproduction", "render_report", "FIGURES"]
@@ -38,7 +38,7 @@ def _figures(report: ReproduceReport, out: Path) -> None:
     pulses = r["passive_pulses"]
     for s, name in enumerate(("fig04_pulse_x.png", "fig05_pulse_y.png", "fig06_pulse_xy.png")):
         plot_six_panel([Trace(pulses, "passive", 0, s)], out / name, FIGURES[name])
-    sc = {name: k for k, name in enumerate(COMPARISON_SCENARIOS)}
+    sc = {name: k for k, name in enumerate(r["passive"].scenario_names)}
     for name, scen in (("fig09_step.png", "step_xy"), ("fig10_pulse.png", "pulse_xy")):
         plot_six_panel([Trace(r["passive"], "passive", 0, sc[scen]),
                         Trace(r["pd"], "active: PD + compensation", 0, sc[scen])],
@@ -46,7 +46,7 @@ def _figures(report: ReproduceReport, out: Path) -> None:
     three = [("passive", "passive"), ("pd", "PD + compensation"), ("skyhook", "sky-hook")]
     plot_six_panel([Trace(r[k], lab, 0, sc["pulse_xy_shoe4"]) for k, lab in three],
                    out / "fig13_far_shoe.png", FIGURES["fig13_far_shoe.png"])
-    plot_floor_acceleration([Trace(r[k], lab, 0, sc["ride_10"]) for k, lab in three],
+    plot_floor_acceleration([Trace(r[f"{k}@ride_10"], lab, 0, 0) for k, lab in three],
                             out / "fig14_ride_floor_acceleration.png",
                             FIGURES["fig14_ride_floor_acceleration.png"])
     sw = report.sweeps
@@ -130,6 +130,20 @@ def _scenario_rows(comps: list[ScenarioComparison]) -> list[str]:
     return lines
 
 
+def _ride_rows(report: ReproduceReport) -> list[str]:
+    lines = ["| ride | controller | load [kg] | A95 x [mg] mean +/- std (worst) | "
+             "A95 y [mg] mean +/- std (worst) | max p-p x / y [mg] (worst) | peak force [N] |",
+             "|---|---|---|---|---|---|---|"]
+    for st in report.ride_statistics:
+        ax, ay = st.spread("a95_x_mg"), st.spread("a95_y_mg")
+        px, py = st.spread("max_pp_x_mg"), st.spread("max_pp_y_mg")
+        lines.append(f"| {st.scenario} | {st.controller} | {st.load_kg:g} | {ax.mean:.2f} +/- "
+                     f"{ax.std:.2f} ({ax.worst:.2f}) | {ay.mean:.2f} +/- {ay.std:.2f} "
+                     f"({ay.worst:.2f}) | {px.worst:.2f} / {py.worst:.2f} | "
+                     f"{max(st.peak_force_N):.0f} |")
+    return lines
+
+
 def _differences(report: ReproduceReport) -> list[str]:
     c = report.table2
     far = next(x for x in report.comparisons
@@ -175,7 +189,8 @@ def _differences(report: ReproduceReport) -> list[str]:
         f"left to help. On the running ride the "
         f"Wd-weighted A95 floor acceleration goes from {ride.extras['a95_floor_x_mg'][0]:.1f} to "
         f"{ride.extras['a95_floor_x_mg'][1]:.1f} mg in x and from "
-        f"{ride.extras['a95_floor_y_mg'][0]:.1f} to {ride.extras['a95_floor_y_mg'][1]:.1f} mg in y.",
+        f"{ride.extras['a95_floor_y_mg'][0]:.1f} to {ride.extras['a95_floor_y_mg'][1]:.1f} mg in y "
+        f"(means over the ride protocol, {report.ride_protocol}).",
     ]
     if failed:
         out.append("- **Trends that differ** (table above): " + "; ".join(
@@ -237,6 +252,12 @@ def render_report(report: ReproduceReport) -> str:
         "peak-to-peak floor acceleration (passive -> active).",
         "",
         *_scenario_rows(report.comparisons),
+        "",
+        f"Every `ride_10` figure is the ride protocol's ({report.ride_protocol}: the mean over "
+        "the rail realisations, the same runs `elevdesign compare` makes); the trace of "
+        "fig14 is the first realisation. Ride comfort over the realisations:",
+        "",
+        *_ride_rows(report),
         "",
         "## The paper's sweep statements (Figs 7-8, 11-12) against ours",
         "",

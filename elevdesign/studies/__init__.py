@@ -10,4 +10,5 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "sweeps": ['SweepResult', 'sweep'],
     "compare": ['Comparison', 'ComparisonRow', 'ComparisonCheck', 'run_comparison', 'CONTROLLERS'],
     "paper_reference": ['PAPER_TABLE2'],
+    "ride_protocol": ['RideProtocol', 'RideStatistics', 'Spread', 'ride_statistics', 'run_rides'],
 })

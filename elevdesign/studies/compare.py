@@ -11,6 +11,7 @@ true plant, and every controller's cost is reported as a ratio to it.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import io
 import os
@@ -29,7 +30,9 @@ from ..control.clairvoyant import ClairvoyantBound, clairvoyant_bound
 from ..control.cost import STROKE_SIGNALS, ControlCost
 from ..control.factory import (
     actuator_model,
+    comfort_cost,
     control_cost,
+    lqg_controller,
     lqr_controller,
     mpc_controller,
     passive_controller,
@@ -45,8 +48,9 @@ from ..problem.loader import check_compare
 from ..problem.specs import Problem, RideScenario
 from ..process_pool import worker_pool
 from ..sim.closed_loop import simulate_closed_loop
-from ..sim.excitation import Excitation, excitation_for
+from ..sim.excitation import excitation_for
 from ..sim.results import SimulationResult
+from .ride_protocol import RideProtocol, RideStatistics, ride_statistics, run_rides
 
 __all__ = ["CONTROLLERS", "ComparisonRow", "ComparisonCheck", "Comparison", "run_comparison",
 ]
@@ -59,7 +63,14 @@ MAIN_MPC = "mpc_kf"
 
 @dataclass(frozen=True)
 class ComparisonRow:
-    """One controller on one scenario at one load. SI units in every field name."""
+    """One controller on one scenario at one load. SI units in every field name.
+
+    On a ride every figure is the mean over the ride protocol's realisations
+    (:mod:`~elevdesign.studies.ride_protocol`; ``realisations`` runs of ``run_length_s``),
+    with the A95's spread and worst beside it; ``cost_ratio_to_bound`` is the mean cost over
+    the mean bound, ``min_cost_ratio_to_bound`` the smallest per-realisation ratio (>= 1: no
+    run beats its bound). On a pulse or step: one run, the ratios are that run's.
+    """
 
     controller: str
     scenario: str
@@ -81,6 +92,18 @@ class ComparisonRow:
     solve_p99_s: float = float("nan")
     solve_max_s: float = float("nan")
     solver_failures: int = 0
+    comfort_cost: float = float("nan")
+    comfort_cost_ratio_to_bound: float = float("nan")
+    min_cost_ratio_to_bound: float = float("nan")
+    min_comfort_cost_ratio_to_bound: float = float("nan")
+    a95_pp_floor_acc_x_std_mg: float = 0.0
+    a95_pp_floor_acc_y_std_mg: float = 0.0
+    a95_pp_floor_acc_x_worst_mg: float = float("nan")
+    a95_pp_floor_acc_y_worst_mg: float = float("nan")
+    max_pp_floor_acc_x_mg: float = float("nan")
+    max_pp_floor_acc_y_mg: float = float("nan")
+    realisations: int = 1
+    run_length_s: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -106,12 +129,37 @@ class Comparison:
     cost: ControlCost
     rows: list[ComparisonRow]
     bounds: dict[tuple[str, float], ClairvoyantBound]
+    comfort_cost: ControlCost
+    comfort_bounds: dict[tuple[str, float], ClairvoyantBound]
+    protocol: RideProtocol
+    ride_statistics: list[RideStatistics]
     timing: dict[str, dict[str, float]]
     checks: list[ComparisonCheck]
     wall_time_s: float
     replay_mismatch: float
     results: dict[str, SimulationResult] = field(default_factory=dict, repr=False)
+    ride_results: dict[tuple[str, str], SimulationResult] = field(default_factory=dict,
+                                                                  repr=False)
     labels: dict[str, str] = field(default_factory=lambda: dict(CONTROLLERS))
+
+    @property
+    def rides(self) -> tuple[str, ...]:
+        """The compared scenarios evaluated by the ride protocol."""
+        return tuple(dict.fromkeys(st.scenario for st in self.ride_statistics))
+
+    def ride_statistic(self, controller: str, scenario: str, load_kg: float) -> RideStatistics:
+        """The protocol's statistics of one controller, ride and load.
+
+        Parameters
+        ----------
+        controller : str
+            Controller key.
+        scenario : str
+            Ride scenario name.
+        load_kg : float
+            Passenger load, kg.
+        """
+        return _find(self.ride_statistics, controller, scenario, load_kg)
 
     def row(self, controller: str, scenario: str, load_kg: float) -> ComparisonRow:
         """The row of one controller, scenario and load.
@@ -125,11 +173,7 @@ class Comparison:
         load_kg : float
             Passenger load, kg.
         """
-        for r in self.rows:
-            if r.controller == controller and r.scenario == scenario and \
-                    abs(r.load_kg - load_kg) < 1e-9:
-                return r
-        raise KeyError((controller, scenario, load_kg))
+        return _find(self.rows, controller, scenario, load_kg)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (no time series)."""
@@ -138,15 +182,18 @@ class Comparison:
             "model_load_kg": self.model_load_kg, "loads_kg": list(self.loads_kg),
             "scenarios": list(self.scenarios), "duration_s": self.duration_s,
             "force_limit_N": self.force_limit_N,
-            "cost": {"output_weights": dict(self.cost.output_weights),
-                     "force_weight": self.cost.force_weight,
-                     "stroke_limit_m": self.cost.stroke_limit_m,
-                     "stroke_penalty": self.cost.stroke_penalty},
+            "cost": _cost_dict(self.cost), "comfort_cost": _cost_dict(self.comfort_cost),
+            "ride_protocol": {"duration_s": self.protocol.duration_s,
+                              "realisations": self.protocol.realisations,
+                              "full_length": self.protocol.full_length},
             "controllers": self.labels,
             "rows": [{k: (None if isinstance(v, float) and not np.isfinite(v) else v)
                       for k, v in dataclasses.asdict(r).items()} for r in self.rows],
             "clairvoyant": [{"scenario": s, "load_kg": load} | b.to_dict()
                             for (s, load), b in self.bounds.items()],
+            "clairvoyant_comfort": [{"scenario": s, "load_kg": load} | b.to_dict()
+                                    for (s, load), b in self.comfort_bounds.items()],
+            "ride_statistics": [st.to_dict() for st in self.ride_statistics],
             "timing": self.timing,
             "checks": [dataclasses.asdict(c) for c in self.checks],
             "replay_mismatch": self.replay_mismatch,
@@ -180,6 +227,20 @@ class Comparison:
         write_json_atomic(path, self.to_dict())
 
 
+def _find(items: Sequence[Any], controller: str, scenario: str, load_kg: float) -> Any:
+    """The item of one controller, scenario and load (rows, ride statistics)."""
+    for it in items:
+        if it.controller == controller and it.scenario == scenario and \
+                abs(it.load_kg - load_kg) < 1e-9:
+            return it
+    raise KeyError((controller, scenario, load_kg))
+
+
+def _cost_dict(cost: ControlCost) -> dict[str, Any]:
+    return {"output_weights": dict(cost.output_weights), "force_weight": cost.force_weight,
+            "stroke_limit_m": cost.stroke_limit_m, "stroke_penalty": cost.stroke_penalty}
+
+
 def _comparison_problem(problem: Problem) -> Problem:
     """The problem with the simulation cut to the comparison's duration."""
     sim = dataclasses.replace(problem.simulation, duration_s=problem.compare.duration_s)
@@ -194,32 +255,72 @@ def _outputs(force_names: Sequence[str]) -> list[str]:
 
 
 def _row(controller: str, result: SimulationResult, case: int, scen: int, load_kg: float,
-         cost: ControlCost, bound: float, force_limit: float, stroke_limit: float,
-         timing: dict[str, float] | None) -> ComparisonRow:
+         costs: tuple[ControlCost, ControlCost], bounds: tuple[float, float],
+         force_limit: float, stroke_limit: float, timing: dict[str, float] | None
+         ) -> ComparisonRow:
+    """The row of one run: ``costs`` and ``bounds`` are (displacement, comfort)."""
     t = result.time_s
     dt = float(t[1] - t[0])
     sig = {n: result.signal(n, case, scen) for n in ("x_m", "y_m", "acc_floor_x_m_s2",
                                                      "acc_floor_y_m_s2")}
     effort = effort_metrics(result, force_limit, stroke_limit, case, scen)
     disp = {n: signal_metrics(t, sig[n], n) for n in ("x_m", "y_m")}
-    value = cost.evaluate(result, case, scen).total
+    value = costs[0].evaluate(result, case, scen).total
+    comfort = costs[1].evaluate(result, case, scen).total
+    ratio = value / bounds[0] if bounds[0] > 0 else float("nan")
+    comfort_ratio = comfort / bounds[1] if bounds[1] > 0 else float("nan")
+    rq = {ax: ride_quality(sig[f"acc_floor_{ax}_m_s2"], dt) for ax in ("x", "y")}
     timing = timing or {}
     return ComparisonRow(
-        controller=controller, scenario=result.scenario_names[scen], load_kg=load_kg,
-        cost=value, cost_ratio_to_bound=value / bound if bound > 0 else float("nan"),
+        controller=controller, scenario=result.scenario_names[scen].split("@")[0],
+        load_kg=load_kg, cost=value, cost_ratio_to_bound=ratio,
         max_x_m=disp["x_m"].max_abs, max_y_m=disp["y_m"].max_abs,
         iae_x_m_s=disp["x_m"].iae, iae_y_m_s=disp["y_m"].iae,
         peak_floor_acc_x_m_s2=float(np.abs(sig["acc_floor_x_m_s2"]).max()),
         peak_floor_acc_y_m_s2=float(np.abs(sig["acc_floor_y_m_s2"]).max()),
-        a95_pp_floor_acc_x_mg=ride_quality(sig["acc_floor_x_m_s2"], dt).a95_peak_to_peak_mg,
-        a95_pp_floor_acc_y_mg=ride_quality(sig["acc_floor_y_m_s2"], dt).a95_peak_to_peak_mg,
+        a95_pp_floor_acc_x_mg=rq["x"].a95_peak_to_peak_mg,
+        a95_pp_floor_acc_y_mg=rq["y"].a95_peak_to_peak_mg,
         peak_force_N=max((m.peak_force_N for m in effort.motors.values()), default=0.0),
         energy_in_J=sum(m.energy_in_J for m in effort.motors.values()),
         peak_stroke_m=max(effort.peak_stroke_m.values()),
         solve_median_s=timing.get("median_s", float("nan")),
         solve_p99_s=timing.get("p99_s", float("nan")),
         solve_max_s=timing.get("max_s", float("nan")),
-        solver_failures=int(timing.get("failures", 0)))
+        solver_failures=int(timing.get("failures", 0)),
+        comfort_cost=comfort, comfort_cost_ratio_to_bound=comfort_ratio,
+        min_cost_ratio_to_bound=ratio, min_comfort_cost_ratio_to_bound=comfort_ratio,
+        a95_pp_floor_acc_x_worst_mg=rq["x"].a95_peak_to_peak_mg,
+        a95_pp_floor_acc_y_worst_mg=rq["y"].a95_peak_to_peak_mg,
+        max_pp_floor_acc_x_mg=rq["x"].max_peak_to_peak_mg,
+        max_pp_floor_acc_y_mg=rq["y"].max_peak_to_peak_mg,
+        realisations=1, run_length_s=float(t[-1]))
+
+
+def _ride_row(rows: Sequence[ComparisonRow], bounds: Sequence[tuple[float, float]]
+              ) -> ComparisonRow:
+    """One row of a ride from its per-realisation rows: means, the A95's spread and worst,
+    cost ratios of the means and the smallest per-realisation ratios."""
+    first = rows[0]
+    numeric = {f.name for f in dataclasses.fields(ComparisonRow)
+               if f.type in ("float", float)} - {"load_kg"}
+    mean = {k: float(np.mean([getattr(r, k) for r in rows])) for k in numeric}
+    a95 = {ax: np.array([getattr(r, f"a95_pp_floor_acc_{ax}_mg") for r in rows])
+           for ax in ("x", "y")}
+    b = np.asarray(bounds, float)
+    fixed = dict(
+        cost_ratio_to_bound=mean["cost"] / b[:, 0].mean(),
+        comfort_cost_ratio_to_bound=mean["comfort_cost"] / b[:, 1].mean(),
+        min_cost_ratio_to_bound=min(r.cost_ratio_to_bound for r in rows),
+        min_comfort_cost_ratio_to_bound=min(r.comfort_cost_ratio_to_bound for r in rows),
+        a95_pp_floor_acc_x_std_mg=float(a95["x"].std(ddof=1)) if len(rows) > 1 else 0.0,
+        a95_pp_floor_acc_y_std_mg=float(a95["y"].std(ddof=1)) if len(rows) > 1 else 0.0,
+        a95_pp_floor_acc_x_worst_mg=float(a95["x"].max()),
+        a95_pp_floor_acc_y_worst_mg=float(a95["y"].max()),
+        peak_force_N=max(r.peak_force_N for r in rows),
+        peak_stroke_m=max(r.peak_stroke_m for r in rows),
+        solve_max_s=max(r.solve_max_s for r in rows),
+        solver_failures=first.solver_failures, realisations=len(rows))
+    return dataclasses.replace(first, **(mean | fixed))
 
 
 def _robust_lmi(problem: Problem, act: Any, plants: list[Plant], n_scenarios: int,
@@ -243,21 +344,77 @@ def _bound_job(args: tuple) -> ClairvoyantBound:
     return clairvoyant_bound(*args)
 
 
+def _build_controller(problem: Problem, key: str, model: Plant, plants: list[Plant],
+                      n_scenarios: int, preview_delay_s: float | None,
+                      say: Callable[[str], None]) -> Any:
+    """The controller ``key`` of the comparison, built at the nominal-load ``model``."""
+    if key == "robust_lmi":
+        return _robust_lmi(problem, actuator_model(problem), plants, n_scenarios, say)
+    builders: dict[str, Callable[[], Any]] = {
+        "passive": lambda: passive_controller(problem),
+        "pd": lambda: pd_controller(problem),
+        "skyhook": lambda: skyhook_controller(problem),
+        "lqr": lambda: lqr_controller(problem, model),
+        "mpc_full_state": lambda: mpc_controller(problem, model, estimator="full_state",
+                                                 cost="displacement"),
+        "mpc_kf_no_disturbance": lambda: mpc_controller(problem, model, estimator="kalman",
+                                                        disturbance_model=False,
+                                                        cost="displacement"),
+        "mpc_kf": lambda: mpc_controller(problem, model, estimator="kalman",
+                                         disturbance_model=True, cost="displacement"),
+        "mpc_kf_preview": lambda: mpc_controller(problem, model, estimator="kalman",
+                                                 disturbance_model=True,
+                                                 preview_delay_s=preview_delay_s,
+                                                 cost="displacement"),
+        "lqg_comfort": lambda: lqg_controller(problem, model, cost="comfort"),
+        "mpc_comfort": lambda: mpc_controller(problem, model, estimator="kalman",
+                                              disturbance_model=True, cost="comfort"),
+    }
+    return builders[key]()
+
+
+def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float] | None]:
+    """One controller over the ride protocol (every load x realisation): in a worker."""
+    problem, key, ride, protocol, loads = args
+    act = actuator_model(problem)
+    plants = [build_plant(problem, load, actuators=act.locations) for load in loads]
+    model = build_plant(problem, problem.load.nominal_kg, actuators=act.locations)
+    delay = (problem.car.a_m + problem.car.b_m) / problem.scenarios[ride].speed_m_s
+    controller = _build_controller(problem, key, model, plants, protocol.realisations,
+                                   delay if key == "mpc_kf_preview" else None,
+                                   lambda _m: None)
+    result, _ = run_rides(problem, controller, ride, label=key, loads_kg=loads,
+                          protocol=protocol, plants=plants, outputs=_outputs(act.force_names),
+                          actuator=act)
+    timing = controller.timing() if hasattr(controller, "timing") else None
+    return key, ride, result, timing
+
+
 def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
                    progress: Callable[[str], None] | None = None,
-                   workers: int | None = None) -> Comparison:
-    """Run every controller on every ``[compare]`` scenario and load, and the bound.
+                   workers: int | None = None, protocol: RideProtocol | None = None
+                   ) -> Comparison:
+    """Run every controller on every ``[compare]`` scenario and load, and both bounds.
+
+    Pulses and steps run ``[compare] duration_s``; rides run the ride protocol
+    (``[ride_evaluation]``: every realisation, full length; :mod:`.ride_protocol`). Every run
+    is scored by two costs: the displacement cost (``[control.mpc]`` weights, the MPCs' own)
+    and the comfort cost (Wd-weighted floor acceleration,
+    :func:`~elevdesign.control.factory.comfort_cost`), each against its clairvoyant bound.
 
     Parameters
     ----------
     problem : Problem
-        The problem; ``[compare]`` says what is compared, ``[control.mpc]`` the cost.
+        The problem; ``[compare]`` says what is compared, ``[control.mpc]`` the costs.
     controllers : sequence of str, optional
-        Keys of :data:`CONTROLLERS` to run (default: all). ``clairvoyant`` is always solved.
+        Keys of :data:`CONTROLLERS` to run (default: all). Both bounds are always solved.
     progress : callable, optional
         Called with a short message as each stage starts.
     workers : int, optional
-        Processes for the clairvoyant QPs (default: the machine's cores, at most 4).
+        Processes for the bounds and the ride runs (default: the machine's cores, at most 4).
+    protocol : RideProtocol, optional
+        The ride protocol (default: the problem's ``[ride_evaluation]``; a shorter one is
+        for tests, and the report says it is not a statistic).
 
     Returns
     -------
@@ -267,104 +424,157 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     check_compare(problem)
     workers = max(1, min(4, os.cpu_count() or 1)) if workers is None else max(1, workers)
     say = progress or (lambda _msg: None)
-    keys = [k for k in CONTROLLERS if k != "clairvoyant"] if controllers is None \
-        else [k for k in controllers if k != "clairvoyant"]
+    keys = [k for k in CONTROLLERS if not k.startswith("clairvoyant")] if controllers is None \
+        else [k for k in controllers if not k.startswith("clairvoyant")]
     unknown = [k for k in keys if k not in CONTROLLERS]
     if unknown:
         raise ValueError(f"unknown controller(s) {unknown}; choose from {list(CONTROLLERS)}")
+    protocol = protocol or RideProtocol.of(problem)
     cmp_problem = _comparison_problem(problem)
     act = actuator_model(problem)
     sensors = sensor_model(problem)
-    cost = control_cost(problem)
+    costs = (control_cost(problem), comfort_cost(problem))
     loads = problem.load.at_fractions(problem.compare.load_fractions)
     names = tuple(problem.compare.scenarios)
-    excitations = [excitation_for(cmp_problem, n) for n in names]
+    rides = tuple(n for n in names if isinstance(problem.scenarios[n], RideScenario))
+    short = tuple(n for n in names if n not in rides)
+    excitations = [excitation_for(cmp_problem, n) for n in short]
+    realisations = {r: protocol.excitations(problem, r) for r in rides}
     plants = [build_plant(problem, load, actuators=act.locations) for load in loads]
     model = build_plant(problem, problem.load.nominal_kg, actuators=act.locations)
     outputs = _outputs(act.force_names)
+    dt_ctrl = problem.actuator.sample_time_s
 
-    jobs = [(c, s) for c in range(len(loads)) for s in range(len(excitations))]
-    say(f"clairvoyant bounds: {len(jobs)} QPs on {min(workers, len(jobs))} processes")
-    args = [(plants[c], act, excitations[s], cost, problem.actuator.sample_time_s)
-            for c, s in jobs]
-    if workers > 1 and len(jobs) > 1:
-        with worker_pool(min(workers, len(jobs))) as pool:
-            solved = pool.map(_bound_job, args)
-    else:
-        solved = [_bound_job(a) for a in args]
-    bounds = {(excitations[s].name, loads[c]): b for (c, s), b in zip(jobs, solved, strict=True)}
-
+    # every bound (two costs; short runs and every ride realisation) and every ride run
+    bound_jobs = [(k, c, exc) for k in range(2) for c in range(len(loads))
+                  for exc in excitations + [e for r in rides for e in realisations[r]]]
+    bound_args = [(plants[c], act, exc, costs[k], dt_ctrl) for k, c, exc in bound_jobs]
+    ride_args = [(problem, key, ride, protocol, loads) for ride in rides for key in keys]
+    say(f"{len(bound_jobs)} clairvoyant bounds and {len(ride_args)} ride-protocol runs "
+        f"({protocol.describe()}, {len(loads)} loads) on {workers} processes")
     results: dict[str, SimulationResult] = {}
     timing: dict[str, dict[str, float]] = {}
+    with contextlib.ExitStack() as stack:
+        pool = stack.enter_context(worker_pool(workers)) if workers > 1 else None
+        if pool is not None:
+            bound_async = [pool.apply_async(_bound_job, (a,)) for a in bound_args]
+            ride_async = [pool.apply_async(_ride_job, (a,)) for a in ride_args]
+        # the short runs here, while the workers solve and ride
+        for key in keys if short else ():
+            if key == "mpc_kf_preview":
+                continue                  # preview only means something on a run along rails
+            say(f"{CONTROLLERS[key]}: {len(plants) * len(excitations)} short runs")
+            ctrl = _build_controller(problem, key, model, plants, len(excitations), None, say)
+            results[key] = simulate_closed_loop(plants, excitations, ctrl, actuator=act,
+                                                sensors=sensors, outputs=outputs)
+            stats = ctrl.timing() if hasattr(ctrl, "timing") else None
+            if stats is not None:
+                timing[key] = stats
+        if pool is not None:
+            solved, rode = _gather(bound_async, ride_async, say)
+        else:
+            solved = [_bound_job(a) for a in bound_args]
+            rode = []
+            for a in ride_args:
+                say(f"{CONTROLLERS[a[1]]}: ride protocol on {a[2]}")
+                rode.append(_ride_job(a))
+    bounds: dict[tuple[str, float], ClairvoyantBound] = {}
+    comfort_bounds: dict[tuple[str, float], ClairvoyantBound] = {}
+    for (k, c, exc), b in zip(bound_jobs, solved, strict=True):
+        (bounds if k == 0 else comfort_bounds)[(exc.name, loads[c])] = b
+    ride_results = {(key, ride): res for key, ride, res, _t in rode}
+    for key, ride, _res, t in rode:
+        if t is not None:
+            timing[f"{key}:{ride}"] = t
+
     rows: list[ComparisonRow] = []
 
-    def run(key: str, controller: Any, plant_list: list[Plant], excs: list[Excitation]) -> None:
-        say(f"{CONTROLLERS[key]}: {len(plant_list) * len(excs)} runs")
-        res = simulate_closed_loop(plant_list, excs, controller, actuator=act, sensors=sensors,
-                                   outputs=outputs)
-        results[key] = res
-        stats = controller.timing() if hasattr(controller, "timing") else None
-        if stats is not None:
-            timing[key] = stats
-        for c, load in enumerate(loads):
-            for s, exc in enumerate(excs):
-                rows.append(_row(key, res, c, s, load, cost, bounds[(exc.name, load)].cost,
-                                 act.force_limit_N, cost.stroke_limit_m, stats))
+    def pair(name: str, load: float) -> tuple[float, float]:
+        return bounds[(name, load)].cost, comfort_bounds[(name, load)].cost
 
-    builders: dict[str, Callable[[], Any]] = {
-        "passive": lambda: passive_controller(problem),
-        "pd": lambda: pd_controller(problem),
-        "skyhook": lambda: skyhook_controller(problem),
-        "lqr": lambda: lqr_controller(problem, model),
-        "mpc_full_state": lambda: mpc_controller(problem, model, estimator="full_state"),
-        "mpc_kf_no_disturbance": lambda: mpc_controller(problem, model, estimator="kalman",
-                                                        disturbance_model=False),
-        "mpc_kf": lambda: mpc_controller(problem, model, estimator="kalman",
-                                         disturbance_model=True),
-    }
     for key in keys:
-        if key == "mpc_kf_preview":
-            continue
-        if key == "robust_lmi":
-            run(key, _robust_lmi(problem, act, plants, len(excitations), say), plants,
-                excitations)
-            continue
-        run(key, builders[key](), plants, excitations)
-    if "mpc_kf_preview" in keys:
-        spacing = problem.car.a_m + problem.car.b_m
-        rides = [e for e, n in zip(excitations, names, strict=True)
-                 if isinstance(problem.scenarios[n], RideScenario)]
-        for exc in rides:          # preview only means something on a run along the rails
-            delay = spacing / problem.scenarios[exc.name].speed_m_s
-            ctrl = mpc_controller(problem, model, estimator="kalman", disturbance_model=True,
-                                  preview_delay_s=delay)
-            run("mpc_kf_preview", ctrl, plants, [exc])
-            results[f"mpc_kf_preview:{exc.name}"] = results.pop("mpc_kf_preview")
-            timing[f"mpc_kf_preview:{exc.name}"] = timing.pop("mpc_kf_preview")
+        if key in results:
+            for c, load in enumerate(loads):
+                for s, exc in enumerate(excitations):
+                    rows.append(_row(key, results[key], c, s, load, costs, pair(exc.name, load),
+                                     act.force_limit_N, costs[0].stroke_limit_m,
+                                     timing.get(key)))
+        for ride in rides:
+            if (key, ride) not in ride_results:
+                continue
+            res = ride_results[(key, ride)]
+            for c, load in enumerate(loads):
+                per = [_row(key, res, c, s, load, costs, pair(e.name, load), act.force_limit_N,
+                            costs[0].stroke_limit_m, timing.get(f"{key}:{ride}"))
+                       for s, e in enumerate(realisations[ride])]
+                rows.append(_ride_row(per, [pair(e.name, load) for e in realisations[ride]]))
+    ride_stats = [st for (key, ride), res in ride_results.items()
+                  for st in ride_statistics(res, key, ride, loads,
+                                            protocol.seeds(problem, ride),
+                                            {"displacement": costs[0], "comfort": costs[1]})]
 
-    # the bound, replayed through the closed-loop simulator (its cost must be the QP's)
+    # the bounds, replayed through the closed-loop simulator (their costs must be the QPs')
     say("replaying the clairvoyant forces")
     mismatch = 0.0
-    replay = {}
-    for c, load in enumerate(loads):
-        for exc in excitations:
-            b = bounds[(exc.name, load)]
-            res = simulate_closed_loop(plants[c], exc, b.controller(), actuator=act,
-                                       outputs=outputs)
-            replay[(exc.name, load)] = res
-            row = _row("clairvoyant", res, 0, 0, load, cost, b.cost, act.force_limit_N,
-                       cost.stroke_limit_m, None)
-            rows.append(row)
-            mismatch = max(mismatch, abs(row.cost - b.cost) / max(b.cost, 1e-300))
-    results["clairvoyant"] = _stack_replays(replay, loads, names)
+    for label, k, table in (("clairvoyant", 0, bounds), ("clairvoyant_comfort", 1,
+                                                          comfort_bounds)):
+        replay = {}
+        for c, load in enumerate(loads):
+            for exc in excitations + [e for r in rides for e in realisations[r]]:
+                b = table[(exc.name, load)]
+                # a relaxed bound's forces may pass the limit: replayed without it, so that
+                # the replay checks the bound's own cost
+                unlimited = dataclasses.replace(act, force_limit_N=float("inf"))
+                res = simulate_closed_loop(plants[c], exc, b.controller(),
+                                           actuator=unlimited if b.relaxed else act,
+                                           outputs=outputs)
+                replay[(exc.name, load)] = res
+                row = _row(label, res, 0, 0, load, costs, pair(exc.name, load),
+                           act.force_limit_N, costs[0].stroke_limit_m, None)
+                mismatch = max(mismatch, abs((row.cost, row.comfort_cost)[k] - b.cost)
+                               / max(b.cost, 1e-300))
+                if exc.name in short:
+                    rows.append(row)
+        if short:
+            results[label] = _stack_replays(replay, loads, short)
+        for ride in rides:
+            res = _stack_replays(replay, loads, [e.name for e in realisations[ride]])
+            ride_results[(label, ride)] = res
+            for c, load in enumerate(loads):
+                per = [_row(label, res, c, s, load, costs, pair(e.name, load),
+                            act.force_limit_N, costs[0].stroke_limit_m, None)
+                       for s, e in enumerate(realisations[ride])]
+                rows.append(_ride_row(per, [pair(e.name, load) for e in realisations[ride]]))
+            ride_stats += ride_statistics(res, label, ride, loads, protocol.seeds(problem, ride),
+                                          {"displacement": costs[0], "comfort": costs[1]})
     comparison = Comparison(
         problem=problem.name, source=problem.source, model_load_kg=problem.load.nominal_kg,
         loads_kg=loads, scenarios=names, duration_s=problem.compare.duration_s,
-        force_limit_N=act.force_limit_N, cost=cost, rows=rows, bounds=bounds, timing=timing,
-        checks=[], wall_time_s=0.0, replay_mismatch=mismatch, results=results)
+        force_limit_N=act.force_limit_N, cost=costs[0], rows=rows, bounds=bounds,
+        comfort_cost=costs[1], comfort_bounds=comfort_bounds, protocol=protocol,
+        ride_statistics=ride_stats, timing=timing, checks=[], wall_time_s=0.0,
+        replay_mismatch=mismatch, results=results, ride_results=ride_results)
     comparison.checks = acceptance_checks(comparison, problem)
     comparison.wall_time_s = time.perf_counter() - t_start
     return comparison
+
+
+def _gather(bounds: list, rides: list, say: Callable[[str], None]) -> tuple[list, list]:
+    """The workers' results, in submission order, with a progress line as each finishes; the
+    main process wakes up every 0.5 s, so Ctrl-C stops the job at once."""
+    last = (-1, -1)
+    while True:
+        done = (sum(r.ready() for r in bounds), sum(r.ready() for r in rides))
+        if done != last:
+            say(f"workers: {done[0]} of {len(bounds)} bounds, {done[1]} of {len(rides)} "
+                "ride-protocol runs done")
+            last = done
+        if done == (len(bounds), len(rides)):
+            return [r.get() for r in bounds], [r.get() for r in rides]
+        for r in bounds + rides:               # a failed job stops the comparison now
+            if r.ready() and not r.successful():
+                r.get()
+        time.sleep(0.5)
 
 
 def _stack_replays(replay: dict[tuple[str, float], SimulationResult], loads: Sequence[float],
@@ -421,10 +631,51 @@ def acceptance_checks(cmp: Comparison, problem: Problem) -> list[ComparisonCheck
                 statement=f"{s} at {load:g} kg: MPC's cost within 2x of the clairvoyant bound",
                 passed=bool(mpc.cost_ratio_to_bound <= 2.0),
                 detail=f"ratio {mpc.cost_ratio_to_bound:.2f}"))
-    lowest = min(r.cost_ratio_to_bound for r in cmp.rows if r.controller != "clairvoyant")
-    checks.append(ComparisonCheck(
-        statement="no controller beats the clairvoyant bound",
-        passed=bool(lowest >= 1.0 - 1e-6),
-        detail=f"lowest cost ratio {lowest:.4f}; bound replayed through the simulator to "
-               f"{cmp.replay_mismatch:.1e} relative"))
+    for label, attr, own in (("clairvoyant bound", "min_cost_ratio_to_bound", "clairvoyant"),
+                             ("comfort bound", "min_comfort_cost_ratio_to_bound",
+                              "clairvoyant_comfort")):
+        lowest, where = min((getattr(r, attr), f"{r.controller} on {r.scenario} at "
+                             f"{r.load_kg:g} kg") for r in cmp.rows if r.controller != own)
+        checks.append(ComparisonCheck(
+            statement=f"no controller beats the {label} (on any run)",
+            passed=bool(lowest >= 1.0 - 1e-6),
+            detail=f"lowest per-run cost ratio {lowest:.4f} ({where}); bounds replayed through "
+                   f"the simulator to {cmp.replay_mismatch:.1e} relative"))
+    checks += _comfort_checks(cmp)
+    return checks
+
+
+def _comfort_checks(cmp: Comparison) -> list[ComparisonCheck]:
+    """The ride-comfort statements on every ride: the comfort MPC never worse than passive,
+    within 1.5x of the comfort bound's A95, and the -50 % goal against passive."""
+    checks: list[ComparisonCheck] = []
+    have = {r.controller for r in cmp.rows}
+    if not {"mpc_comfort", "passive", "clairvoyant_comfort"} <= have:
+        return checks
+    for ride in cmp.rides:
+        for load in cmp.loads_kg:
+            mpc, passive = cmp.row("mpc_comfort", ride, load), cmp.row("passive", ride, load)
+            bound = cmp.row("clairvoyant_comfort", ride, load)
+            cut = {ax: 1 - getattr(mpc, f"a95_pp_floor_acc_{ax}_mg")
+                   / getattr(passive, f"a95_pp_floor_acc_{ax}_mg") for ax in "xy"}
+            to_bound = {ax: getattr(mpc, f"a95_pp_floor_acc_{ax}_mg")
+                        / getattr(bound, f"a95_pp_floor_acc_{ax}_mg") for ax in "xy"}
+            where = f"{ride} at {load:g} kg ({mpc.realisations} x {mpc.run_length_s:g} s)"
+            checks.append(ComparisonCheck(
+                statement=f"{where}: comfort MPC's mean A95 no worse than passive (x and y)",
+                passed=bool(min(cut.values()) >= 0),
+                detail=f"x {-100 * cut['x']:+.1f} %, y {-100 * cut['y']:+.1f} %"))
+            checks.append(ComparisonCheck(
+                statement=f"{where}: comfort MPC's mean A95 within 1.5x of the comfort "
+                          "bound's (x and y)",
+                passed=bool(max(to_bound.values()) <= 1.5),
+                detail=f"x {to_bound['x']:.2f}x, y {to_bound['y']:.2f}x (bound "
+                       f"{bound.a95_pp_floor_acc_x_mg:.2f} / {bound.a95_pp_floor_acc_y_mg:.2f} mg)"))
+            checks.append(ComparisonCheck(
+                statement=f"{where}: goal A95 -50 % against passive (x and y)",
+                passed=bool(min(cut.values()) >= 0.5),
+                detail=f"comfort MPC x {-100 * cut['x']:+.1f} %, y {-100 * cut['y']:+.1f} %; "
+                       f"the comfort bound (same motor) "
+                       f"x {100 * (bound.a95_pp_floor_acc_x_mg / passive.a95_pp_floor_acc_x_mg - 1):+.1f} %, "
+                       f"y {100 * (bound.a95_pp_floor_acc_y_mg / passive.a95_pp_floor_acc_y_mg - 1):+.1f} %"))
     return checks

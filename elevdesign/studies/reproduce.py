@@ -20,7 +20,13 @@ import numpy as np
 from ..analysis.effort import EffortMetrics, effort_metrics
 from ..analysis.metrics import signal_metrics
 from ..analysis.ride_quality import ride_quality
-from ..control.factory import actuator_model, pd_controller, sensor_model, skyhook_controller
+from ..control.factory import (
+    actuator_model,
+    passive_controller,
+    pd_controller,
+    sensor_model,
+    skyhook_controller,
+)
 from ..errors import ProblemError
 from ..model.plant import build_plant
 from ..problem.specs import Problem, PulseScenario, RideScenario, StepScenario, resolve_load
@@ -28,6 +34,7 @@ from ..sim.closed_loop import simulate_closed_loop
 from ..sim.excitation import excitation_for
 from ..sim.results import SimulationResult
 from ..sim.simulator import simulate
+from .ride_protocol import RIDE_OUTPUTS, RideProtocol, RideStatistics, run_rides
 from .sweeps import SweepResult, sweep
 
 __all__ = ["QuantityComparison", "ScenarioComparison", "TrendCheck", "ReproduceReport",
@@ -145,6 +152,8 @@ class ReproduceReport:
     trends: list[TrendCheck]
     pulse_length_sensitivity: dict[str, list[float]]
     results: dict[str, SimulationResult] = field(repr=False)
+    ride_statistics: list[RideStatistics] = field(default_factory=list)
+    ride_protocol: str = ""
     wall_time_s: float = float("nan")
 
     def to_dict(self) -> dict[str, object]:
@@ -156,6 +165,8 @@ class ReproduceReport:
                 "sweeps": {k: v.to_dict() for k, v in self.sweeps.items()},
                 "trends": [asdict(t) for t in self.trends],
                 "pulse_length_sensitivity": self.pulse_length_sensitivity,
+                "ride_protocol": self.ride_protocol,
+                "ride_statistics": [st.to_dict() for st in self.ride_statistics],
                 "wall_time_s": self.wall_time_s}
 
 
@@ -190,12 +201,47 @@ def _compare(passive: SimulationResult, active: SimulationResult, s: int, scenar
                                                     act.stroke_limit_m, 0, s))
 
 
-def compare_controllers(problem: Problem, scenarios: Sequence[str], load_kg: float | None = None
-                        ) -> tuple[dict[str, SimulationResult], list[ScenarioComparison]]:
+def _mean_comparison(comps: Sequence[ScenarioComparison]) -> ScenarioComparison:
+    """One comparison from the ride protocol's realisations: every quantity and extra the
+    mean over them (changes recomputed from the means); the effort of the realisation with
+    the largest peak force (the worst)."""
+    first = comps[0]
+    quantities = []
+    for k, q in enumerate(first.quantities):
+        mean = {f: float(np.mean([getattr(c.quantities[k], f) for c in comps]))
+                for f in ("passive_max", "passive_iae", "active_max", "active_iae")}
+        quantities.append(replace(q, **mean,
+                                  max_change_pct=_change(mean["active_max"], mean["passive_max"]),
+                                  iae_change_pct=_change(mean["active_iae"], mean["passive_iae"])))
+    extras = {k: tuple(float(np.mean([c.extras[k][j] for c in comps])) for j in range(2))
+              for k in first.extras}
+    worst = max(comps, key=lambda c: max((m.peak_force_N for m in c.effort.motors.values()),
+                                         default=0.0))
+    return replace(first, quantities=quantities, extras=extras, effort=worst.effort)
+
+
+def _reproduce_outputs(problem: Problem) -> list[str]:
+    """What a comparison row reads: Table 2's outputs, accelerations, strokes, motor effort."""
+    shoe = problem.actuator.shoe
+    axes = [ax for ax, _ in problem.actuator.locations]
+    return list(dict.fromkeys(
+        [*TABLE2_OUTPUTS.values(), "acc_cg_x_m_s2", "acc_cg_y_m_s2", "acc_floor_x_m_s2",
+         "acc_floor_y_m_s2", *RIDE_OUTPUTS, *[f"delta_rate_{ax}{shoe}_m_s" for ax in axes],
+         *[f"motor_force_{ax}{shoe}_N" for ax in axes]]))
+
+
+def compare_controllers(problem: Problem, scenarios: Sequence[str], load_kg: float | None = None,
+                        protocol: RideProtocol | None = None
+                        ) -> tuple[dict[str, SimulationResult], list[ScenarioComparison],
+                                   list[RideStatistics]]:
     """Passive, PD + compensation and sky-hook on ``scenarios`` at one load.
 
-    Returns the three results (keys ``passive``, ``pd``, ``skyhook``; scenario axis in
-    the order given) and one :class:`ScenarioComparison` per scenario and controller.
+    Pulses and steps: one run each (keys ``passive``, ``pd``, ``skyhook`` of the results;
+    scenario axis in the order given, rides left out). Rides: the ride protocol
+    (:mod:`.ride_protocol`; results ``"<controller>@<ride>"``, scenario axis = realisations),
+    the same runs ``elevdesign compare`` makes; their comparison is the mean over the
+    realisations. Returns the results, one :class:`ScenarioComparison` per scenario and
+    controller (the order given), and the rides' :class:`RideStatistics`.
 
     Parameters
     ----------
@@ -205,17 +251,42 @@ def compare_controllers(problem: Problem, scenarios: Sequence[str], load_kg: flo
         Scenario names in the problem file.
     load_kg : float, optional
         Passenger load, kg (default ``load.nominal_kg``).
+    protocol : RideProtocol, optional
+        Default: the problem's ``[ride_evaluation]``.
     """
     load = resolve_load(problem, load_kg)
+    act = actuator_model(problem)
     plant = build_plant(problem, load, actuators=problem.actuator.locations)
-    excs = [excitation_for(problem, s) for s in scenarios]
-    results = {"passive": simulate(plant, excs, store_states=False)}
-    for name, ctrl in (("pd", pd_controller(problem)), ("skyhook", skyhook_controller(problem))):
-        results[name] = simulate_closed_loop(plant, excs, ctrl, actuator=actuator_model(problem),
-                                             sensors=sensor_model(problem))
-    comps = [_compare(results["passive"], results[c], s, sc, c, problem)
-             for c in ("pd", "skyhook") for s, sc in enumerate(scenarios)]
-    return results, comps
+    rides = [s for s in scenarios if isinstance(problem.scenario(s), RideScenario)]
+    short = [s for s in scenarios if s not in rides]
+    excs = [excitation_for(problem, s) for s in short]
+    builders = {"passive": lambda: passive_controller(problem), "pd": lambda: pd_controller(problem),
+                "skyhook": lambda: skyhook_controller(problem)}
+    results: dict[str, SimulationResult] = {}
+    if excs:
+        results["passive"] = simulate(plant, excs, store_states=False)
+        for name in ("pd", "skyhook"):
+            results[name] = simulate_closed_loop(plant, excs, builders[name](), actuator=act,
+                                                 sensors=sensor_model(problem))
+    stats: list[RideStatistics] = []
+    outputs = _reproduce_outputs(problem)
+    for ride in rides:
+        for name, build in builders.items():
+            res, st = run_rides(problem, build(), ride, label=name, loads_kg=[load],
+                                protocol=protocol, plants=[plant], outputs=outputs, actuator=act)
+            results[f"{name}@{ride}"] = res
+            stats += st
+    comps = []
+    for c in ("pd", "skyhook"):
+        for sc in scenarios:
+            if sc in rides:
+                p, a = results[f"passive@{sc}"], results[f"{c}@{sc}"]
+                comps.append(_mean_comparison([_compare(p, a, j, sc, c, problem)
+                                               for j in range(len(p.scenario_names))]))
+            else:
+                comps.append(_compare(results["passive"], results[c], short.index(sc), sc, c,
+                                      problem))
+    return results, comps, stats
 
 
 def _spearman(a: np.ndarray, b: np.ndarray) -> float:
@@ -348,7 +419,7 @@ def reproduce_study(problem: Problem, progress: Callable[[str], None] | None = N
     say("1/4 the paper's pulses and the controller comparison (Table 2)")
     pulses = simulate(plant, [excitation_for(problem, s) for s in ("pulse_x", "pulse_y",
                                                                      "pulse_xy")])
-    results, comps = compare_controllers(problem, COMPARISON_SCENARIOS, load)
+    results, comps, ride_stats = compare_controllers(problem, COMPARISON_SCENARIOS, load)
     results["passive_pulses"] = pulses
     say("2/4 the ke / ce / load sweeps")
     sweeps = {f"{c}_{k}": sweep(problem, f"{k}_N_m" if k == "ke" else f"{k}_N_s_m",
@@ -365,5 +436,6 @@ def reproduce_study(problem: Problem, progress: Callable[[str], None] | None = N
         pulse=f"{pulse.shape} {pulse.amplitude_m * 1e3:g} mm x {pulse.duration_s:g} s at shoe(s) "
               f"{', '.join(map(str, pulse.shoes))}, axis {pulse.axis}",
         table2=comps[0], comparisons=comps, sweeps=sweeps, trends=_trend_checks(sweeps),
-        pulse_length_sensitivity=sens, results=results)
+        pulse_length_sensitivity=sens, results=results, ride_statistics=ride_stats,
+        ride_protocol=RideProtocol.of(problem).describe())
     return replace(report, wall_time_s=time.perf_counter() - t0)
