@@ -129,6 +129,11 @@ def test_comparison_reports_timing_force_and_files(short_comparison, tmp_path):
     text = (tmp_path / "REPORT.md").read_text()
     assert "Per-step solve time" in text and "clairvoyant" in text
     assert "Comfort cost / comfort bound" in text and "SHORT: not a ride statistic" in text
+    assert "Robustness of the sampled loop" in text
+    rob = {r.controller: r for r in cmp.robustness}
+    assert rob["lqr"].stable and rob["lqr"].cases == 21 * 5
+    assert rob["mpc_kf_preview"].cases == 0 and rob["mpc_kf_preview"].note
+    assert any("sampled loop is stable" in c.statement for c in cmp.checks)
     header = (tmp_path / "comparison.csv").read_text().splitlines()[0]
     assert "cost_ratio_to_bound" in header and "peak_force_N" in header
 

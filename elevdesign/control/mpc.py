@@ -372,6 +372,22 @@ class MPCController:
                 "lba": self._lba, "uba": np.concatenate(uba), "lbx": self._lbx,
                 "ubx": self._ubx}
 
+    def first_move_gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The first move with no constraint active, as gains: ``f = -(Kx x + Kw w + Kxw xw)``
+        with ``x`` the plant state, ``w`` the rail offsets held over the horizon and ``xw``
+        the controller's Wd filter states (empty without a Wd cost); N per unit.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            ``(Kx, Kw, Kxw)``.
+        """
+        nu, n = self._nu, self._weighted.n_plant
+        first = self._hu_inverse[:nu]
+        scale = self._scale[:nu, None]
+        k_all = scale * (first @ self._Gu)
+        return k_all[:, :n], scale * (first @ self._Gw @ self._hold), k_all[:, n:]
+
     def forces_of(self, z: np.ndarray) -> np.ndarray:
         """The force plan (N, n_forces), N, in a QP solution ``z``.
 

@@ -455,6 +455,12 @@ class CompareSpec:
                                                  "(0: load.min_kg, 1: load.rated_kg)")
     duration_s: float = spec("s", low=0, low_open=True, high=600, default=4.0,
                              doc="length of each compared run (the clairvoyant QP grows with it)")
+    robustness_loads: int = spec(low=2, high=201, default=21,
+                                 doc="loads (empty to rated) of the sampled-loop robustness "
+                                     "table")
+    robustness_tolerance: float = spec(low=0, high=0.9, default=0.25,
+                                       doc="ke and ce tolerance of the robustness table's "
+                                           "corners (every shoe scaled by 1 +/- this)")
 
 
 @dataclass(frozen=True)

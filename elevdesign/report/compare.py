@@ -144,6 +144,28 @@ def render_comparison(cmp: Comparison) -> str:
                   "bars the mean, error bars one standard deviation, triangles the worst "
                   "realisation.", ""]
         lines += [f"![ride A95 {r}](ride_a95_{r}.png)" for r in cmp.rides] + [""]
+    if cmp.robustness:
+        lines += ["## Robustness of the sampled loop", "",
+                  "Every controller as built (nominal load), its linear form (no limit "
+                  "binding; `elevdesign.control.linear_map`, checked against the simulator to "
+                  "1e-14) closing the 1 kHz loop (hold, motor lag) with the car at every load "
+                  "of the table's grid and every ke/ce tolerance corner "
+                  "([compare] robustness_loads, robustness_tolerance).", "",
+                  "| controller | stable loops | worst spectral radius | where | "
+                  "smallest damping ratio | at [Hz] | where |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in cmp.robustness:
+            if not r.cases:
+                lines.append(f"| {CONTROLLERS.get(r.controller, r.controller)} | -- | -- | "
+                             f"{r.note} | -- | -- | -- |")
+                continue
+            mark = "" if r.stable else " **UNSTABLE**"
+            lines.append(f"| {CONTROLLERS.get(r.controller, r.controller)} | "
+                         f"{r.stable_cases} of {r.cases}{mark} | "
+                         f"{r.worst_spectral_radius:.6f} | {r.worst_at} | "
+                         f"{r.min_damping_ratio:.4f} | {r.min_damping_hz:.2f} | "
+                         f"{r.min_damping_at} |")
+        lines += ["", "A damping ratio of -1 is a real unstable mode.", ""]
     full = [s for s in cmp.scenarios]
     rides = [s for s in cmp.rides if ("mpc_kf_preview", s) in cmp.ride_results]
     lines += ["## What estimation, the rail model and preview are worth", "",

@@ -10,5 +10,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "sweeps": ['SweepResult', 'sweep'],
     "compare": ['Comparison', 'ComparisonRow', 'ComparisonCheck', 'run_comparison', 'CONTROLLERS'],
     "paper_reference": ['PAPER_TABLE2'],
+    "robustness": ['LoopRobustness', 'loop_robustness'],
     "ride_protocol": ['RideProtocol', 'RideStatistics', 'Spread', 'ride_statistics', 'run_rides'],
 })

@@ -51,6 +51,7 @@ from ..sim.closed_loop import simulate_closed_loop
 from ..sim.excitation import excitation_for
 from ..sim.results import SimulationResult
 from .ride_protocol import RideProtocol, RideStatistics, ride_statistics, run_rides
+from .robustness import LoopRobustness, loop_robustness
 
 __all__ = ["CONTROLLERS", "ComparisonRow", "ComparisonCheck", "Comparison", "run_comparison",
 ]
@@ -133,6 +134,7 @@ class Comparison:
     comfort_bounds: dict[tuple[str, float], ClairvoyantBound]
     protocol: RideProtocol
     ride_statistics: list[RideStatistics]
+    robustness: list[LoopRobustness]
     timing: dict[str, dict[str, float]]
     checks: list[ComparisonCheck]
     wall_time_s: float
@@ -187,13 +189,15 @@ class Comparison:
                               "realisations": self.protocol.realisations,
                               "full_length": self.protocol.full_length},
             "controllers": self.labels,
-            "rows": [{k: (None if isinstance(v, float) and not np.isfinite(v) else v)
-                      for k, v in dataclasses.asdict(r).items()} for r in self.rows],
+            "rows": [{k: _finite_or_none(v) for k, v in dataclasses.asdict(r).items()}
+                     for r in self.rows],
             "clairvoyant": [{"scenario": s, "load_kg": load} | b.to_dict()
                             for (s, load), b in self.bounds.items()],
             "clairvoyant_comfort": [{"scenario": s, "load_kg": load} | b.to_dict()
                                     for (s, load), b in self.comfort_bounds.items()],
             "ride_statistics": [st.to_dict() for st in self.ride_statistics],
+            "robustness": [{k: _finite_or_none(v) for k, v in dataclasses.asdict(r).items()}
+                           | {"stable": r.stable} for r in self.robustness],
             "timing": self.timing,
             "checks": [dataclasses.asdict(c) for c in self.checks],
             "replay_mismatch": self.replay_mismatch,
@@ -225,6 +229,11 @@ class Comparison:
             File to write (atomically).
         """
         write_json_atomic(path, self.to_dict())
+
+
+def _finite_or_none(value: Any) -> Any:
+    """JSON has no NaN: a non-finite float becomes null."""
+    return None if isinstance(value, float) and not np.isfinite(value) else value
 
 
 def _find(items: Sequence[Any], controller: str, scenario: str, load_kg: float) -> Any:
@@ -454,6 +463,7 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
         f"({protocol.describe()}, {len(loads)} loads) on {workers} processes")
     results: dict[str, SimulationResult] = {}
     timing: dict[str, dict[str, float]] = {}
+    built: dict[str, Any] = {}
     with contextlib.ExitStack() as stack:
         pool = stack.enter_context(worker_pool(workers)) if workers > 1 else None
         if pool is not None:
@@ -465,6 +475,7 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
                 continue                  # preview only means something on a run along rails
             say(f"{CONTROLLERS[key]}: {len(plants) * len(excitations)} short runs")
             ctrl = _build_controller(problem, key, model, plants, len(excitations), None, say)
+            built[key] = ctrl
             results[key] = simulate_closed_loop(plants, excitations, ctrl, actuator=act,
                                                 sensors=sensors, outputs=outputs)
             stats = ctrl.timing() if hasattr(ctrl, "timing") else None
@@ -478,6 +489,14 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
             for a in ride_args:
                 say(f"{CONTROLLERS[a[1]]}: ride protocol on {a[2]}")
                 rode.append(_ride_job(a))
+    say(f"robustness: every controller's sampled loop at {problem.compare.robustness_loads} "
+        f"loads x ke/ce +/-{100 * problem.compare.robustness_tolerance:g} % corners")
+    for key in keys:
+        if key not in built and key not in ("robust_lmi", "mpc_kf_preview"):
+            built[key] = _build_controller(problem, key, model, plants, 1, None, say)
+    robustness = loop_robustness(problem, {k: built.get(k) for k in keys},
+                                 loads=problem.compare.robustness_loads,
+                                 tolerance=problem.compare.robustness_tolerance)
     bounds: dict[tuple[str, float], ClairvoyantBound] = {}
     comfort_bounds: dict[tuple[str, float], ClairvoyantBound] = {}
     for (k, c, exc), b in zip(bound_jobs, solved, strict=True):
@@ -552,7 +571,8 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
         loads_kg=loads, scenarios=names, duration_s=problem.compare.duration_s,
         force_limit_N=act.force_limit_N, cost=costs[0], rows=rows, bounds=bounds,
         comfort_cost=costs[1], comfort_bounds=comfort_bounds, protocol=protocol,
-        ride_statistics=ride_stats, timing=timing, checks=[], wall_time_s=0.0,
+        ride_statistics=ride_stats, robustness=robustness, timing=timing, checks=[],
+        wall_time_s=0.0,
         replay_mismatch=mismatch, results=results, ride_results=ride_results)
     comparison.checks = acceptance_checks(comparison, problem)
     comparison.wall_time_s = time.perf_counter() - t_start
@@ -642,6 +662,18 @@ def acceptance_checks(cmp: Comparison, problem: Problem) -> list[ComparisonCheck
             detail=f"lowest per-run cost ratio {lowest:.4f} ({where}); bounds replayed through "
                    f"the simulator to {cmp.replay_mismatch:.1e} relative"))
     checks += _comfort_checks(cmp)
+    if cmp.robustness:
+        tol = 100 * problem.compare.robustness_tolerance
+        bad = [f"{r.controller}: {r.cases - r.stable_cases} of {r.cases} unstable, worst "
+               f"radius {r.worst_spectral_radius:.6f} at {r.worst_at}"
+               for r in cmp.robustness if r.cases and not r.stable]
+        skipped = [r.controller for r in cmp.robustness if not r.cases]
+        checks.append(ComparisonCheck(
+            statement=f"every controller's sampled loop is stable at every load x ke/ce "
+                      f"+/-{tol:g} % corner",
+            passed=not bad,
+            detail=("; ".join(bad) if bad else "all stable")
+                   + (f"; not analysed: {', '.join(skipped)}" if skipped else "")))
     return checks
 
 

@@ -1,0 +1,146 @@
+"""Robustness of every controller: the sampled closed loop at many loads and spring/damper
+tolerance corners (``compare``'s robustness table).
+
+Each controller is built once, at the nominal load, as a real one would be; its linear form
+(:mod:`elevdesign.control.linear_map`: no limit binding) closes the loop with the car at
+``loads`` loads from empty to rated, each at the nominal shoes and at the four corners of
+``ke`` and ``ce`` (every shoe and axis) scaled by ``1 +/- tolerance``. Reported per controller:
+the largest spectral radius (< 1: stable everywhere), the smallest damping ratio of any loop
+mode, its frequency, and the load and corner where each occurs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control.factory import actuator_model
+from ..control.linear_map import closed_loop_matrix, linear_controller, loop_modes
+from ..errors import ModelError
+from ..model.car_model import AXES, SHOES, per_shoe_parameter
+from ..model.plant import build_plants, car_parameters
+from ..problem.specs import Problem
+
+__all__ = ["LoopRobustness", "loop_robustness", "TOLERANCE_CORNERS"]
+
+#: (ke factor sign, ce factor sign) of the nominal shoe and the four corners
+TOLERANCE_CORNERS = ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))
+
+
+@dataclass(frozen=True)
+class LoopRobustness:
+    """One controller's sampled loop over loads x tolerance corners.
+
+    Attributes
+    ----------
+    controller : str
+        Controller key.
+    cases : int
+        Loops checked (loads x corners); 0 when the controller has no linear form.
+    stable_cases : int
+        Loops with spectral radius < 1.
+    worst_spectral_radius : float
+        Largest spectral radius.
+    worst_at : str
+        Load and corner of it.
+    min_damping_ratio : float
+        Smallest damping ratio of any loop mode (negative: unstable).
+    min_damping_hz : float
+        Frequency of that mode, Hz.
+    min_damping_at : str
+        Load and corner of it.
+    note : str
+        Why a controller was not analysed (empty otherwise).
+    """
+
+    controller: str
+    cases: int
+    stable_cases: int
+    worst_spectral_radius: float
+    worst_at: str
+    min_damping_ratio: float
+    min_damping_hz: float
+    min_damping_at: str
+    note: str = ""
+
+    @property
+    def stable(self) -> bool:
+        """Analysed and stable at every load and corner."""
+        return self.cases > 0 and self.stable_cases == self.cases
+
+
+def _corner_label(ke: int, ce: int, tolerance: float) -> str:
+    if ke == ce == 0:
+        return "nominal shoes"
+    pct = 100 * tolerance
+    return f"ke {ke * pct:+.0f} %, ce {ce * pct:+.0f} %"
+
+
+def loop_robustness(problem: Problem, controllers: Mapping[str, object], *, loads: int = 21,
+                    tolerance: float = 0.25) -> list[LoopRobustness]:
+    """The sampled loop of every controller at ``loads`` loads x the tolerance corners.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (the car, its actuator; sensors without delay).
+    controllers : mapping of str to Controller or None
+        Built once (at the nominal load); any without a linear form (or None) gets a row
+        with a note.
+    loads : int
+        Loads from ``load.min_kg`` to ``load.rated_kg`` (>= 2).
+    tolerance : float
+        Relative tolerance of every ``ke`` and ``ce`` (0 <= t < 1).
+
+    Returns
+    -------
+    list of LoopRobustness
+        One per controller, in the mapping's order.
+    """
+    if loads < 2 or not 0 <= tolerance < 1:
+        raise ModelError(f"loop_robustness: loads {loads!r} (>= 2), tolerance {tolerance!r} "
+                         "(0 <= t < 1)")
+    if problem.sensors.delay_s > 0:
+        note = (f"sensor delay {problem.sensors.delay_s:g} s is not in the linear loop map; "
+                "not analysed")
+        return [LoopRobustness(k, 0, 0, float("nan"), "", float("nan"), float("nan"), "", note)
+                for k in controllers]
+    act = actuator_model(problem)
+    grid = np.linspace(problem.load.min_kg, problem.load.rated_kg, loads)
+    sets, labels = [], []
+    for load in grid:
+        base = car_parameters(problem, float(load))
+        for ke, ce in TOLERANCE_CORNERS:
+            p = dict(base)
+            for i in SHOES:
+                for ax in AXES:
+                    p[per_shoe_parameter("ke_N_m", i, ax)] *= 1 + ke * tolerance
+                    p[per_shoe_parameter("ce_N_s_m", i, ax)] *= 1 + ce * tolerance
+            sets.append(p)
+            labels.append(f"{load:.0f} kg, {_corner_label(ke, ce, tolerance)}")
+    plants = build_plants(sets, act.locations, load_kg=[float(v) for v in np.repeat(
+        grid, len(TOLERANCE_CORNERS))])
+    rows = []
+    for key, ctrl in controllers.items():
+        if ctrl is None:
+            rows.append(LoopRobustness(key, 0, 0, float("nan"), "", float("nan"),
+                                       float("nan"), "", "not analysed: not built here"))
+            continue
+        try:
+            lin = linear_controller(ctrl)
+        except ModelError as exc:
+            rows.append(LoopRobustness(key, 0, 0, float("nan"), "", float("nan"),
+                                       float("nan"), "", f"not analysed: {exc}"))
+            continue
+        modes = [loop_modes(closed_loop_matrix(p, act, lin), lin.sample_time_s) for p in plants]
+        rho = np.array([m.spectral_radius for m in modes])
+        zeta = np.array([m.min_damping_ratio for m in modes])
+        i, j = int(np.argmax(rho)), int(np.argmin(zeta))
+        rows.append(LoopRobustness(
+            controller=key, cases=len(modes), stable_cases=int(np.sum(rho < 1.0)),
+            worst_spectral_radius=float(rho[i]), worst_at=labels[i],
+            min_damping_ratio=float(zeta[j]), min_damping_hz=modes[j].at_frequency_hz,
+            min_damping_at=labels[j]))
+    return rows
