@@ -97,5 +97,7 @@ def test_controllers_without_a_linear_form_are_named(built):
                              cost="displacement", preview_delay_s=0.46)
     with pytest.raises(ModelError, match="preview"):
         linear_controller(preview)
-    rows = loop_robustness(problem, {"mpc_kf_preview": preview, "robust_lmi": None}, loads=2)
+    rows = loop_robustness(problem, {"mpc_kf_preview": preview, "robust_lmi": "per-car gains"},
+                           loads=2)
     assert [r.cases for r in rows] == [0, 0] and all(r.note for r in rows)
+    assert rows[1].note == "not analysed: per-car gains"

@@ -148,7 +148,7 @@ def render_comparison(cmp: Comparison) -> str:
         lines += ["## Robustness of the sampled loop", "",
                   "Every controller as built (nominal load), its linear form (no limit "
                   "binding; `elevdesign.control.linear_map`, checked against the simulator to "
-                  "1e-14) closing the 1 kHz loop (hold, motor lag) with the car at every load "
+                  "1e-12) closing the 1 kHz loop (hold, motor lag) with the car at every load "
                   "of the table's grid and every ke/ce tolerance corner "
                   "([compare] robustness_loads, robustness_tolerance).", "",
                   "| controller | stable loops | worst spectral radius | where | "

@@ -494,7 +494,11 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     for key in keys:
         if key not in built and key not in ("robust_lmi", "mpc_kf_preview"):
             built[key] = _build_controller(problem, key, model, plants, 1, None, say)
-    robustness = loop_robustness(problem, {k: built.get(k) for k in keys},
+    built["robust_lmi"] = "a gain per car of the comparison, in body-fixed coordinates " \
+                          "(elevdesign certify --controller robust certifies it)"
+    built["mpc_kf_preview"] = "preview reads the rail estimate's history (no finite " \
+                              "linear form here)"
+    robustness = loop_robustness(problem, {k: built[k] for k in keys},
                                  loads=problem.compare.robustness_loads,
                                  tolerance=problem.compare.robustness_tolerance)
     bounds: dict[tuple[str, float], ClairvoyantBound] = {}

@@ -86,9 +86,9 @@ def loop_robustness(problem: Problem, controllers: Mapping[str, object], *, load
     ----------
     problem : Problem
         The study (the car, its actuator; sensors without delay).
-    controllers : mapping of str to Controller or None
-        Built once (at the nominal load); any without a linear form (or None) gets a row
-        with a note.
+    controllers : mapping of str to Controller, str or None
+        Built once (at the nominal load); any without a linear form gets a row with a note
+        (a string: the reason it is not analysed; None: not built).
     loads : int
         Loads from ``load.min_kg`` to ``load.rated_kg`` (>= 2).
     tolerance : float
@@ -124,9 +124,9 @@ def loop_robustness(problem: Problem, controllers: Mapping[str, object], *, load
         grid, len(TOLERANCE_CORNERS))])
     rows = []
     for key, ctrl in controllers.items():
-        if ctrl is None:
+        if ctrl is None or isinstance(ctrl, str):
             rows.append(LoopRobustness(key, 0, 0, float("nan"), "", float("nan"),
-                                       float("nan"), "", "not analysed: not built here"))
+                                       float("nan"), "", f"not analysed: {ctrl or 'not built'}"))
             continue
         try:
             lin = linear_controller(ctrl)
