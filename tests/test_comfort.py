@@ -22,6 +22,7 @@ from elevdesign.control.factory import (
     pd_controller,
     sensor_model,
 )
+from elevdesign.control.linear_map import closed_loop_matrix, linear_controller
 from elevdesign.control.riccati import dare_residual, solve_dare
 from elevdesign.errors import ModelError, ProblemError
 from elevdesign.model.actuator import actuated_plant
@@ -182,38 +183,23 @@ def test_unconstrained_shortcut_is_the_qp_solution(paper):
 
 def test_comfort_lqg_is_stable_over_the_load_envelope(paper):
     # The sampled closed loop (plant at each load, Kalman filter and gain at the nominal
-    # load, the controller's Wd filter, one-sample force hold) written as one linear map:
-    # its spectral radius < 1 at every load. An acceleration-only cost (no stroke weight)
-    # is not: it goes unstable once the car is heavier than the design (shown below).
-    def radius(problem, load):
+    # load, the controller's Wd filter, one-sample force hold) as one linear map
+    # (control.linear_map, checked against the simulator in test_loop_robustness): its
+    # spectral radius < 1 at every load. An acceleration-only cost (no stroke weight) is
+    # not: it goes unstable once the car is heavier than the design (shown below).
+    def radii(problem, loads):
         act = actuator_model(problem)
-        ctrl = lqg_controller(problem, build_plant(problem, 0.0, actuators=act.locations))
-        kf, d = ctrl.estimator, ctrl.design
-        K, wm, n = d.gain, d.model, d.model.n_plant
-        p = actuated_plant(build_plant(problem, load, actuators=act.locations), act)
-        pw = weighted_model(p, 1e-3, [])
-        A, Bf = pw.A, pw.B[:, p.force_input_indices]
-        C = p.signal_matrices(list(kf.sensors))[0]
-        nz, nw = kf.A.shape[0], wm.n_states - n
-        Mz = (np.eye(nz) - kf.L @ kf.C) @ kf.A
-        Mf = (np.eye(nz) - kf.L @ kf.C) @ kf.B - kf.L @ kf.D
-        Mx = kf.L @ C
-        E = np.eye(nz)[:n]
-        Fx, Fz, Ff, Fw = -K[:, :n] @ E @ Mx, -K[:, :n] @ E @ Mz, -K[:, :n] @ E @ Mf, -K[:, n:]
-        Aw, Bwx = wm.A[n:, n:], wm.A[n:, :n]
-        Bwu = wm.B[n:][:, p.force_input_indices]
-        T = np.block([
-            [A + Bf @ Fx, Bf @ Fz, Bf @ Fw, Bf @ Ff],
-            [Mx, Mz, np.zeros((nz, nw)), Mf],
-            [Bwx @ E @ Mx + Bwu @ Fx, Bwx @ E @ Mz + Bwu @ Fz, Aw + Bwu @ Fw,
-             Bwx @ E @ Mf + Bwu @ Ff],
-            [Fx, Fz, Fw, Ff]])
-        return float(np.abs(np.linalg.eigvals(T)).max())
+        lin = linear_controller(lqg_controller(problem, build_plant(problem, 0.0,
+                                                                    actuators=act.locations)))
+        return [float(np.abs(np.linalg.eigvals(closed_loop_matrix(
+            build_plant(problem, load, actuators=act.locations), act, lin))).max())
+            for load in loads]
 
-    for load in (0.0, 800.0, 1600.0):
-        assert radius(paper, load) < 1.0, load
+    for load, rho in zip((0.0, 800.0, 1600.0), radii(paper, (0.0, 800.0, 1600.0)), strict=True):
+        assert rho < 1.0, load
     soft = load_problem(PAPER, ["control.mpc.comfort_stroke_weight=0"])
-    assert radius(soft, 0.0) < 1.0 < radius(soft, 800.0)
+    light, heavy = radii(soft, (0.0, 800.0))
+    assert light < 1.0 < heavy
 
 
 def test_robust_dare_solves_where_the_schur_method_fails(paper):

@@ -218,36 +218,29 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
             forces, states = _unconstrained_optimum(A, Bf, Bw, Cy, Dyf, Dyw, w, x0,
                                                     cost.force_weight)
             stroke = np.abs(states @ Cd.T + w @ Ddw.T).max()
-            if np.abs(forces).max() <= F and stroke <= lim:
-                y = states @ Cy.T + forces @ Dyf.T + w @ Dyw.T
-                value = dt * float(np.sum(y ** 2) + cost.force_weight * np.sum(forces ** 2))
-                return ClairvoyantBound(
-                    cost=value, forces_N=forces,
-                    force_names=tuple(model.input_names[k] for k in f_idx),
-                    sample_time_s=float(sample_time_s),
-                    status="Solved (Riccati sweep: no constraint active)", iterations=0,
-                    solve_time_s=time.perf_counter() - t0, n_variables=K * (n + nf + 1),
-                    method="riccati")
+            within = np.abs(forces).max() <= F and stroke <= lim
             broken = (f"peak force {np.abs(forces).max():.1f} N of {F:g} N, peak stroke "
                       f"{1e3 * stroke:.2f} mm of {1e3 * lim:g} mm")
-            if method == "riccati":
+            if not within and method == "riccati":
                 raise ModelError(f"the unconstrained optimum breaks a constraint ({broken}): "
                                  "use method='qp' (or 'auto')")
-            if method == "relaxed" or K > max_qp_steps:
-                # a valid, looser bound: the optimum without the limits is below the optimum
-                # with them; the clipped trajectory's cost is above it (the gap: how tight)
+            if within or method == "relaxed" or K > max_qp_steps:
+                # within the limits: the QP's optimum; else a valid, looser bound (the optimum
+                # without the limits is below the optimum with them; the clipped trajectory's
+                # cost is above it: the gap says how tight)
                 y = states @ Cy.T + forces @ Dyf.T + w @ Dyw.T
                 value = dt * float(np.sum(y ** 2) + cost.force_weight * np.sum(forces ** 2))
-                feasible = _clipped_cost(A, Bf, Bw, Cy, Dyf, Dyw, Cd, Ddw, w, x0, forces, F,
-                                         lim, cost, dt)
+                feasible = value if within else _clipped_cost(
+                    A, Bf, Bw, Cy, Dyf, Dyw, Cd, Ddw, w, x0, forces, F, lim, cost, dt)
+                status = ("Solved (Riccati sweep: no constraint active)" if within else
+                          f"Relaxed (Riccati sweep; the limits bind: {broken}; the limited "
+                          f"trajectory costs {100 * (feasible / value - 1):+.2f} %)")
                 return ClairvoyantBound(
                     cost=value, forces_N=forces,
                     force_names=tuple(model.input_names[k] for k in f_idx),
-                    sample_time_s=float(sample_time_s),
-                    status=f"Relaxed (Riccati sweep; the limits bind: {broken}; the limited "
-                           f"trajectory costs {100 * (feasible / value - 1):+.2f} %)",
-                    iterations=0, solve_time_s=time.perf_counter() - t0,
-                    n_variables=K * (n + nf + 1), method="relaxed", feasible_cost=feasible)
+                    sample_time_s=float(sample_time_s), status=status, iterations=0,
+                    solve_time_s=time.perf_counter() - t0, n_variables=K * (n + nf + 1),
+                    method="riccati" if within else "relaxed", feasible_cost=feasible)
 
     E = sp.csr_matrix((np.ones(K), (np.arange(K), np.arange(K) // hold)), shape=(K, M))
     IK = sp.identity(K, format="csr")

@@ -21,7 +21,7 @@ itself (:meth:`WeightedModel.filter_step`), fed with its own estimate of the acc
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,11 +32,12 @@ from ..analysis.ride_quality import wd_filter_sections
 from ..errors import ModelError
 from ..model.discretize import discretize_zoh
 from ..model.plant import Plant
-from .cost import WD_PREFIX
 
 __all__ = ["WD_PREFIX", "wd_weighted", "unweighted", "wd_discrete_state_space",
            "WeightedModel", "weighted_model", "COMFORT_OUTPUTS"]
 
+#: prefix of a Wd-weighted cost output
+WD_PREFIX = "wd_"
 #: the outputs a comfort cost weights (Wd-weighted floor accelerations, the A95 signals)
 COMFORT_OUTPUTS = ("wd_acc_floor_x_m_s2", "wd_acc_floor_y_m_s2")
 
@@ -175,6 +176,33 @@ class WeightedModel:
             rows_c.append(c)
             rows_d.append(Dw[0, 0] * self._Da[j])
         return np.array(rows_c).reshape(len(names), -1), np.array(rows_d).reshape(len(names), -1)
+
+    def quadratic_cost(self, output_weights: Mapping[str, float], force_weight: float
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(Q, S, R)`` of the stage cost ``sum_j w_j y_j^2 + r |f|^2`` on ``[x; xw]`` and the
+        plant's force inputs: ``z'Qz + 2 z'Sf + f'Rf``.
+
+        Parameters
+        ----------
+        output_weights : mapping of str to float
+            ``w_j`` per output (``wd_*``: Wd-weighted), per unit^2.
+        force_weight : float
+            ``r`` per N^2.
+
+        Raises
+        ------
+        ModelError
+            If a weighted output depends directly on the rail.
+        """
+        names = list(output_weights)
+        Cy, Dy = self.rows(names)
+        if np.any(Dy[:, self.plant.rail_input_indices]):
+            raise ModelError("a weighted output depends directly on the rail; not supported")
+        f_idx = self.plant.force_input_indices
+        Dy = Dy[:, f_idx]
+        W = np.diag([output_weights[n] for n in names])
+        return (Cy.T @ W @ Cy, Cy.T @ W @ Dy,
+                Dy.T @ W @ Dy + force_weight * np.eye(f_idx.size))
 
     def filter_step(self, xw: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The filter states one step on: ``Aw xw + Bw (Ca x + Da u)`` for every channel.

@@ -25,13 +25,12 @@ from ..errors import ModelError
 from ..model.car_model import AXES, SHOES
 from ..model.signals import signal
 from ..sim.results import SimulationResult
+from .comfort import unweighted
 
 __all__ = ["ControlCost", "CostBreakdown", "STROKE_SIGNALS"]
 
 #: relative travel at every shoe and axis (the soft stroke limit applies to each)
 STROKE_SIGNALS = tuple(f"delta_{ax}{i}_m" for ax in AXES for i in SHOES)
-#: prefix of a Wd-weighted output (:mod:`elevdesign.control.comfort`)
-WD_PREFIX = "wd_"
 
 
 @dataclass(frozen=True)
@@ -111,7 +110,7 @@ class ControlCost:
     def _output(result: SimulationResult, name: str, case: int, scenario: int, dt: float
                 ) -> np.ndarray:
         """A weighted output of a run: the signal, or (``wd_*``) its Wd-weighted version."""
-        base = name[len(WD_PREFIX):] if name.startswith(WD_PREFIX) else None
+        base = unweighted(name)
         if base is None:
             return result.signal(name, case, scenario)
         return wd_filter(result.signal(base, case, scenario), dt)
@@ -120,5 +119,4 @@ class ControlCost:
     def simulated_outputs(self) -> tuple[str, ...]:
         """The outputs a simulation must record to evaluate this cost (``wd_*`` outputs
         are computed from the output they weight)."""
-        return tuple(dict.fromkeys(n[len(WD_PREFIX):] if n.startswith(WD_PREFIX) else n
-                                   for n in self.output_weights))
+        return tuple(dict.fromkeys(unweighted(n) or n for n in self.output_weights))

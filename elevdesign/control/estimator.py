@@ -98,6 +98,12 @@ class DisturbanceKalmanFilter:
         """Start every run from zero state and zero rail offsets."""
         self._z = {}
 
+    def update_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`update` as matrices: ``z = Mz z_prev + Mf f_prev + L y`` (``z`` the plant
+        state then the rail offsets), ``(Mz, Mf, L)``."""
+        ia = np.eye(self.A.shape[0]) - self.L @ self.C
+        return ia @ self.A, ia @ self.B - self.L @ self.D, self.L
+
     def update(self, run: int, y: np.ndarray, f_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Estimate after measuring ``y`` with ``f_prev`` held since the last sample:
         (plant state, rail offsets).

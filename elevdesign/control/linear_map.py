@@ -81,10 +81,8 @@ def _estimating(controller: object, kx: np.ndarray, kw: np.ndarray | None, kxw: 
         wh = None
         z_now = None
     else:
-        A, B, C, D, L = estimator.A, estimator.B, estimator.C, estimator.D, estimator.L
-        nz, nm, n = A.shape[0], C.shape[0], estimator.n_plant
-        ia = np.eye(nz) - L @ C
-        Mz, Mf = ia @ A, ia @ B - L @ D
+        Mz, Mf, L = estimator.update_map()
+        nz, nm, n = Mz.shape[0], L.shape[1], estimator.n_plant
         # xi = [z_prev (nz), f_prev (nf), xw (nw)]; z_now = Mz z_prev + Mf f_prev + L y
         z_now = (np.hstack([Mz, Mf, np.zeros((nz, nw))]), L)
         xh = (z_now[0][:n], z_now[1][:n])

@@ -75,27 +75,12 @@ def lq_design(plant: Plant, sample_time_s: float, output_weights: Mapping[str, f
     """
     if not force_weight > 0:
         raise ModelError(f"force_weight {force_weight!r}: the LQ design needs r > 0")
-    names = list(output_weights)
-    wm = weighted_model(plant, sample_time_s, names)
+    wm = weighted_model(plant, sample_time_s, list(output_weights))
     f_idx = plant.force_input_indices
-    Cy, Dy = wm.rows(names)
-    if np.any(Dy[:, plant.rail_input_indices]):
-        raise ModelError("a weighted output depends directly on the rail; not supported")
-    Dy = Dy[:, f_idx]
-    W = np.diag([output_weights[n] for n in names])
-    Q, S = Cy.T @ W @ Cy, Cy.T @ W @ Dy
-    R = Dy.T @ W @ Dy + force_weight * np.eye(f_idx.size)
+    Q, S, R = wm.quadratic_cost(output_weights, force_weight)
     B = wm.B[:, f_idx]
-    try:
-        K, P = lqr_gain(wm.A, B, Q, R, S)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ModelError(f"LQ design: the discrete Riccati equation has no stabilising "
-                         f"solution ({exc}); check the weights and that the plant is "
-                         "stabilisable") from None
+    K, P = lqr_gain(wm.A, B, Q, R, S)          # checked: stabilising, residual (riccati)
     rho = float(np.abs(np.linalg.eigvals(wm.A - B @ K)).max())
-    if not (np.all(np.isfinite(K)) and rho < 1.0):
-        raise ModelError(f"LQ design: the gain does not stabilise the design model "
-                         f"(spectral radius {rho:.6f}); the Riccati solution is not healthy")
     return LQDesign(gain=K, riccati=P, model=wm, force_columns=f_idx,
                     closed_loop_spectral_radius=rho)
 

@@ -202,14 +202,8 @@ class MPCController:
         self._weighted = wm
         A, B, Bw = wm.A, wm.B[:, f_idx], wm.B[:, r_idx]
         self._A, self._B = A, B
-        Cy, Dy = wm.rows(names)
-        if np.any(Dy[:, r_idx]):
-            raise ModelError("a weighted output depends directly on the rail; not supported")
-        Dy = Dy[:, f_idx]
-        W = np.diag([self.output_weights[n] for n in names])
         nu, nw, n, N = f_idx.size, r_idx.size, A.shape[0], self.horizon
-        Q, S = Cy.T @ W @ Cy, Cy.T @ W @ Dy
-        R = Dy.T @ W @ Dy + self.force_weight * np.eye(nu)
+        Q, S, R = wm.quadratic_cost(self.output_weights, self.force_weight)
         K, P = lqr_gain(A, B, Q, R, S)
         self._Q, self._S, self._R, self._P = Q, S, R, P
         self.lqr_K = K

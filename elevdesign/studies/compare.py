@@ -455,8 +455,8 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     dt_ctrl = problem.actuator.sample_time_s
 
     # every bound (two costs; short runs and every ride realisation) and every ride run
-    bound_jobs = [(k, c, exc) for k in range(2) for c in range(len(loads))
-                  for exc in excitations + [e for r in rides for e in realisations[r]]]
+    every_run = excitations + [e for r in rides for e in realisations[r]]
+    bound_jobs = [(k, c, exc) for k in range(2) for c in range(len(loads)) for exc in every_run]
     bound_args = [(plants[c], act, exc, costs[k], dt_ctrl) for k, c, exc in bound_jobs]
     ride_args = [(problem, key, ride, protocol, loads) for ride in rides for key in keys]
     say(f"{len(bound_jobs)} clairvoyant bounds and {len(ride_args)} ride-protocol runs "
@@ -515,6 +515,17 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     def pair(name: str, load: float) -> tuple[float, float]:
         return bounds[(name, load)].cost, comfort_bounds[(name, load)].cost
 
+    def ride_rows(key: str, res: SimulationResult, ride: str, stats: dict | None
+                  ) -> list[ComparisonRow]:
+        """One row per load of a ride: the protocol's realisations reduced."""
+        out = []
+        for c, load in enumerate(loads):
+            per = [_row(key, res, c, s, load, costs, pair(e.name, load), act.force_limit_N,
+                        costs[0].stroke_limit_m, stats)
+                   for s, e in enumerate(realisations[ride])]
+            out.append(_ride_row(per, [pair(e.name, load) for e in realisations[ride]]))
+        return out
+
     for key in keys:
         if key in results:
             for c, load in enumerate(loads):
@@ -523,14 +534,9 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
                                      act.force_limit_N, costs[0].stroke_limit_m,
                                      timing.get(key)))
         for ride in rides:
-            if (key, ride) not in ride_results:
-                continue
-            res = ride_results[(key, ride)]
-            for c, load in enumerate(loads):
-                per = [_row(key, res, c, s, load, costs, pair(e.name, load), act.force_limit_N,
-                            costs[0].stroke_limit_m, timing.get(f"{key}:{ride}"))
-                       for s, e in enumerate(realisations[ride])]
-                rows.append(_ride_row(per, [pair(e.name, load) for e in realisations[ride]]))
+            if (key, ride) in ride_results:
+                rows += ride_rows(key, ride_results[(key, ride)], ride,
+                                  timing.get(f"{key}:{ride}"))
     ride_stats = [st for (key, ride), res in ride_results.items()
                   for st in ride_statistics(res, key, ride, loads,
                                             protocol.seeds(problem, ride),
@@ -539,15 +545,15 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     # the bounds, replayed through the closed-loop simulator (their costs must be the QPs')
     say("replaying the clairvoyant forces")
     mismatch = 0.0
+    # a relaxed bound's forces may pass the limit: replayed without it, so that the replay
+    # checks the bound's own cost
+    unlimited = dataclasses.replace(act, force_limit_N=float("inf"))
     for label, k, table in (("clairvoyant", 0, bounds), ("clairvoyant_comfort", 1,
                                                           comfort_bounds)):
         replay = {}
         for c, load in enumerate(loads):
-            for exc in excitations + [e for r in rides for e in realisations[r]]:
+            for exc in every_run:
                 b = table[(exc.name, load)]
-                # a relaxed bound's forces may pass the limit: replayed without it, so that
-                # the replay checks the bound's own cost
-                unlimited = dataclasses.replace(act, force_limit_N=float("inf"))
                 res = simulate_closed_loop(plants[c], exc, b.controller(),
                                            actuator=unlimited if b.relaxed else act,
                                            outputs=outputs)
@@ -563,11 +569,7 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
         for ride in rides:
             res = _stack_replays(replay, loads, [e.name for e in realisations[ride]])
             ride_results[(label, ride)] = res
-            for c, load in enumerate(loads):
-                per = [_row(label, res, c, s, load, costs, pair(e.name, load),
-                            act.force_limit_N, costs[0].stroke_limit_m, None)
-                       for s, e in enumerate(realisations[ride])]
-                rows.append(_ride_row(per, [pair(e.name, load) for e in realisations[ride]]))
+            rows += ride_rows(label, res, ride, None)
             ride_stats += ride_statistics(res, label, ride, loads, protocol.seeds(problem, ride),
                                           {"displacement": costs[0], "comfort": costs[1]})
     comparison = Comparison(

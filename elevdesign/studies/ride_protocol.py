@@ -24,6 +24,7 @@ import numpy as np
 
 from ..analysis.ride_quality import ride_quality
 from ..control.cost import STROKE_SIGNALS, ControlCost
+from ..control.factory import actuator_model, sensor_model
 from ..errors import ModelError
 from ..model.plant import Plant, build_plant
 from ..model.signals import signal
@@ -278,8 +279,6 @@ def run_rides(problem: Problem, controller: Controller, scenario: str, *,
         The runs (cases = loads, scenarios = realisations ``"<ride>@<seed>"``) and one
         statistic per load.
     """
-    from ..control.factory import actuator_model, sensor_model
-
     protocol = protocol or RideProtocol.of(problem)
     loads = [problem.load.nominal_kg] if loads_kg is None else [float(v) for v in loads_kg]
     act = actuator or actuator_model(problem)
