@@ -139,6 +139,17 @@ def build_parser() -> argparse.ArgumentParser:
                      help="relative tolerance of every shoe spring, e.g. 0.1 (default 0)")
     cer.add_argument("--ce-tolerance", type=float, default=0.0, metavar="FRACTION",
                      help="relative tolerance of every shoe damper, e.g. 0.1 (default 0)")
+    cer.add_argument("--loop", default=None, choices=("sampled", "continuous"),
+                     help="sampled: the loop as simulated (hold, lag, the sensors' delay; "
+                          "displacement channel; the default for it); continuous: the "
+                          "continuous-time idealisation (both channels; the default for "
+                          "acceleration)")
+    cer.add_argument("--clock-pieces", type=int, default=1, metavar="N",
+                     help="sampled loop: pieces of the clock-dependent Lyapunov matrix per "
+                          "sample (default 1; more can only tighten, and take longer)")
+    cer.add_argument("--workers", type=int, choices=(1, 2), default=2,
+                     help="processes for the sampled certificate's SDPs (default 2; 1: same "
+                          "numbers)")
     cer.add_argument("--out", default=None, metavar="DIR", help="output folder (default: print only)")
 
     mc = sub.add_parser("montecarlo", help="fleet Monte Carlo on Dask: A95, stroke and force "
@@ -400,8 +411,12 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     if args.command == "certify":
         from .certify.job import run_certify
         from .report.certificate import write_certificate
+        if args.clock_pieces < 1:
+            raise ModelError(f"--clock-pieces {args.clock_pieces}: must be >= 1")
         report = run_certify(problem, args.controller, args.output, args.solver, args.lyapunov,
-                             ke_tolerance=args.ke_tolerance, ce_tolerance=args.ce_tolerance)
+                             ke_tolerance=args.ke_tolerance, ce_tolerance=args.ce_tolerance,
+                             loop=args.loop, clock_pieces=args.clock_pieces,
+                             workers=args.workers, progress=_progress(args))
         for key, c in report.certificates.items():
             bound = f", bound {c.bound:.5g}" if c.certified and c.kind != "stability" else ""
             why = report.contradicted(key)

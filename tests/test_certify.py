@@ -123,16 +123,17 @@ def test_certified_h2_bound_holds_at_21_loads_without_gravity(kind):
 
 @pytest.mark.slow  # ~35 s (P-K synthesis): run with `pytest -m slow`
 def test_robust_gain_no_worse_than_pd_and_cli(paper, tmp_path, capsys):
-    report = run_certify(paper, "robust")
+    report = run_certify(paper, "robust", loop="continuous")
     s = report.synthesis
     assert report.certificates["hinf"].certified
     assert s["robust_true_worst_hinf"] <= s["pd_true_worst_hinf"] * (1 + 1e-9)
     assert s["bound_history"][-1] <= s["bound_history"][0]
     assert report.truth("hinf")["holds"]
     # the command: PD certificate written, JSON names the worst vertex and the truth check;
-    # exit 1 because the H2 certificate with gravity ends as a solver failure (issue 13)
-    assert main(["certify", "problems/paper.toml", "--controller", "pd", "--out",
-                 str(tmp_path)]) == 1
+    # exit 1 because the continuous H2 certificate with gravity ends as a solver failure
+    # (the sampled loop's, the default, is certified: tests/test_certify_sampled.py)
+    assert main(["certify", "problems/paper.toml", "--controller", "pd", "--loop",
+                 "continuous", "--out", str(tmp_path)]) == 1
     data = json.loads((tmp_path / "certificate.json").read_text())
     assert data["verdict"]["reason"].startswith("h2:")
     assert data["certificates"]["hinf"]["outcome"] == "certified"
@@ -172,13 +173,13 @@ def test_spring_damper_tolerances_widen_the_certificate_or_expose_instability(pa
     # the truth on a 21 x 3 grid of loads and ce factors. With ce -20 % the paper's full
     # compensation over-cancels the shoe-1 damper: the roller's damping turns negative and the
     # loop is unstable at that corner -- not certified (the truth check agrees: infinite norm).
-    sky = run_certify(paper, "skyhook", ce_tolerance=0.1)
-    nominal = run_certify(paper, "skyhook")
+    sky = run_certify(paper, "skyhook", ce_tolerance=0.1, loop="continuous")
+    nominal = run_certify(paper, "skyhook", loop="continuous")
     assert sky.certificates["hinf"].certified
     assert sky.truth("hinf")["holds"]
     assert sky.certificates["hinf"].bound >= nominal.certificates["hinf"].bound * (1 - 1e-6)
     assert max(sky.true_hinf) > max(nominal.true_hinf)
-    pd = run_certify(paper, "pd", ce_tolerance=0.2)
+    pd = run_certify(paper, "pd", ce_tolerance=0.2, loop="continuous")
     for cert in pd.certificates.values():
         assert cert.outcome == "not_certified" and "tolerance corner" in cert.status
     assert not np.all(np.isfinite(pd.true_hinf))

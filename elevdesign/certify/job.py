@@ -12,12 +12,13 @@ construction). :func:`elevdesign.report.certificate.write_certificate` writes ``
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from ..control.factory import actuator_model
+from ..control.factory import actuator_model, sensor_model
 from ..errors import ModelError
 from ..model.descriptor import load_descriptor
 from ..problem.choices import CERTIFIED_CONTROLLERS, CERTIFIED_OUTPUTS
@@ -32,10 +33,21 @@ from .robust_loop import (
     tolerance_closed_loops,
     true_norms,
 )
+from .sampled import DEFAULT_PIECES, sampled_certificates
+from .sampled_loop import delay_samples_of, sampled_system, sampled_true_norms
 
-__all__ = ["CertifyReport", "run_certify"]
+__all__ = ["CertifyReport", "run_certify", "LOOPS"]
 
 N_TRUTH = 21
+
+#: what a certificate covers: the loop as simulated, or its continuous-time idealisation
+LOOPS = {
+    "sampled": "the loop as simulated: force command and rails held at the controller "
+               "period, the motor lag, the sensors' delay (whole samples); norms of the "
+               "discrete loop, sample by sample",
+    "continuous": "the continuous-time idealisation: controller treated as continuous, no "
+                  "delay",
+}
 
 
 @dataclass
@@ -61,6 +73,21 @@ class CertifyReport:
     synthesis: dict[str, Any] = field(default_factory=dict)
     gain: list[list[float]] | None = None
     wall_time_s: float = 0.0
+    loop: str = "continuous"
+    sample_time_s: float | None = None
+    delay_samples: int = 0
+    clock_pieces: int | None = None
+
+    @property
+    def truth_method(self) -> str:
+        """How the truth check computes the true norms."""
+        if self.loop == "sampled":
+            return ("python-control norm(method='scipy') of the discrete loop built from the "
+                    "centre-of-mass plant (exact ZOH of command and rails at "
+                    f"{self.sample_time_s:g} s, motor lag, {self.delay_samples} sample(s) of "
+                    "delay) at each load")
+        return ("python-control norm(method='scipy') of the centre-of-mass closed loop at "
+                "each load")
 
     def truth(self, kind: str) -> dict[str, Any]:
         """Bound vs the worst true norm: ``{"bound", "worst_true", "at_load_kg", "holds",
@@ -143,6 +170,9 @@ class CertifyReport:
             "output": self.output, "output_meaning": CERTIFIED_OUTPUTS[self.output],
             "input": "rail displacement at the 8 shoe/axis positions, mm",
             "solver": self.solver, "lyapunov": self.lyapunov,
+            "loop": self.loop, "loop_meaning": LOOPS[self.loop],
+            "sample_time_s": self.sample_time_s, "delay_samples": self.delay_samples,
+            "clock_pieces": self.clock_pieces,
             "ke_tolerance": self.ke_tolerance, "ce_tolerance": self.ce_tolerance,
             "envelope_kg": [self.load_min_kg, self.load_max_kg],
             "enclosure": {"kind": "exact two-vertex segment in body-fixed coordinates",
@@ -152,8 +182,7 @@ class CertifyReport:
             "truth_check": {"loads_kg": self.truth_loads_kg, "true_hinf": self.true_hinf,
                             "true_h2": self.true_h2,
                             "hinf": self.truth("hinf"), "h2": self.truth("h2"),
-                            "method": "python-control norm(method='scipy') of the "
-                                      "centre-of-mass closed loop at each load"},
+                            "method": self.truth_method},
             "worst_vertex": self.worst_vertex,
             "labels": {k: self.label(k) for k in self.certificates},
             "verdict": dict(zip(("certified", "reason"), self.verdict(), strict=True)),
@@ -177,7 +206,9 @@ def _json_safe(obj: Any) -> Any:
 def run_certify(problem: Problem, controller: str = "pd", output: str = "displacement",
                 solver: str = "clarabel", lyapunov: str = "affine",
                 n_truth: int = N_TRUTH, ke_tolerance: float = 0.0,
-                ce_tolerance: float = 0.0) -> CertifyReport:
+                ce_tolerance: float = 0.0, loop: str | None = None,
+                clock_pieces: int = DEFAULT_PIECES, workers: int = 1,
+                progress: Callable[[str], None] | None = None) -> CertifyReport:
     """Certificates of one controller over the load envelope, with the truth check.
 
     Parameters
@@ -200,12 +231,33 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         certificate then covers the whole box of ke, ce factors too (its corners as extra
         vertices; the Lyapunov matrix does not depend on them), and the truth check runs at
         each load for factors 1 - t, 1, 1 + t.
+    loop : str, optional
+        ``"sampled"`` (the default for the displacement channel): the loop as simulated,
+        certified with a clock-dependent Lyapunov function
+        (:mod:`elevdesign.certify.sampled`; displacement channel only);
+        ``"continuous"`` (the default for the acceleration channel): the continuous-time
+        idealisation (:mod:`elevdesign.certify.lmi`). See :data:`LOOPS`.
+    clock_pieces : int
+        Pieces of the sampled certificate's clock-dependent Lyapunov matrix per sample.
+    workers : int
+        Processes for the sampled certificate's SDPs (1: all here; same numbers).
+    progress : callable, optional
+        Called with a short message as each SDP of the sampled certificate finishes.
     """
     t0 = time.perf_counter()
     if controller not in CERTIFIED_CONTROLLERS:
         raise ModelError(f"controller {controller!r}: choose one of {', '.join(CERTIFIED_CONTROLLERS)}")
     if output not in CERTIFIED_OUTPUTS:
         raise ModelError(f"output {output!r}: choose one of {', '.join(CERTIFIED_OUTPUTS)}")
+    if loop is None:
+        loop = "sampled" if output == "displacement" else "continuous"
+    if loop not in LOOPS:
+        raise ModelError(f"loop {loop!r}: choose one of {', '.join(LOOPS)}")
+    if loop == "sampled" and output != "displacement":
+        raise ModelError(f"output {output!r} with loop 'sampled': the sampled certificate has "
+                         "the displacement channel only (the floor acceleration at the "
+                         "samples depends on the load through M(s)^-1); use loop "
+                         "'continuous' for the acceleration channel")
     act = actuator_model(problem)
     desc = load_descriptor(problem, act)
     synthesis: dict[str, Any] = {}
@@ -226,21 +278,36 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
                      "pd_true_worst_hinf": float(pd_true.max())}
     else:
         law = controller_for(problem, controller, desc)
-    corners = tolerance_closed_loops(problem, law, act, ke_tolerance, ce_tolerance) \
-        if (ke_tolerance or ce_tolerance) else []
-    sys = affine_system(desc, law.closed_loop_A(desc), output, tuple(corners))
-    certs = {"stability": stability_certificate(sys, lyapunov, solver),
-             "hinf": hinf_certificate(sys, lyapunov, solver),
-             "h2": h2_certificate(sys, lyapunov, solver)}
     loads = problem.load.envelope(n_truth)
-    t_inf, t_2 = true_norms(problem, law, desc, output, loads, act)
+    T = problem.actuator.sample_time_s
+    delay = delay_samples_of(sensor_model(problem).delay_s, T)
+    if loop == "sampled":
+        sd = sampled_system(problem, desc, law, act, T, delay, output, ke_tolerance,
+                            ce_tolerance)
+        certs = sampled_certificates(sd, ("h2", "hinf", "stability"), solver,
+                                     pieces=clock_pieces, workers=workers, progress=progress)
+        certs = {k: certs[k] for k in ("stability", "hinf", "h2")}
+
+        def truth(kf: float, cf: float) -> tuple[np.ndarray, np.ndarray]:
+            return sampled_true_norms(problem, law, desc, loads, act, T, delay, kf, cf)
+    else:
+        corners = tolerance_closed_loops(problem, law, act, ke_tolerance, ce_tolerance) \
+            if (ke_tolerance or ce_tolerance) else []
+        sys = affine_system(desc, law.closed_loop_A(desc), output, tuple(corners))
+        certs = {"stability": stability_certificate(sys, lyapunov, solver),
+                 "hinf": hinf_certificate(sys, lyapunov, solver),
+                 "h2": h2_certificate(sys, lyapunov, solver)}
+
+        def truth(kf: float, cf: float) -> tuple[np.ndarray, np.ndarray]:
+            return true_norms(problem, law, desc, output, loads, act, kf, cf)
+    t_inf, t_2 = truth(1.0, 1.0)
     kes = (1 - ke_tolerance, 1.0, 1 + ke_tolerance) if ke_tolerance else (1.0,)
     ces = (1 - ce_tolerance, 1.0, 1 + ce_tolerance) if ce_tolerance else (1.0,)
     for kf in kes:                        # worst over the tolerance grid, load by load
         for cf in ces:
             if kf == 1.0 and cf == 1.0:
                 continue
-            a, b = true_norms(problem, law, desc, output, loads, act, kf, cf)
+            a, b = truth(kf, cf)
             t_inf, t_2 = np.maximum(t_inf, a), np.maximum(t_2, b)
     if controller == "robust":
         synthesis["robust_true_worst_hinf"] = float(t_inf.max())
@@ -249,10 +316,15 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     gain = None if law.state_gain is None else law.state_gain.tolist()
     return CertifyReport(
         problem=problem.name, source=problem.source, controller=controller, output=output,
-        solver=solver, lyapunov=lyapunov, ke_tolerance=ke_tolerance,
+        solver=solver, ke_tolerance=ke_tolerance,
+        lyapunov=(f"clock-dependent ({clock_pieces} piece(s) per sample), affine in the load"
+                  if loop == "sampled" else lyapunov),
         ce_tolerance=ce_tolerance, load_min_kg=desc.load_min_kg,
         load_max_kg=desc.load_max_kg, enclosure_error=desc.enclosure_error,
         enclosure_loads=len(desc.check_loads_kg), certificates=certs,
         truth_loads_kg=[float(v) for v in loads], true_hinf=[float(v) for v in t_inf],
         true_h2=[float(v) for v in t_2], synthesis=synthesis, gain=gain,
-        wall_time_s=time.perf_counter() - t0)
+        wall_time_s=time.perf_counter() - t0, loop=loop,
+        sample_time_s=T if loop == "sampled" else None,
+        delay_samples=delay if loop == "sampled" else 0,
+        clock_pieces=clock_pieces if loop == "sampled" else None)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic_io import write_json_atomic, write_text_atomic
-from ..certify.job import CertifyReport
+from ..certify.job import LOOPS, CertifyReport
 from ..certify.lmi import Certificate
 from ..problem.choices import CERTIFIED_OUTPUTS
 from .plotting import plot_certificate
@@ -41,8 +41,8 @@ def render_certificate(r: CertifyReport) -> str:
     lines = [f"# Certificate: {r.controller} on {r.problem}", "",
              f"From `{r.source}`; {r.wall_time_s:.1f} s. Every fixed load from "
              f"{r.load_min_kg:g} to {r.load_max_kg:g} kg; input: rail displacement at the 8 "
-             f"shoe/axis positions (mm); output: {CERTIFIED_OUTPUTS[r.output]}. Linear model: "
-             "no force limit, controller treated as continuous."
+             f"shoe/axis positions (mm); output: {CERTIFIED_OUTPUTS[r.output]}. Loop certified: "
+             f"{r.loop} -- {LOOPS[r.loop]}. Linear: no force limit."
              + (f" Every shoe's ke within +/-{100 * r.ke_tolerance:g} % and ce within "
                 f"+/-{100 * r.ce_tolerance:g} % of the problem's (the truth check takes the "
                 "worst of the factors 1 - t, 1, 1 + t at each load)."
@@ -53,6 +53,10 @@ def render_certificate(r: CertifyReport) -> str:
         lines.append(_outcome_line(names[key], r.certificates[key], unit, r.contradicted(key)))
     lines += ["", "## Truth check (python-control, "
               f"{len(r.truth_loads_kg)} loads incl. between the vertices)", "",
+              f"Method: {r.truth_method}."
+              + (" The H2 norm of the discrete loop is the root of the sum over samples of "
+                 "|z_k|^2 after a one-sample rail impulse (mm/mm)." if r.loop == "sampled"
+                 else ""), "",
               "| norm | certified bound | worst true norm | at load [kg] | bound >= truth | "
               "tightness (bound / truth) |", "|---|---|---|---|---|---|"]
     for key in ("hinf", "h2"):
@@ -82,7 +86,11 @@ def render_certificate(r: CertifyReport) -> str:
         lc = "--" if c.lmi_condition_number is None else f"{c.lmi_condition_number:.3g}"
         lines.append(f"| {key} | {c.outcome} | {c.status} | {c.solve_time_s:.2f} | {ev} | {lc} | "
                      f"{c.data_condition_number:.3g} |")
-    lines += ["", f"Lyapunov function: {r.lyapunov} in the load (V = (E x)' P(s) (E x)); strict "
+    form = ("W = zeta' Pi(tau, s) zeta, zeta = (E x, held command, held rails, command "
+            "buffer), Pi piecewise linear in the clock tau and affine in the load s; every "
+            "condition imposed on its Bernstein coefficients in s, so it holds at every load"
+            if r.loop == "sampled" else "V = (E x)' P(s) (E x)")
+    lines += ["", f"Lyapunov function: {r.lyapunov} ({form}); strict "
               "LMIs with margin 1e-6 (scaled units); a certificate is reported only if the "
               "solver says optimal and the eigenvalues of the returned matrices confirm it.", ""]
     if r.synthesis:

@@ -1,0 +1,543 @@
+"""Sampled-data certificates: the loop as simulated (hold, motor lag, measurement delay).
+
+The simulator runs the car between controller samples ``t_k = k T`` with the force command
+and the rail displacement held (zero-order hold at ``T``; the motor's first-order lag is a
+state of the car); the controller reads the state ``d`` samples old. As a hybrid system with
+the clock ``tau`` in ``[0, T]``, everything stays affine in the load fraction ``s``:
+
+- flow:  ``E(s) x' = A(s) x + B_u u_h + B_w w_h``, with ``u_h, w_h`` and the command buffer
+  ``p`` constant;
+- jump at every sample: ``x`` continuous, ``u_h <- p_1`` (or ``K x`` with no delay),
+  ``p_i <- p_(i+1)``, ``p_d <- K x``, ``w_h <- w_(k+1)`` (the next rail sample).
+
+The Lyapunov function is clock- and load-dependent, ``W = zeta' Pi(tau, s) zeta`` with
+``zeta = (E(s) x, u_h, w_h, p)`` (positions and momenta: ``(E x)' = A x + ...`` is affine in
+``s``), ``Pi`` piecewise linear in ``tau`` on ``pieces`` equal pieces and affine in ``s``.
+The certificate asks
+
+- flow (each piece, both ends): ``dW/dt <= -margin |chi|^2``;
+- jump: ``W(0, zeta+) - W(T, zeta-) + |z_(k+1)|^2 - mu |w_(k+1)|^2 <= -margin |.|^2``,
+  with ``z_k = C x(t_k)`` (the output at the samples);
+- ``Pi(tau, s) >= margin I`` at every knot and both load ends.
+
+Summed over the samples from rest, ``sum |z_k|^2 <= mu sum |w_k|^2``: the H-infinity norm of
+the *discrete* loop (what the simulator computes, sample by sample) is at most ``sqrt(mu)``
+at every load of the envelope. H2: with no new rail sample at the jumps, ``sum |z_k|^2 <=
+W(0, zeta_0)`` after a unit rail impulse, so ``||G||_2^2 <= max_s trace(Pi_ww(0, s))``.
+Stability: the same without ``w`` and ``z``.
+
+Every condition is a cubic in ``s`` (``E(s)`` twice and ``Pi(s)``, or ``E``, ``Pi``, ``A``),
+multi-affine in one copy of ``s`` per factor: imposed on its four Bernstein coefficients on
+[0, 1] (each the mean of the multi-affine matrix at the cube corners with k coordinates at 1),
+so it holds at *every* load of the envelope, not only at sampled ones: nothing is gridded.
+The clock dependence is piecewise linear (exact in ``tau`` for each piece, because the
+condition is affine in ``tau``); more pieces can only tighten the bound. The a-posteriori
+check recomputes every Bernstein matrix from the returned ``Pi`` and its eigenvalues; the
+bound is the smallest ``mu`` those matrices prove. Outcomes as in :mod:`.lmi`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+from scipy.linalg import expm
+
+from .lmi import _CORNERS, _TRY, Certificate, _combined, _solve, _sym
+
+__all__ = ["SampledSystem", "sampled_certificate", "sampled_certificates", "split_sampled",
+           "DEFAULT_PIECES"]
+
+#: clock pieces of the Lyapunov matrix over one sample interval
+DEFAULT_PIECES = 1
+
+
+@dataclass(frozen=True)
+class SampledSystem:
+    """The sampled loop (scaled, see :func:`elevdesign.certify.robust_loop.sampled_system`).
+
+    ``E(s) x' = A(s) x + B_u u + B_w w`` between samples (``u``, ``w`` held), ``u_k =
+    K x_(k-d)``, ``z_k = C x_k``. ``A_vertices``: further open-loop ``A`` (ke/ce tolerance
+    corners) at ``s = 0``; every vertex moves by ``s A1``.
+    """
+
+    E0: np.ndarray
+    E1: np.ndarray
+    A: np.ndarray
+    B_u: np.ndarray
+    B_w: np.ndarray
+    K: np.ndarray
+    C: np.ndarray
+    sample_time_s: float
+    delay_samples: int = 0
+    A1: np.ndarray | None = None
+    A_vertices: tuple[np.ndarray, ...] = ()
+
+    @property
+    def n(self) -> int:
+        """States of the car (with the motor lag)."""
+        return self.A.shape[0]
+
+    @property
+    def all_A(self) -> tuple[np.ndarray, ...]:
+        """``A`` and the tolerance vertices."""
+        return (self.A, *self.A_vertices)
+
+    def E(self, s: float) -> np.ndarray:
+        """``E`` at load fraction ``s``.
+
+        Parameters
+        ----------
+        s : float
+            Load fraction, 0 (empty) to 1 (rated).
+        """
+        return self.E0 + s * self.E1
+
+    def A_at(self, A: np.ndarray, s: float) -> np.ndarray:
+        """Vertex ``A`` at load fraction ``s``.
+
+        Parameters
+        ----------
+        A : numpy.ndarray
+            One vertex at ``s = 0``.
+        s : float
+            Load fraction.
+        """
+        return A if self.A1 is None else A + s * self.A1
+
+    def loop_matrices(self, s: float, vertex: int = 0
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The discrete loop at ``s`` by matrix exponential: ``(Phi, Gamma, Cz)`` with state
+        ``[x; u_prev...]`` (``X+ = Phi X + Gamma w``, ``z = Cz X``). For the instability
+        pre-check and the tests; the certificate itself never discretises.
+
+        Parameters
+        ----------
+        s : float
+            Load fraction.
+        vertex : int
+            0: ``A``; ``k``: ``A_vertices[k - 1]``.
+        """
+        E = self.E(s)
+        Ac = np.linalg.solve(E, self.A_at(self.all_A[vertex], s))
+        Bc = np.linalg.solve(E, np.hstack([self.B_u, self.B_w]))
+        n, nu, nw = self.n, self.B_u.shape[1], self.B_w.shape[1]
+        blk = np.zeros((n + nu + nw, n + nu + nw))
+        blk[:n, :n], blk[:n, n:] = Ac, Bc
+        ph = expm(blk * self.sample_time_s)
+        Ad, Bu, Bw = ph[:n, :n], ph[:n, n:n + nu], ph[:n, n + nu:]
+        d = self.delay_samples
+        N = n + d * nu
+        Phi = np.zeros((N, N))
+        Phi[:n, :n] = Ad
+        if d == 0:
+            Phi[:n, :n] += Bu @ self.K
+        else:                       # buffer p_1 (applied now) .. p_d (newest)
+            Phi[:n, n:n + nu] = Bu
+            for i in range(d - 1):
+                Phi[n + i * nu:n + (i + 1) * nu, n + (i + 1) * nu:n + (i + 2) * nu] = \
+                    np.eye(nu)
+            Phi[n + (d - 1) * nu:, :n] = self.K
+        Gamma = np.zeros((N, nw))
+        Gamma[:n] = Bw
+        Cz = np.zeros((self.C.shape[0], N))
+        Cz[:, :n] = self.C
+        return Phi, Gamma, Cz
+
+
+class _Hybrid:
+    """Index bookkeeping and the (numeric) maps of the hybrid system for one ``kind``."""
+
+    def __init__(self, sys: SampledSystem, kind: str) -> None:
+        self.sys, self.kind = sys, kind
+        self.n, self.nu = sys.n, sys.B_u.shape[1]
+        self.nw = sys.B_w.shape[1] if kind in ("hinf", "h2") else 0
+        self.d = sys.delay_samples
+        self.nchi = self.n + self.nu + self.nw + self.d * self.nu
+        self.nz = sys.C.shape[0] if kind in ("hinf", "h2") else 0
+        self.w_new = self.nw if kind == "hinf" else 0
+        self.nv = self.nchi + self.w_new            # jump variables: chi- and the new rail
+        self.iu = slice(self.n, self.n + self.nu)
+        self.iw = slice(self.n + self.nu, self.n + self.nu + self.nw)
+        self.ip = slice(self.n + self.nu + self.nw, self.nchi)
+
+    def M(self, s: float) -> np.ndarray:
+        """``zeta = M(s) chi``."""
+        M = np.eye(self.nchi)
+        M[:self.n, :self.n] = self.sys.E(s)
+        return M
+
+    def rate(self, A: np.ndarray, s: float) -> np.ndarray:
+        """``zeta' = R chi`` during the flow."""
+        R = np.zeros((self.nchi, self.nchi))
+        R[:self.n, :self.n] = self.sys.A_at(A, s)
+        R[:self.n, self.iu] = self.sys.B_u
+        if self.nw:
+            R[:self.n, self.iw] = self.sys.B_w
+        return R
+
+    def before(self, s: float) -> np.ndarray:
+        """``zeta- = L(s) v`` at a jump (``v = (chi-, w_new)``)."""
+        L = np.zeros((self.nchi, self.nv))
+        L[:, :self.nchi] = self.M(s)
+        return L
+
+    def after(self, s: float) -> np.ndarray:
+        """``zeta+ = L(s) v`` at a jump."""
+        n, nu, d = self.n, self.nu, self.d
+        L = np.zeros((self.nchi, self.nv))
+        L[:n, :n] = self.sys.E(s)
+        p0 = self.ip.start
+        if d == 0:
+            L[self.iu, :n] = self.sys.K
+        else:
+            L[self.iu, p0:p0 + nu] = np.eye(nu)
+            for i in range(d - 1):
+                L[p0 + i * nu:p0 + (i + 1) * nu, p0 + (i + 1) * nu:p0 + (i + 2) * nu] = \
+                    np.eye(nu)
+            L[p0 + (d - 1) * nu:p0 + d * nu, :n] = self.sys.K
+        if self.kind == "hinf":
+            L[self.iw, self.nchi:] = np.eye(self.nw)
+        # h2: no new rail sample after the impulse (w_h <- 0)
+        return L
+
+    def z_rows(self) -> np.ndarray:
+        """``z = Z v`` at the jump (the output at the sample)."""
+        Z = np.zeros((self.nz, self.nv))
+        Z[:, :self.n] = self.sys.C
+        return Z
+
+
+def _quad(L1: np.ndarray, P: Any, L2: np.ndarray) -> Any:
+    return L1.T @ P @ L2
+
+
+def _corner_mean(f: Any) -> list[Any]:
+    """The four Bernstein coefficients of the diagonal of a multi-affine ``f(s1, s2, s3)``."""
+    return [sum(_sym(f(*c)) for c in group) / len(group) for group in _CORNERS]
+
+
+def _affine(P: tuple[Any, Any], s: float) -> Any:
+    return P[0] + s * P[1] if s else P[0]
+
+
+def _flow(h: _Hybrid, knots: list[tuple[Any, Any]], j: int, end: int, A: np.ndarray
+          ) -> list[Any]:
+    """Bernstein coefficients of ``T dW/dt`` on piece ``j`` at its end ``end`` (0/1), in
+    normalised time (``N (Pi_(j+1) - Pi_j)`` + ``T He(M' Pi R)``)."""
+    N = len(knots) - 1
+    T = h.sys.sample_time_s
+    lo, hi = knots[j], knots[j + 1]
+    at = knots[j + end]
+
+    def f(s1: float, s2: float, s3: float) -> Any:
+        dP = _affine(hi, s2) - _affine(lo, s2)
+        return (N * _quad(h.M(s1), dP, h.M(s3))
+                + T * (_quad(h.M(s1), _affine(at, s2), h.rate(A, s3))
+                       + _quad(h.rate(A, s3), _affine(at, s2), h.M(s1))))
+    return _corner_mean(f)
+
+
+def _jump(h: _Hybrid, first: tuple[Any, Any], last: tuple[Any, Any], mu: Any) -> list[Any]:
+    """Bernstein coefficients of the jump condition (``|z|^2`` by a Schur complement)."""
+    Z = h.z_rows()
+
+    def f(s1: float, s2: float, s3: float) -> Any:
+        core = (_quad(h.after(s1), _affine(first, s2), h.after(s3))
+                - _quad(h.before(s1), _affine(last, s2), h.before(s3)))
+        if h.w_new:
+            sel = np.zeros((h.w_new, h.nv))
+            sel[:, h.nchi:] = np.eye(h.w_new)
+            core = core - mu * (sel.T @ sel)
+        if not h.nz:
+            return core
+        return _bmat([[core, Z.T], [Z, -np.eye(h.nz)]])
+    return _corner_mean(f)
+
+
+def _bmat(rows: list[list[Any]]) -> Any:
+    if all(isinstance(b, np.ndarray) for r in rows for b in r):
+        return np.block(rows)
+    return cp.bmat(rows)
+
+
+def _conditions(h: _Hybrid, knots: list[tuple[Any, Any]], mu: Any) -> list[Any]:
+    """Every matrix that must be negative definite (flow and jump Bernstein coefficients)."""
+    out = []
+    for A in h.sys.all_A:
+        for j in range(len(knots) - 1):
+            for end in (0, 1):
+                out += _flow(h, knots, j, end, A)
+    out += _jump(h, knots[0], knots[-1], mu)
+    return out
+
+
+def _unstable_at(sys: SampledSystem, samples: int = 21) -> tuple[float, int] | None:
+    for s in np.linspace(0.0, 1.0, samples):
+        for v in range(len(sys.all_A)):
+            Phi = sys.loop_matrices(float(s), v)[0]
+            if np.abs(np.linalg.eigvals(Phi)).max() >= 1.0:
+                return float(s), v
+    return None
+
+
+def _numeric_worst(h: _Hybrid, knots: list[tuple[np.ndarray, np.ndarray]], mu: float | None
+                   ) -> tuple[float, float]:
+    worst, cond = -np.inf, 1.0
+    for M in _conditions(h, knots, mu):
+        ev = np.linalg.eigvalsh(M)
+        worst = max(worst, float(ev.max()))
+        cond = max(cond, float(np.abs(ev).max() / max(np.abs(ev).min(), 1e-300)))
+    return worst, cond
+
+
+def _bound_of(h: _Hybrid, knots: list[tuple[np.ndarray, np.ndarray]], kind: str,
+              mu: float | None) -> tuple[float | None, float, float]:
+    """The bound the returned matrices prove (None: they prove nothing), largest eigenvalue
+    of the conditions, their condition number."""
+    for P in knots:
+        for s in (0.0, 1.0):
+            if np.linalg.eigvalsh(_sym(_affine(P, s))).min() <= 0:
+                return None, float("inf"), float("nan")
+    worst, cond = _numeric_worst(h, knots, mu)
+    if kind != "hinf":
+        if worst >= 0:
+            return None, worst, cond
+        if kind == "h2":
+            trace = max(float(np.trace(_affine(knots[0], s)[h.iw, h.iw])) for s in (0.0, 1.0))
+            return float(np.sqrt(trace)), worst, cond
+        return 0.0, worst, cond
+    if worst >= 0:              # mu a hair short: the smallest mu these matrices prove
+        hi = mu * 2.0 + 1e-9
+        for _ in range(60):
+            if _numeric_worst(h, knots, hi)[0] < 0:
+                break
+            hi *= 2.0
+        else:
+            return None, worst, cond
+        lo = mu
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if _numeric_worst(h, knots, mid)[0] < 0:
+                hi = mid
+            else:
+                lo = mid
+        mu = hi
+        worst, cond = _numeric_worst(h, knots, mu)
+    return float(np.sqrt(mu)), worst, cond
+
+
+def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
+         ) -> Certificate:
+    details: dict[str, Any] = {"lyapunov": f"clock-dependent ({pieces} pieces), affine in load",
+                               "delay_samples": sys.delay_samples,
+                               "sample_time_s": sys.sample_time_s}
+    bad = _unstable_at(sys)
+    if bad is not None:
+        s_bad, vertex = bad
+        where = "" if vertex == 0 else f", tolerance corner {vertex}"
+        return Certificate(kind, "not_certified", None, solver,
+                           f"sampled loop unstable at load fraction s = {s_bad:g}{where} "
+                           "(eigenvalue of modulus >= 1): no LMI posed", 0.0, margin,
+                           what_to_try="stabilise the sampled loop first (another gain, a "
+                                       "shorter delay or a faster controller)",
+                           details=dict(details, unstable_at_s=s_bad, unstable_vertex=vertex))
+    h = _Hybrid(sys, kind)
+    knots = [(cp.Variable((h.nchi, h.nchi), symmetric=True),
+              cp.Variable((h.nchi, h.nchi), symmetric=True)) for _ in range(pieces + 1)]
+    mu = cp.Variable(nonneg=True) if kind == "hinf" else None
+    nu = cp.Variable(nonneg=True) if kind == "h2" else None
+    cons = [M + margin * np.eye(M.shape[0]) << 0 for M in _conditions(h, knots, mu)]
+    for P in knots:
+        for s in (0.0, 1.0):
+            cons.append(_affine(P, s) >> margin * np.eye(h.nchi))
+    if kind == "h2":
+        for s in (0.0, 1.0):
+            cons.append(cp.trace(_affine(knots[0], s)[h.iw, h.iw]) <= nu)
+    objective = mu if kind == "hinf" else (nu if kind == "h2" else cp.Constant(0.0))
+    prob = cp.Problem(cp.Minimize(objective), cons)
+    status, elapsed, info = _solve(prob, solver)
+    details.update(info)
+    if status == "infeasible":
+        return Certificate(kind, "not_certified", None, solver, status, elapsed, margin,
+                           what_to_try="no certificate with this Lyapunov structure (not a "
+                                       "proof of instability): try more clock pieces",
+                           details=details)
+    if status != "optimal":
+        return Certificate(kind, "solver_failure", None, solver, status, elapsed, margin,
+                           what_to_try=_TRY.get(solver, ""), details=details)
+    values = [(np.asarray(P0.value), np.asarray(P1.value)) for P0, P1 in knots]
+    bound, worst, cond = _bound_of(h, values, kind,
+                                   None if mu is None else float(mu.value))
+    if bound is None:
+        return Certificate(kind, "solver_failure", None, solver,
+                           f"{status}, but the a-posteriori check failed (largest eigenvalue "
+                           f"{worst:.3g})", elapsed, margin, worst, cond,
+                           what_to_try=_TRY.get(solver, ""), details=details)
+    return Certificate(kind, "certified", bound, solver, status, elapsed, margin, worst, cond,
+                       details=details)
+
+
+def split_sampled(sys: SampledSystem) -> list[SampledSystem]:
+    """The sampled loop as independent subsystems (states, commands and rails no matrix
+    couples; exact zeros only), e.g. the x and y families of a symmetric car.
+
+    Parameters
+    ----------
+    sys : SampledSystem
+        The loop.
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n, nu, nw = sys.n, sys.B_u.shape[1], sys.B_w.shape[1]
+    link = np.zeros((n + nu + nw, n + nu + nw), bool)
+    blk = (sys.E0 != 0) | (sys.E1 != 0)
+    for A in sys.all_A:
+        blk |= A != 0
+    if sys.A1 is not None:
+        blk |= sys.A1 != 0
+    link[:n, :n] = blk
+    link[:n, n:n + nu] = sys.B_u != 0
+    link[n:n + nu, :n] = sys.K != 0
+    link[:n, n + nu:] = sys.B_w != 0
+    for row in sys.C != 0:                         # an output joins the states it reads
+        for a, b in itertools.pairwise(np.flatnonzero(row)):
+            link[a, b] = True
+    link |= link.T
+    count, labels = connected_components(csr_matrix(link), directed=False)
+    if count == 1:
+        return [sys]
+    out = []
+    for b in range(count):
+        st = np.flatnonzero(labels[:n] == b)
+        us = np.flatnonzero(labels[n:n + nu] == b)
+        ws = np.flatnonzero(labels[n + nu:] == b)
+        zs = [i for i, row in enumerate(sys.C != 0) if np.any(row[st])]
+        if st.size == 0:
+            continue
+        ix = np.ix_(st, st)
+        out.append(SampledSystem(
+            sys.E0[ix], sys.E1[ix], sys.A[ix], sys.B_u[np.ix_(st, us)],
+            sys.B_w[np.ix_(st, ws)], sys.K[np.ix_(us, st)], sys.C[np.ix_(zs, st)],
+            sys.sample_time_s, sys.delay_samples,
+            None if sys.A1 is None else sys.A1[ix], tuple(A[ix] for A in sys.A_vertices)))
+    return out
+
+
+def sampled_certificate(sys: SampledSystem, kind: str, solver: str = "clarabel",
+                        margin: float = 1e-6, pieces: int = DEFAULT_PIECES,
+                        split: bool = True) -> Certificate:
+    """Stability, H-infinity or H2 certificate of the sampled loop over the whole envelope.
+
+    Parameters
+    ----------
+    sys : SampledSystem
+        The loop (scaled), affine in the load.
+    kind : str
+        ``"stability"``, ``"hinf"`` or ``"h2"``.
+    solver : str
+        SDP solver (``"clarabel"`` or ``"scs"``).
+    margin : float
+        Strictness margin of every condition (scaled units).
+    pieces : int
+        Pieces of the clock-dependent Lyapunov matrix over one sample interval (>= 1).
+    split : bool
+        Certify decoupled subsystems apart (H-infinity: the largest bound; H2: root of the
+        sum of squares).
+
+    Returns
+    -------
+    Certificate
+    """
+    return sampled_certificates(sys, (kind,), solver, margin, pieces, split, workers=1)[kind]
+
+
+def _jobs(sys: SampledSystem, kinds: Sequence[str], split: bool
+          ) -> list[tuple[str, SampledSystem]]:
+    for kind in kinds:
+        if kind not in ("stability", "hinf", "h2"):
+            raise ValueError(f"kind {kind!r}: choose 'stability', 'hinf' or 'h2'")
+    blocks = split_sampled(sys) if split else [sys]
+    out = []
+    for kind in kinds:
+        for b in blocks:
+            out.append((kind, replace(b, B_w=np.zeros((b.n, 0)), C=np.zeros((0, b.n)))
+                        if kind == "stability" else b))
+    return out
+
+
+def _solve_job(args: tuple[str, SampledSystem, str, float, int]) -> Certificate:
+    kind, block, solver, margin, pieces = args
+    return _one(block, kind, solver, margin, pieces)
+
+
+def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability", "hinf", "h2"),
+                         solver: str = "clarabel", margin: float = 1e-6,
+                         pieces: int = DEFAULT_PIECES, split: bool = True, workers: int = 1,
+                         progress: Callable[[str], None] | None = None
+                         ) -> dict[str, Certificate]:
+    """Several certificates of one sampled loop, each block's SDP on its own worker process
+    (``workers > 1``; the same numbers as one process).
+
+    Parameters
+    ----------
+    sys : SampledSystem
+        The loop (scaled), affine in the load.
+    kinds : sequence of str
+        Any of ``"stability"``, ``"hinf"``, ``"h2"``.
+    solver : str
+        SDP solver (``"clarabel"`` or ``"scs"``).
+    margin : float
+        Strictness margin of every condition (scaled units).
+    pieces : int
+        Pieces of the clock-dependent Lyapunov matrix over one sample interval (>= 1).
+    split : bool
+        Certify decoupled subsystems apart (H-infinity: the largest bound; H2: root of the
+        sum of squares).
+    workers : int
+        Processes for the SDPs (1: all here).
+    progress : callable, optional
+        Called with a short message as each SDP finishes.
+
+    Returns
+    -------
+    dict of str to Certificate
+    """
+    if int(pieces) < 1:
+        raise ValueError(f"pieces {pieces!r}: must be >= 1")
+    say = progress or (lambda _msg: None)
+    t0 = time.perf_counter()
+    jobs = _jobs(sys, kinds, split)
+    args = [(kind, block, solver, margin, int(pieces)) for kind, block in jobs]
+    if workers > 1 and len(args) > 1:
+        from ..process_pool import worker_pool
+
+        with worker_pool(min(workers, len(args))) as pool:
+            pending = [pool.apply_async(_solve_job, (a,)) for a in args]
+            done: list[Certificate | None] = [None] * len(args)
+            while any(c is None for c in done):     # wakes every 0.5 s: Ctrl-C stops at once
+                for i, r in enumerate(pending):
+                    if done[i] is None and r.ready():
+                        done[i] = r.get()
+                        say(f"sampled certificate: {sum(c is not None for c in done)} of "
+                            f"{len(args)} SDPs solved")
+                time.sleep(0.5)
+            parts = [c for c in done if c is not None]
+    else:
+        parts = []
+        for i, a in enumerate(args):
+            parts.append(_solve_job(a))
+            say(f"sampled certificate: {i + 1} of {len(args)} SDPs solved")
+    out = {}
+    for kind in kinds:
+        mine = [c for (k, _b), c in zip(jobs, parts, strict=True) if k == kind]
+        cert = mine[0] if len(mine) == 1 else _combined(kind, mine)
+        cert.details = dict(cert.details, wall_time_s=time.perf_counter() - t0)
+        out[kind] = cert
+    return out

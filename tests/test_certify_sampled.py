@@ -1,0 +1,132 @@
+"""Sampled-data certificates (the loop as simulated): analytic one-mass cases, the truth
+route, and the bundled car's PD with its sensor delay at 21 loads."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from elevdesign import build_plant
+from elevdesign.certify.sampled import SampledSystem, sampled_certificate, sampled_certificates
+from elevdesign.certify.sampled_loop import discrete_hinf_norm
+from elevdesign.cli import main
+
+from .conftest import PAPER
+
+
+def _first_order(c: float, m0: float, m1: float, T: float, kf: float = 0.0,
+                 delay: int = 0) -> SampledSystem:
+    """m(s) x' = -c x + u + c w, u_k = -kf x_(k-d), z = x (one state, held u and w)."""
+    return SampledSystem(E0=np.array([[m0]]), E1=np.array([[m1 - m0]]), A=np.array([[-c]]),
+                         B_u=np.array([[1.0]]), B_w=np.array([[c]]), K=np.array([[-kf]]),
+                         C=np.array([[1.0]]), sample_time_s=T, delay_samples=delay)
+
+
+def _closed_form(c: float, m: float, T: float, kf: float, z: np.ndarray) -> np.ndarray:
+    """The discrete loop's transfer function, by hand: x+ = phi x + gu u + gw w with
+    phi = exp(-c T / m), gu = (1 - phi) / c, gw = 1 - phi; u_k = -kf x_(k-1)."""
+    phi = np.exp(-c * T / m)
+    gu, gw = (1 - phi) / c, 1 - phi
+    return gw * z / (z ** 2 - phi * z + gu * kf)
+
+
+def test_first_order_sampled_h2_and_hinf_match_their_closed_forms():
+    # No feedback: z_k = gw phi^(k-1) after a unit rail sample, so H2^2 = gw^2 / (1 - phi^2)
+    # = (1 - phi) / (1 + phi), largest at the lightest mass; H-infinity = the DC gain, 1.
+    # The mass varies by 1.5x (the car's own ratio is 1.6): a Lyapunov matrix affine in the
+    # load costs 8 % here (measured 1.078 at any sample time; with the mass fixed the bound
+    # converges to 1 as the clock pieces grow: 1.0005 with 8).
+    c, m0, m1, T = 1.0, 1.0, 1.5, 0.05
+    sys = _first_order(c, m0, m1, T)
+    phi = np.exp(-c * T / np.linspace(m0, m1, 201))
+    h2_true = np.sqrt((1 - phi) / (1 + phi)).max()
+    certs = sampled_certificates(sys, ("stability", "hinf", "h2"), pieces=2)
+    assert certs["stability"].certified
+    assert certs["hinf"].certified
+    assert 1.0 * (1 - 1e-9) <= certs["hinf"].bound <= 1.1
+    assert certs["h2"].certified
+    assert h2_true * (1 - 1e-9) <= certs["h2"].bound <= 1.3 * h2_true
+    fixed = sampled_certificate(_first_order(c, m0, m0, 0.5), "hinf", pieces=8)
+    assert 1.0 * (1 - 1e-9) <= fixed.bound <= 1.001
+
+
+def test_delayed_feedback_certificate_bounds_the_closed_form_peak_at_every_mass():
+    # u_k = -kf x_(k-1): H(z) = gw z / (z^2 - phi z + gu kf), peaked above its DC gain
+    # 1 / (1 + kf) for this gain; its peak over the unit circle and 201 masses is the truth,
+    # and the certificate (which never discretises) must bound it. A strong gain per sample
+    # (gu kf = 0.4) makes the clock-linear Lyapunov matrix the limit: 1.17x with 4 pieces,
+    # 1.08x with 8 (then the load-affine floor above); more pieces can only tighten.
+    c, m0, m1, T, kf = 1.0, 1.0, 1.5, 0.02, 20.0
+    sys = _first_order(c, m0, m1, T, kf, delay=1)
+    z = np.exp(1j * np.linspace(0.0, np.pi, 20001))
+    peaks = [np.abs(_closed_form(c, m, T, kf, z)).max() for m in np.linspace(m0, m1, 201)]
+    # the loop matrices the pre-check uses give the same transfer function
+    Phi, G, Cz = sys.loop_matrices(0.5)
+    zz = np.exp(0.7j)
+    direct = (Cz @ np.linalg.solve(zz * np.eye(2) - Phi, G))[0, 0]
+    assert direct == pytest.approx(_closed_form(c, 1.25, T, kf, np.array([zz]))[0], rel=1e-12)
+    four = sampled_certificate(sys, "hinf", pieces=4)
+    eight = sampled_certificate(sys, "hinf", pieces=8)
+    assert four.certified and eight.certified
+    assert max(peaks) > 1.05 / (1 + kf)           # a real peak, not the DC gain
+    assert max(peaks) * (1 - 1e-6) <= eight.bound <= four.bound * (1 + 1e-6)
+    assert four.bound <= 1.2 * max(peaks) and eight.bound <= 1.1 * max(peaks)
+
+
+def test_an_unstable_sampled_loop_gets_no_bound():
+    # a gain the one-sample delay cannot take at the lightest mass: gu kf = 2.2 > 1
+    sys = _first_order(1.0, 1.0, 3.0, 0.2, 12.0, delay=1)
+    cert = sampled_certificate(sys, "hinf")
+    assert cert.outcome == "not_certified" and "unstable" in cert.status
+
+
+def test_bilinear_route_equals_python_control_discrete_norm():
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(6, 6))
+    A *= 0.9 / np.abs(np.linalg.eigvals(A)).max()
+    B, C, D = rng.normal(size=(6, 2)), rng.normal(size=(2, 6)), np.zeros((2, 2))
+    direct = discrete_hinf_norm(A, B, C, D, 1e-3, route="direct")
+    bilinear = discrete_hinf_norm(A, B, C, D, 1e-3, route="bilinear")
+    assert bilinear == pytest.approx(direct, rel=1e-8)
+
+
+def test_bundled_pd_with_sensor_delay_certified_at_21_loads(paper, tmp_path, capsys):
+    # Acceptance (issue 13, item 1): the loop as simulated -- ZOH of command and rails at
+    # 1 kHz, 2 ms motor lag, the sensors' 1 ms delay -- certified over the whole envelope;
+    # the bound is at least the discrete loop's true norm (python-control) at 21 loads and
+    # tight; exit 0 with everything certified.
+    from elevdesign.control.factory import actuator_model, pd_controller
+    from elevdesign.control.linear_map import closed_loop_matrix, linear_controller
+
+    assert main(["certify", str(PAPER), "--controller", "pd", "--out",
+                 str(tmp_path / "c")]) == 0
+    data = json.loads((tmp_path / "c" / "certificate.json").read_text())
+    assert data["loop"] == "sampled" and data["delay_samples"] == 1
+    truth = data["truth_check"]
+    assert len(truth["loads_kg"]) >= 21
+    for kind in ("hinf", "h2"):
+        assert data["certificates"][kind]["outcome"] == "certified"
+        assert truth[kind]["holds"] is True
+    assert truth["hinf"]["tightness"] < 1.05
+    assert data["verdict"]["certified"] is True
+    assert "Loop certified: sampled" in (tmp_path / "c" / "CERTIFICATE.md").read_text()
+    # the truth's discrete loop is the one the simulator runs: its modes equal the loop map's
+    # (tested against the simulator elsewhere) for the same PD, delay and load
+    from elevdesign.certify.robust_loop import controller_for
+    from elevdesign.certify.sampled_loop import sampled_system
+    from elevdesign.model.descriptor import load_descriptor
+
+    act = actuator_model(paper)
+    desc = load_descriptor(paper, act)
+    law = controller_for(paper, "pd", desc)
+    sd = sampled_system(paper, desc, law, act, 1e-3, 1)
+    s = 0.5
+    load = desc.load_min_kg + s * (desc.load_max_kg - desc.load_min_kg)
+    mine = np.linalg.eigvals(sd.loop_matrices(s)[0])
+    plant = build_plant(paper, load, actuators=act.locations)
+    ref = np.linalg.eigvals(closed_loop_matrix(plant, act, linear_controller(
+        pd_controller(paper)), delay_samples=1))
+    top = np.sort(np.abs(mine))[-20:]
+    assert np.allclose(top, np.sort(np.abs(ref))[-20:], rtol=1e-9)
