@@ -6,6 +6,8 @@ Analysis: stability, H-infinity and H2 certificates of the paper's PD + compensa
 whole load envelope (28 states, parameter-dependent Lyapunov matrix), displacement and
 acceleration channels; synthesis: the robust state feedback (P-K iteration) from the PD.
 For each: wall time, outcome and bound per solver, and the time ratio SCS / Clarabel.
+Sampled loop (the default of ``elevdesign certify``): the same PD with the sensors' delay,
+clock-dependent Lyapunov matrix, each SDP (x and y family) timed, Clarabel and SCS.
 Target: each certificate under 10 s on 2 cores.
 """
 
@@ -19,6 +21,8 @@ from elevdesign import load_problem
 from elevdesign.certify.lmi import h2_certificate, hinf_certificate, stability_certificate
 from elevdesign.certify.robust_gain import synthesize_robust_gain
 from elevdesign.certify.robust_loop import affine_system, controller_for, true_norms
+from elevdesign.certify.sampled import sampled_certificates
+from elevdesign.certify.sampled_loop import sampled_system, sampled_true_norms
 from elevdesign.control.factory import actuator_model
 from elevdesign.model.descriptor import load_descriptor
 from elevdesign.problem.bundled import bundled_problem_path
@@ -52,6 +56,23 @@ def main() -> None:
                       f"({c.status}){bound}")
             print(f"  {name:9s} ratio SCS / Clarabel time: "
                   f"{times['scs'] / max(times['clarabel'], 1e-9):.1f}x")
+    T = problem.actuator.sample_time_s
+    sd = sampled_system(problem, desc, pd, act, T, 1)
+    t1 = time.perf_counter()
+    truth = sampled_true_norms(problem, pd, desc, loads, act, T, 1)[0].max()
+    print(f"sampled loop (1 kHz, 1 sample delay): truth check {time.perf_counter() - t1:.2f} s, "
+          f"worst true H-infinity {truth:.5g}")
+    for name in ("stability", "hinf", "h2"):
+        times = {}
+        for solver in ("clarabel", "scs"):
+            t1 = time.perf_counter()
+            c = sampled_certificates(sd, (name,), solver=solver)[name]
+            times[solver] = time.perf_counter() - t1
+            bound = "" if c.bound is None or name == "stability" else f", bound {c.bound:.5g}"
+            print(f"  {name:9s} {solver:8s}: {times[solver]:6.2f} s, {c.outcome} "
+                  f"({c.status[:60]}){bound}")
+        print(f"  {name:9s} ratio SCS / Clarabel time: "
+              f"{times['scs'] / max(times['clarabel'], 1e-9):.1f}x")
     energy = pulse_energy_mm2_s(problem)
     for solver in ("clarabel", "scs"):
         try:

@@ -130,3 +130,47 @@ def test_bundled_pd_with_sensor_delay_certified_at_21_loads(paper, tmp_path, cap
         pd_controller(paper)), delay_samples=1))
     top = np.sort(np.abs(mine))[-20:]
     assert np.allclose(top, np.sort(np.abs(ref))[-20:], rtol=1e-9)
+
+
+def _two_state(ke: tuple[float, float], delay: int = 1) -> SampledSystem:
+    """m(s) x'' = -kr (x - w) - ke x - c x' + u (the rail through a contact stiffness kr, a
+    spring ke within a tolerance band), u_k = -kp x_(k-1) - kd v_(k-1), z = x."""
+    kr, c, kp, kd, T = 100.0, 2.0, 20.0, 2.0, 0.005
+    A = np.array([[0.0, 1.0], [-(kr + ke[0]), -c]])
+    slope = np.array([[0.0, 0.0], [-(ke[1] - ke[0]), 0.0]])
+    return SampledSystem(E0=np.diag([1.0, 1.0]), E1=np.diag([0.0, 0.5]), A=A,
+                         B_u=np.array([[0.0], [1.0]]), B_w=np.array([[0.0], [kr]]),
+                         K=np.array([[-kp, -kd]]), C=np.array([[1.0, 0.0]]), sample_time_s=T,
+                         delay_samples=delay, A_tol=(slope,))
+
+
+def test_spring_tolerance_box_certified_with_a_tolerance_dependent_lyapunov_matrix():
+    # Issue 13, item 3: the Lyapunov matrix affine in the load *and* in the spring factor
+    # (Bernstein coefficients in both): ke +/-20 % certified, the bound at least the discrete
+    # loop's norm on an 11 x 11 grid of loads and spring factors, and tight (1.043 measured).
+    sys = _two_state((40.0, 60.0))
+    truth = 0.0
+    for s in np.linspace(0.0, 1.0, 11):
+        for k in np.linspace(0.0, 1.0, 11):
+            Phi, G, Cz = sys.loop_matrices(float(s), (float(k),))
+            truth = max(truth, discrete_hinf_norm(Phi, G, Cz, np.zeros((1, 1)), 0.005))
+    cert = sampled_certificate(sys, "hinf")
+    assert cert.certified
+    assert truth * (1 - 1e-9) <= cert.bound <= 1.06 * truth
+    # a band that reaches a negative net stiffness is refused with the corner named
+    bad = _two_state((40.0, 60.0))
+    bad = SampledSystem(**{**bad.__dict__, "A_tol": (np.array([[0.0, 0.0], [1e3, 0.0]]),)})
+    refused = sampled_certificate(bad, "hinf")
+    assert refused.outcome == "not_certified" and "tolerance corner (1,)" in refused.status
+
+
+@pytest.mark.slow   # ~7.5 min on 2 cores: run with `pytest -m slow`
+def test_bundled_skyhook_with_ke_tolerance_certified(paper):
+    # ke +/-10 % on every shoe: not certifiable with a ke-independent Lyapunov matrix
+    # (continuous loop: infeasible_inaccurate); with the tolerance-dependent one the
+    # sampled loop is certified (27.211 vs true 26.835, 1.014) on 21 loads x 3 factors.
+    from elevdesign.certify.job import run_certify
+
+    r = run_certify(paper, "skyhook", ke_tolerance=0.1, workers=2)
+    assert r.certificates["hinf"].certified and r.truth("hinf")["holds"]
+    assert r.truth("hinf")["tightness"] < 1.05

@@ -48,7 +48,7 @@ import cvxpy as cp
 import numpy as np
 from scipy.linalg import expm
 
-from .lmi import _CORNERS, _TRY, Certificate, _combined, _solve, _sym
+from .lmi import _TRY, Certificate, _combined, _solve, _sym
 
 __all__ = ["SampledSystem", "sampled_certificate", "sampled_certificates", "split_sampled",
            "DEFAULT_PIECES"]
@@ -62,8 +62,9 @@ class SampledSystem:
     """The sampled loop (scaled, see :func:`elevdesign.certify.robust_loop.sampled_system`).
 
     ``E(s) x' = A(s) x + B_u u + B_w w`` between samples (``u``, ``w`` held), ``u_k =
-    K x_(k-d)``, ``z_k = C x_k``. ``A_vertices``: further open-loop ``A`` (ke/ce tolerance
-    corners) at ``s = 0``; every vertex moves by ``s A1``.
+    K x_(k-d)``, ``z_k = C x_k``. Tolerances: ``A(s, k) = A + s A1 + sum_l k_l A_tol[l]``
+    with every ``k_l`` in [0, 1] (e.g. the ke factor from ``1 - t`` to ``1 + t``); the
+    Lyapunov matrix is affine in each ``k_l`` as well.
     """
 
     E0: np.ndarray
@@ -76,7 +77,7 @@ class SampledSystem:
     sample_time_s: float
     delay_samples: int = 0
     A1: np.ndarray | None = None
-    A_vertices: tuple[np.ndarray, ...] = ()
+    A_tol: tuple[np.ndarray, ...] = ()
 
     @property
     def n(self) -> int:
@@ -84,9 +85,13 @@ class SampledSystem:
         return self.A.shape[0]
 
     @property
-    def all_A(self) -> tuple[np.ndarray, ...]:
-        """``A`` and the tolerance vertices."""
-        return (self.A, *self.A_vertices)
+    def n_tol(self) -> int:
+        """Tolerance parameters."""
+        return len(self.A_tol)
+
+    def tolerance_corners(self) -> list[tuple[float, ...]]:
+        """Every corner of the tolerance box (one empty corner without tolerances)."""
+        return [tuple(c) for c in itertools.product((0.0, 1.0), repeat=self.n_tol)]
 
     def E(self, s: float) -> np.ndarray:
         """``E`` at load fraction ``s``.
@@ -98,19 +103,22 @@ class SampledSystem:
         """
         return self.E0 + s * self.E1
 
-    def A_at(self, A: np.ndarray, s: float) -> np.ndarray:
-        """Vertex ``A`` at load fraction ``s``.
+    def A_at(self, s: float, k: Sequence[float] = ()) -> np.ndarray:
+        """``A`` at load fraction ``s`` and tolerance parameters ``k``.
 
         Parameters
         ----------
-        A : numpy.ndarray
-            One vertex at ``s = 0``.
         s : float
             Load fraction.
+        k : sequence of float
+            Tolerance parameters, each in [0, 1] (default: all 0).
         """
-        return A if self.A1 is None else A + s * self.A1
+        A = self.A if self.A1 is None else self.A + s * self.A1
+        for kl, Al in zip(k, self.A_tol, strict=False):
+            A = A + kl * Al
+        return A
 
-    def loop_matrices(self, s: float, vertex: int = 0
+    def loop_matrices(self, s: float, k: Sequence[float] = ()
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The discrete loop at ``s`` by matrix exponential: ``(Phi, Gamma, Cz)`` with state
         ``[x; u_prev...]`` (``X+ = Phi X + Gamma w``, ``z = Cz X``). For the instability
@@ -120,11 +128,11 @@ class SampledSystem:
         ----------
         s : float
             Load fraction.
-        vertex : int
-            0: ``A``; ``k``: ``A_vertices[k - 1]``.
+        k : sequence of float
+            Tolerance parameters (default: all 0).
         """
         E = self.E(s)
-        Ac = np.linalg.solve(E, self.A_at(self.all_A[vertex], s))
+        Ac = np.linalg.solve(E, self.A_at(s, k))
         Bc = np.linalg.solve(E, np.hstack([self.B_u, self.B_w]))
         n, nu, nw = self.n, self.B_u.shape[1], self.B_w.shape[1]
         blk = np.zeros((n + nu + nw, n + nu + nw))
@@ -172,10 +180,10 @@ class _Hybrid:
         M[:self.n, :self.n] = self.sys.E(s)
         return M
 
-    def rate(self, A: np.ndarray, s: float) -> np.ndarray:
+    def rate(self, s: float, k: Sequence[float]) -> np.ndarray:
         """``zeta' = R chi`` during the flow."""
         R = np.zeros((self.nchi, self.nchi))
-        R[:self.n, :self.n] = self.sys.A_at(A, s)
+        R[:self.n, :self.n] = self.sys.A_at(s, k)
         R[:self.n, self.iu] = self.sys.B_u
         if self.nw:
             R[:self.n, self.iw] = self.sys.B_w
@@ -217,17 +225,36 @@ def _quad(L1: np.ndarray, P: Any, L2: np.ndarray) -> Any:
     return L1.T @ P @ L2
 
 
-def _corner_mean(f: Any) -> list[Any]:
-    """The four Bernstein coefficients of the diagonal of a multi-affine ``f(s1, s2, s3)``."""
-    return [sum(_sym(f(*c)) for c in group) / len(group) for group in _CORNERS]
+#: a knot of the Lyapunov matrix: (P0, P_s, P_k1, ...), Pi(s, k) = P0 + s P_s + sum k_l P_kl
+Knot = tuple[Any, ...]
 
 
-def _affine(P: tuple[Any, Any], s: float) -> Any:
-    return P[0] + s * P[1] if s else P[0]
+def _at(P: Knot, s: float, k: Sequence[float] = ()) -> Any:
+    out = P[0] + s * P[1] if s else P[0]
+    for kl, Pl in zip(k, P[2:], strict=False):
+        if kl:
+            out = out + kl * Pl
+    return out
 
 
-def _flow(h: _Hybrid, knots: list[tuple[Any, Any]], j: int, end: int, A: np.ndarray
-          ) -> list[Any]:
+def _bernstein(f: Any, n_tol: int, k_copies: int) -> list[Any]:
+    """Bernstein coefficients of the diagonal of a multi-affine ``f(s1, s2, s3, kP, kA)``
+    (``kP``, ``kA``: a copy of the tolerance parameters for the Lyapunov matrix and for
+    ``A``; ``k_copies`` = 1 when only the Lyapunov matrix depends on them): for each
+    multi-index, the mean of ``f`` over the corners with those counts of coordinates at 1.
+    All of them negative definite => ``f(s, s, s, k, k)`` negative definite on the box."""
+    groups: dict[tuple[int, ...], list[Any]] = {}
+    for sc in itertools.product((0.0, 1.0), repeat=3):
+        for kc in itertools.product((0.0, 1.0), repeat=n_tol * k_copies):
+            kP = kc[:n_tol]
+            kA = kc[n_tol:] if k_copies == 2 else kP
+            key = (int(sum(sc)),) + tuple(int(kP[i] + (kA[i] if k_copies == 2 else 0))
+                                          for i in range(n_tol))
+            groups.setdefault(key, []).append(_sym(f(*sc, kP, kA)))
+    return [sum(g) / len(g) for _key, g in sorted(groups.items())]
+
+
+def _flow(h: _Hybrid, knots: list[Knot], j: int, end: int) -> list[Any]:
     """Bernstein coefficients of ``T dW/dt`` on piece ``j`` at its end ``end`` (0/1), in
     normalised time (``N (Pi_(j+1) - Pi_j)`` + ``T He(M' Pi R)``)."""
     N = len(knots) - 1
@@ -235,21 +262,22 @@ def _flow(h: _Hybrid, knots: list[tuple[Any, Any]], j: int, end: int, A: np.ndar
     lo, hi = knots[j], knots[j + 1]
     at = knots[j + end]
 
-    def f(s1: float, s2: float, s3: float) -> Any:
-        dP = _affine(hi, s2) - _affine(lo, s2)
+    def f(s1: float, s2: float, s3: float, kP: tuple, kA: tuple) -> Any:
+        dP = _at(hi, s2, kP) - _at(lo, s2, kP)
+        Pe = _at(at, s2, kP)
+        R = h.rate(s3, kA)
         return (N * _quad(h.M(s1), dP, h.M(s3))
-                + T * (_quad(h.M(s1), _affine(at, s2), h.rate(A, s3))
-                       + _quad(h.rate(A, s3), _affine(at, s2), h.M(s1))))
-    return _corner_mean(f)
+                + T * (_quad(h.M(s1), Pe, R) + _quad(R, Pe, h.M(s1))))
+    return _bernstein(f, h.sys.n_tol, 2)
 
 
-def _jump(h: _Hybrid, first: tuple[Any, Any], last: tuple[Any, Any], mu: Any) -> list[Any]:
+def _jump(h: _Hybrid, first: Knot, last: Knot, mu: Any) -> list[Any]:
     """Bernstein coefficients of the jump condition (``|z|^2`` by a Schur complement)."""
     Z = h.z_rows()
 
-    def f(s1: float, s2: float, s3: float) -> Any:
-        core = (_quad(h.after(s1), _affine(first, s2), h.after(s3))
-                - _quad(h.before(s1), _affine(last, s2), h.before(s3)))
+    def f(s1: float, s2: float, s3: float, kP: tuple, _kA: tuple) -> Any:
+        core = (_quad(h.after(s1), _at(first, s2, kP), h.after(s3))
+                - _quad(h.before(s1), _at(last, s2, kP), h.before(s3)))
         if h.w_new:
             sel = np.zeros((h.w_new, h.nv))
             sel[:, h.nchi:] = np.eye(h.w_new)
@@ -257,7 +285,7 @@ def _jump(h: _Hybrid, first: tuple[Any, Any], last: tuple[Any, Any], mu: Any) ->
         if not h.nz:
             return core
         return _bmat([[core, Z.T], [Z, -np.eye(h.nz)]])
-    return _corner_mean(f)
+    return _bernstein(f, h.sys.n_tol, 1)
 
 
 def _bmat(rows: list[list[Any]]) -> Any:
@@ -266,28 +294,31 @@ def _bmat(rows: list[list[Any]]) -> Any:
     return cp.bmat(rows)
 
 
-def _conditions(h: _Hybrid, knots: list[tuple[Any, Any]], mu: Any) -> list[Any]:
+def _conditions(h: _Hybrid, knots: list[Knot], mu: Any) -> list[Any]:
     """Every matrix that must be negative definite (flow and jump Bernstein coefficients)."""
     out = []
-    for A in h.sys.all_A:
-        for j in range(len(knots) - 1):
-            for end in (0, 1):
-                out += _flow(h, knots, j, end, A)
+    for j in range(len(knots) - 1):
+        for end in (0, 1):
+            out += _flow(h, knots, j, end)
     out += _jump(h, knots[0], knots[-1], mu)
     return out
 
 
-def _unstable_at(sys: SampledSystem, samples: int = 21) -> tuple[float, int] | None:
+def _box_corners(sys: SampledSystem) -> list[tuple[float, tuple[float, ...]]]:
+    """``(s, k)`` at every corner of the load x tolerance box."""
+    return [(s, k) for s in (0.0, 1.0) for k in sys.tolerance_corners()]
+
+
+def _unstable_at(sys: SampledSystem, samples: int = 21) -> tuple[float, tuple] | None:
     for s in np.linspace(0.0, 1.0, samples):
-        for v in range(len(sys.all_A)):
-            Phi = sys.loop_matrices(float(s), v)[0]
+        for k in sys.tolerance_corners():
+            Phi = sys.loop_matrices(float(s), k)[0]
             if np.abs(np.linalg.eigvals(Phi)).max() >= 1.0:
-                return float(s), v
+                return float(s), k
     return None
 
 
-def _numeric_worst(h: _Hybrid, knots: list[tuple[np.ndarray, np.ndarray]], mu: float | None
-                   ) -> tuple[float, float]:
+def _numeric_worst(h: _Hybrid, knots: list[Knot], mu: float | None) -> tuple[float, float]:
     worst, cond = -np.inf, 1.0
     for M in _conditions(h, knots, mu):
         ev = np.linalg.eigvalsh(M)
@@ -296,20 +327,21 @@ def _numeric_worst(h: _Hybrid, knots: list[tuple[np.ndarray, np.ndarray]], mu: f
     return worst, cond
 
 
-def _bound_of(h: _Hybrid, knots: list[tuple[np.ndarray, np.ndarray]], kind: str,
+def _bound_of(h: _Hybrid, knots: list[Knot], kind: str,
               mu: float | None) -> tuple[float | None, float, float]:
     """The bound the returned matrices prove (None: they prove nothing), largest eigenvalue
     of the conditions, their condition number."""
     for P in knots:
-        for s in (0.0, 1.0):
-            if np.linalg.eigvalsh(_sym(_affine(P, s))).min() <= 0:
+        for s, k in _box_corners(h.sys):
+            if np.linalg.eigvalsh(_sym(_at(P, s, k))).min() <= 0:
                 return None, float("inf"), float("nan")
     worst, cond = _numeric_worst(h, knots, mu)
     if kind != "hinf":
         if worst >= 0:
             return None, worst, cond
         if kind == "h2":
-            trace = max(float(np.trace(_affine(knots[0], s)[h.iw, h.iw])) for s in (0.0, 1.0))
+            trace = max(float(np.trace(_at(knots[0], s, k)[h.iw, h.iw]))
+                        for s, k in _box_corners(h.sys))
             return float(np.sqrt(trace)), worst, cond
         return 0.0, worst, cond
     if worst >= 0:              # mu a hair short: the smallest mu these matrices prove
@@ -337,50 +369,57 @@ def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
     details: dict[str, Any] = {"lyapunov": f"clock-dependent ({pieces} pieces), affine in load",
                                "delay_samples": sys.delay_samples,
                                "sample_time_s": sys.sample_time_s}
+    data_cond = float(max(np.linalg.cond(sys.E(s)) for s in (0.0, 1.0))
+                      * max(np.abs(A).max() for A in (sys.A, *sys.A_tol)))
     bad = _unstable_at(sys)
     if bad is not None:
-        s_bad, vertex = bad
-        where = "" if vertex == 0 else f", tolerance corner {vertex}"
+        s_bad, corner = bad
+        where = "" if not corner else \
+            f", tolerance corner {tuple(int(c) for c in corner)} (0: low end, 1: high end)"
         return Certificate(kind, "not_certified", None, solver,
                            f"sampled loop unstable at load fraction s = {s_bad:g}{where} "
                            "(eigenvalue of modulus >= 1): no LMI posed", 0.0, margin,
+                           data_condition_number=data_cond,
                            what_to_try="stabilise the sampled loop first (another gain, a "
                                        "shorter delay or a faster controller)",
-                           details=dict(details, unstable_at_s=s_bad, unstable_vertex=vertex))
+                           details=dict(details, unstable_at_s=s_bad,
+                                        unstable_corner=list(corner)))
     h = _Hybrid(sys, kind)
-    knots = [(cp.Variable((h.nchi, h.nchi), symmetric=True),
-              cp.Variable((h.nchi, h.nchi), symmetric=True)) for _ in range(pieces + 1)]
+    knots = [tuple(cp.Variable((h.nchi, h.nchi), symmetric=True)
+                   for _ in range(2 + sys.n_tol)) for _ in range(pieces + 1)]
     mu = cp.Variable(nonneg=True) if kind == "hinf" else None
     nu = cp.Variable(nonneg=True) if kind == "h2" else None
     cons = [M + margin * np.eye(M.shape[0]) << 0 for M in _conditions(h, knots, mu)]
     for P in knots:
-        for s in (0.0, 1.0):
-            cons.append(_affine(P, s) >> margin * np.eye(h.nchi))
+        for s, k in _box_corners(sys):
+            cons.append(_at(P, s, k) >> margin * np.eye(h.nchi))
     if kind == "h2":
-        for s in (0.0, 1.0):
-            cons.append(cp.trace(_affine(knots[0], s)[h.iw, h.iw]) <= nu)
+        for s, k in _box_corners(sys):
+            cons.append(cp.trace(_at(knots[0], s, k)[h.iw, h.iw]) <= nu)
     objective = mu if kind == "hinf" else (nu if kind == "h2" else cp.Constant(0.0))
     prob = cp.Problem(cp.Minimize(objective), cons)
     status, elapsed, info = _solve(prob, solver)
     details.update(info)
     if status == "infeasible":
         return Certificate(kind, "not_certified", None, solver, status, elapsed, margin,
+                           data_condition_number=data_cond,
                            what_to_try="no certificate with this Lyapunov structure (not a "
                                        "proof of instability): try more clock pieces",
                            details=details)
     if status != "optimal":
         return Certificate(kind, "solver_failure", None, solver, status, elapsed, margin,
+                           data_condition_number=data_cond,
                            what_to_try=_TRY.get(solver, ""), details=details)
-    values = [(np.asarray(P0.value), np.asarray(P1.value)) for P0, P1 in knots]
+    values = [tuple(np.asarray(P.value) for P in knot) for knot in knots]
     bound, worst, cond = _bound_of(h, values, kind,
                                    None if mu is None else float(mu.value))
     if bound is None:
         return Certificate(kind, "solver_failure", None, solver,
                            f"{status}, but the a-posteriori check failed (largest eigenvalue "
-                           f"{worst:.3g})", elapsed, margin, worst, cond,
+                           f"{worst:.3g})", elapsed, margin, worst, cond, data_cond,
                            what_to_try=_TRY.get(solver, ""), details=details)
     return Certificate(kind, "certified", bound, solver, status, elapsed, margin, worst, cond,
-                       details=details)
+                       data_cond, details=details)
 
 
 def split_sampled(sys: SampledSystem) -> list[SampledSystem]:
@@ -398,7 +437,7 @@ def split_sampled(sys: SampledSystem) -> list[SampledSystem]:
     n, nu, nw = sys.n, sys.B_u.shape[1], sys.B_w.shape[1]
     link = np.zeros((n + nu + nw, n + nu + nw), bool)
     blk = (sys.E0 != 0) | (sys.E1 != 0)
-    for A in sys.all_A:
+    for A in (sys.A, *sys.A_tol):
         blk |= A != 0
     if sys.A1 is not None:
         blk |= sys.A1 != 0
@@ -426,7 +465,7 @@ def split_sampled(sys: SampledSystem) -> list[SampledSystem]:
             sys.E0[ix], sys.E1[ix], sys.A[ix], sys.B_u[np.ix_(st, us)],
             sys.B_w[np.ix_(st, ws)], sys.K[np.ix_(us, st)], sys.C[np.ix_(zs, st)],
             sys.sample_time_s, sys.delay_samples,
-            None if sys.A1 is None else sys.A1[ix], tuple(A[ix] for A in sys.A_vertices)))
+            None if sys.A1 is None else sys.A1[ix], tuple(A[ix] for A in sys.A_tol)))
     return out
 
 
@@ -472,9 +511,24 @@ def _jobs(sys: SampledSystem, kinds: Sequence[str], split: bool
     return out
 
 
+#: strictness margins retried (times the requested one) when a solve ends in a numerical
+#: failure: a larger margin keeps the solver away from the boundary of the feasible set
+MARGIN_RETRIES = (10.0, 100.0)
+
+
 def _solve_job(args: tuple[str, SampledSystem, str, float, int]) -> Certificate:
     kind, block, solver, margin, pieces = args
-    return _one(block, kind, solver, margin, pieces)
+    cert = _one(block, kind, solver, margin, pieces)
+    for factor in MARGIN_RETRIES:
+        if cert.outcome != "solver_failure":
+            break
+        retry = _one(block, kind, solver, margin * factor, pieces)
+        retry.details = dict(retry.details, margin_retry=factor, first_status=cert.status)
+        retry.solve_time_s += cert.solve_time_s
+        if retry.certified:
+            retry.status = f"{retry.status} (margin x{factor:g} after: {cert.status[:60]})"
+        cert = retry
+    return cert
 
 
 def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability", "hinf", "h2"),

@@ -21,7 +21,7 @@ from ..model.descriptor import LoadDescriptor, load_descriptor, shoe_scaled_para
 from ..model.discretize import discretize_zoh
 from ..model.plant import build_plants
 from ..problem.specs import Problem
-from .robust_loop import _FORCE_SCALE_N, _RAIL_MM, LinearController, _scales, tolerance_corners
+from .robust_loop import _FORCE_SCALE_N, _RAIL_MM, LinearController, _scales
 from .sampled import SampledSystem
 
 __all__ = ["sampled_system", "sampled_true_norms", "delay_samples_of", "discrete_hinf_norm"]
@@ -79,19 +79,32 @@ def sampled_system(problem: Problem, desc: LoadDescriptor, law: LinearController
     S, R = _scales(desc)
     Sd, Rd = np.diag(S), np.diag(R)
     K = -law.state_feedback(desc)                      # u = K x (N per SI state unit)
-    opens = [load_descriptor(problem, actuator, ke_factor=kf, ce_factor=cf).A
-             for kf, cf in tolerance_corners(ke_tolerance, ce_tolerance)
-             if (kf, cf) != (1.0, 1.0)] if (ke_tolerance or ce_tolerance) else []
-    # A is affine in the ke and ce factors: the box's corners span it (the nominal car is
-    # inside their hull, not a further vertex)
-    A_list = [Rd @ A @ Sd for A in (opens or [desc.A])]
+    # A is affine in the ke and in the ce factor (no product terms): A at the box's low
+    # corner plus one slope per tolerance, each over a parameter k in [0, 1]
+    low = (1.0 - ke_tolerance, 1.0 - ce_tolerance)
+    A_low = load_descriptor(problem, actuator, ke_factor=low[0], ce_factor=low[1]).A \
+        if (ke_tolerance or ce_tolerance) else desc.A
+    slopes = []
+    if ke_tolerance:
+        slopes.append(load_descriptor(problem, actuator, ke_factor=1.0 + ke_tolerance,
+                                      ce_factor=low[1]).A - A_low)
+    if ce_tolerance:
+        slopes.append(load_descriptor(problem, actuator, ke_factor=low[0],
+                                      ce_factor=1.0 + ce_tolerance).A - A_low)
+    if ke_tolerance or ce_tolerance:        # the model's claim, checked at the far corner
+        far = load_descriptor(problem, actuator, ke_factor=1.0 + ke_tolerance,
+                              ce_factor=1.0 + ce_tolerance)
+        dev = np.abs(far.A - A_low - sum(slopes)).max() / np.abs(desc.A).max()
+        if dev > 1e-9 or np.any(far.B_w != desc.B_w) or np.any(far.E1 != desc.E1):
+            raise ModelError(f"the car is not affine in the ke/ce factors (deviation {dev:.2g}, "
+                             "or the rails' input depends on them): no tolerance certificate")
     return SampledSystem(
-        E0=Rd @ desc.E0 @ Sd, E1=Rd @ desc.E1 @ Sd, A=A_list[0],
+        E0=Rd @ desc.E0 @ Sd, E1=Rd @ desc.E1 @ Sd, A=Rd @ A_low @ Sd,
         B_u=Rd @ desc.B_u * _FORCE_SCALE_N, B_w=Rd @ desc.B_w * _RAIL_MM,
         K=K @ Sd / _FORCE_SCALE_N, C=1e3 * desc.signal_rows(list(_DISPLACEMENTS)) @ Sd,
         sample_time_s=float(sample_time_s), delay_samples=int(delay_samples),
         A1=Rd @ desc.A1 @ Sd if np.any(desc.A1) else None,
-        A_vertices=tuple(A_list[1:]))
+        A_tol=tuple(Rd @ A @ Sd for A in slopes))
 
 
 def sampled_true_norms(problem: Problem, law: LinearController, desc: LoadDescriptor,

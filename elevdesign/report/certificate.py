@@ -133,6 +133,7 @@ def write_certificate(report: CertifyReport, out_dir: str | os.PathLike[str]) ->
     panels = [("H-infinity norm", report.true_hinf, report.certificates["hinf"].bound, unit),
               ("H2 norm", report.true_h2, report.certificates["h2"].bound, unit)]
     plot_certificate(report.truth_loads_kg, panels, out / "certificate.png",
-                     title=f"{report.controller} on {report.problem}: {report.output} channel -- "
-                           "bound for every load vs the true norm at 21 loads")
+                     title=f"{report.controller} on {report.problem}: {report.output} channel, "
+                           f"{report.loop} loop -- bound for every load vs the true norm at "
+                           f"{len(report.truth_loads_kg)} loads")
     return [out / "certificate.json", out / "CERTIFICATE.md", out / "certificate.png"]
