@@ -150,6 +150,10 @@ def build_parser() -> argparse.ArgumentParser:
     cer.add_argument("--workers", type=int, choices=(1, 2), default=2,
                      help="processes for the sampled certificate's SDPs (default 2; 1: same "
                           "numbers)")
+    cer.add_argument("--saturated", action="store_true",
+                     help="also certify the L2 gain of the loop with the force command "
+                          "saturated (sampled loop; checked against the saturated loop in "
+                          "the simulator)")
     cer.add_argument("--out", default=None, metavar="DIR", help="output folder (default: print only)")
 
     mc = sub.add_parser("montecarlo", help="fleet Monte Carlo on Dask: A95, stroke and force "
@@ -416,7 +420,8 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         report = run_certify(problem, args.controller, args.output, args.solver, args.lyapunov,
                              ke_tolerance=args.ke_tolerance, ce_tolerance=args.ce_tolerance,
                              loop=args.loop, clock_pieces=args.clock_pieces,
-                             workers=args.workers, progress=_progress(args))
+                             workers=args.workers, progress=_progress(args),
+                             saturated=args.saturated)
         for key, c in report.certificates.items():
             bound = f", bound {c.bound:.5g}" if c.certified and c.kind != "stability" else ""
             why = report.contradicted(key)
@@ -428,6 +433,14 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
                 tight = "--" if t["tightness"] is None else f"{t['tightness']:.4f}"
                 print(f"  truth check {key}: worst true {t['worst_true']:.5g} at "
                       f"{t['at_load_kg']:.0f} kg, bound holds: {t['holds']}, tightness {tight}")
+        if report.saturated_truth:
+            st = report.saturated_truth
+            print(f"  saturated loop in the simulator ({len(st['probes'])} probe sinusoids x "
+                  f"{len(st['rows']) // len(st['probes'])} amplitudes x "
+                  f"{len(st['loads_kg'])} loads, commands up to "
+                  f"{max(r['peak_command_N'] for r in st['rows']):.0f} N against "
+                  f"{st['force_limit_N']:.0f} N): worst gain "
+                  f"{st['worst_gain_mm_per_mm']:.5g} mm/mm")
         if report.synthesis:
             s = report.synthesis
             print(f"robust gain: true worst H-infinity {s['robust_true_worst_hinf']:.5g} vs "

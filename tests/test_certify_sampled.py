@@ -174,3 +174,46 @@ def test_bundled_skyhook_with_ke_tolerance_certified(paper):
     r = run_certify(paper, "skyhook", ke_tolerance=0.1, workers=2)
     assert r.certificates["hinf"].certified and r.truth("hinf")["holds"]
     assert r.truth("hinf")["tightness"] < 1.05
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_saturated_first_order_loop_gain_is_the_open_loops(delay):
+    # Issue 13, item 2 (one-mass case): u = -sat(kf x) on m x' = -c x + u + c w. The linear
+    # loop's L2 gain is its DC gain 1 / (1 + kf / c); with the command saturated, a large
+    # enough rail input drives the motor to its limit and the loop tends to the open loop,
+    # whose gain is 1 -- and no sector feedback can make it larger. The global sector
+    # certificate finds exactly that (to 3e-4), whatever the force limit.
+    c, kf = 1.0, 5.0
+    sys = _first_order(c, 1.0, 1.0, 0.02, kf, delay=delay)
+    linear = sampled_certificate(sys, "hinf", pieces=4)
+    sat = sampled_certificate(sys, "saturated", pieces=4)
+    assert linear.certified and linear.bound == pytest.approx(1 / (1 + kf / c), rel=1e-3)
+    assert sat.certified and 1.0 * (1 - 1e-9) <= sat.bound <= 1.0 + 3e-4
+    # the simulated saturated loop (a long constant rail input, limit 0.1) approaches it
+    phi = np.exp(-c * 0.02)
+    x, u_prev, z2, w2, w = 0.0, 0.0, 0.0, 0.0, 50.0
+    for _k in range(20000):
+        u = float(np.clip(-kf * x, -0.1, 0.1))
+        applied = u if delay == 0 else u_prev
+        x = phi * x + (1 - phi) / c * applied + (1 - phi) * w
+        u_prev = u
+        z2, w2 = z2 + x * x, w2 + w * w
+    assert 0.99 < np.sqrt(z2 / w2) <= sat.bound
+
+
+@pytest.mark.slow   # ~110 s: run with `pytest -m slow`
+def test_bundled_saturated_skyhook_certificate_bounds_the_simulator(paper, tmp_path):
+    # The saturated sky-hook: certified for any rail input and force limit (28.25 mm/mm on
+    # the bundled car), above the simulator's energy gain of the saturated loop under the
+    # linear loop's worst sinusoid at 21 loads and amplitudes up to 100 mm (command far
+    # above the 300 N limit); the report says so.
+    assert main(["certify", str(PAPER), "--controller", "skyhook", "--saturated", "--out",
+                 str(tmp_path / "c")]) == 0
+    data = json.loads((tmp_path / "c" / "certificate.json").read_text())
+    sat = data["certificates"]["saturated"]
+    truth = data["saturated_truth"]
+    assert sat["outcome"] == "certified"
+    assert len(truth["loads_kg"]) >= 21
+    assert max(r["peak_command_N"] for r in truth["rows"]) > 10 * 300
+    assert truth["worst_gain_mm_per_mm"] <= sat["bound"]
+    assert "Saturated loop" in (tmp_path / "c" / "CERTIFICATE.md").read_text()

@@ -34,7 +34,7 @@ from .robust_loop import (
     true_norms,
 )
 from .sampled import DEFAULT_PIECES, sampled_certificates
-from .sampled_loop import delay_samples_of, sampled_system, sampled_true_norms
+from .sampled_loop import delay_samples_of, sampled_system, sampled_true_norms, saturated_gains
 
 __all__ = ["CertifyReport", "run_certify", "LOOPS"]
 
@@ -77,6 +77,7 @@ class CertifyReport:
     sample_time_s: float | None = None
     delay_samples: int = 0
     clock_pieces: int | None = None
+    saturated_truth: dict[str, Any] | None = None
 
     @property
     def truth_method(self) -> str:
@@ -118,6 +119,13 @@ class CertifyReport:
         """
         cert = self.certificates.get(kind)
         if cert is None or not cert.certified:
+            return ""
+        if kind == "saturated":
+            sim = self.saturated_truth or {}
+            worst = sim.get("worst_gain_mm_per_mm")
+            if worst is not None and not worst <= cert.bound * (1 + 1e-9):
+                return (f"the saturated loop's simulated gain {worst:.5g} is above the bound "
+                        f"{cert.bound:.5g}")
             return ""
         values = np.asarray(self.true_hinf, float)
         if kind == "stability":
@@ -172,7 +180,7 @@ class CertifyReport:
             "solver": self.solver, "lyapunov": self.lyapunov,
             "loop": self.loop, "loop_meaning": LOOPS[self.loop],
             "sample_time_s": self.sample_time_s, "delay_samples": self.delay_samples,
-            "clock_pieces": self.clock_pieces,
+            "clock_pieces": self.clock_pieces, "saturated_truth": self.saturated_truth,
             "ke_tolerance": self.ke_tolerance, "ce_tolerance": self.ce_tolerance,
             "envelope_kg": [self.load_min_kg, self.load_max_kg],
             "enclosure": {"kind": "exact two-vertex segment in body-fixed coordinates",
@@ -207,7 +215,7 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
                 solver: str = "clarabel", lyapunov: str = "affine",
                 n_truth: int = N_TRUTH, ke_tolerance: float = 0.0,
                 ce_tolerance: float = 0.0, loop: str | None = None,
-                clock_pieces: int = DEFAULT_PIECES, workers: int = 1,
+                clock_pieces: int = DEFAULT_PIECES, workers: int = 1, saturated: bool = False,
                 progress: Callable[[str], None] | None = None) -> CertifyReport:
     """Certificates of one controller over the load envelope, with the truth check.
 
@@ -241,6 +249,11 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         Pieces of the sampled certificate's clock-dependent Lyapunov matrix per sample.
     workers : int
         Processes for the sampled certificate's SDPs (1: all here; same numbers).
+    saturated : bool
+        Also certify the L2 gain of the loop with the force command saturated (sampled loop
+        only; global sector condition of the dead zone, so for any force limit), checked
+        against the saturated loop in the simulator (:func:`~elevdesign.certify.
+        sampled_loop.saturated_gains`) at every truth load.
     progress : callable, optional
         Called with a short message as each SDP of the sampled certificate finishes.
     """
@@ -253,6 +266,9 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         loop = "sampled" if output == "displacement" else "continuous"
     if loop not in LOOPS:
         raise ModelError(f"loop {loop!r}: choose one of {', '.join(LOOPS)}")
+    if saturated and loop != "sampled":
+        raise ModelError("the saturated certificate is built on the sampled loop: use loop "
+                         "'sampled' (the default for the displacement channel)")
     if loop == "sampled" and output != "displacement":
         raise ModelError(f"output {output!r} with loop 'sampled': the sampled certificate has "
                          "the displacement channel only (the floor acceleration at the "
@@ -284,9 +300,10 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     if loop == "sampled":
         sd = sampled_system(problem, desc, law, act, T, delay, output, ke_tolerance,
                             ce_tolerance)
-        certs = sampled_certificates(sd, ("h2", "hinf", "stability"), solver,
+        kinds = ("stability", "hinf", "h2") + (("saturated",) if saturated else ())
+        certs = sampled_certificates(sd, tuple(reversed(kinds)), solver,
                                      pieces=clock_pieces, workers=workers, progress=progress)
-        certs = {k: certs[k] for k in ("stability", "hinf", "h2")}
+        certs = {k: certs[k] for k in kinds}
 
         def truth(kf: float, cf: float) -> tuple[np.ndarray, np.ndarray]:
             return sampled_true_norms(problem, law, desc, loads, act, T, delay, kf, cf)
@@ -301,6 +318,12 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         def truth(kf: float, cf: float) -> tuple[np.ndarray, np.ndarray]:
             return true_norms(problem, law, desc, output, loads, act, kf, cf)
     t_inf, t_2 = truth(1.0, 1.0)
+    sat_truth = None
+    if saturated:
+        if progress:
+            progress("saturated loop: worst sinusoid of the linear loop in the simulator at "
+                     f"{len(loads)} loads")
+        sat_truth = saturated_gains(problem, law, desc, loads, act, delay).to_dict()
     kes = (1 - ke_tolerance, 1.0, 1 + ke_tolerance) if ke_tolerance else (1.0,)
     ces = (1 - ce_tolerance, 1.0, 1 + ce_tolerance) if ce_tolerance else (1.0,)
     for kf in kes:                        # worst over the tolerance grid, load by load
@@ -327,4 +350,4 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         wall_time_s=time.perf_counter() - t0, loop=loop,
         sample_time_s=T if loop == "sampled" else None,
         delay_samples=delay if loop == "sampled" else 0,
-        clock_pieces=clock_pieces if loop == "sampled" else None)
+        clock_pieces=clock_pieces if loop == "sampled" else None, saturated_truth=sat_truth)

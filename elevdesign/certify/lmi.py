@@ -610,7 +610,7 @@ def _combined(kind: str, parts: list[Certificate]) -> Certificate:
             first.details = dict(first.details, blocks=len(parts))
             first.solve_time_s = sum(p.solve_time_s for p in parts)
             return first
-    if kind == "hinf":
+    if kind in ("hinf", "saturated"):
         bound = max(p.bound for p in parts)
     elif kind == "h2":
         bound = float(np.sqrt(sum(p.bound ** 2 for p in parts)))

@@ -24,7 +24,11 @@ Summed over the samples from rest, ``sum |z_k|^2 <= mu sum |w_k|^2``: the H-infi
 the *discrete* loop (what the simulator computes, sample by sample) is at most ``sqrt(mu)``
 at every load of the envelope. H2: with no new rail sample at the jumps, ``sum |z_k|^2 <=
 W(0, zeta_0)`` after a unit rail impulse, so ``||G||_2^2 <= max_s trace(Pi_ww(0, s))``.
-Stability: the same without ``w`` and ``z``.
+Stability: the same without ``w`` and ``z``. Saturated (``kind="saturated"``): the new
+command is ``K x - psi`` with ``psi`` the dead zone of the force limit, which obeys the global
+sector condition ``psi' T (psi - K x) <= 0`` (``T >= 0`` diagonal, a variable) for every
+``x`` and every limit; added to the jump condition by the S-procedure, it bounds the L2 gain
+of the saturated loop for any rail input.
 
 Every condition is a cubic in ``s`` (``E(s)`` twice and ``Pi(s)``, or ``E``, ``Pi``, ``A``),
 multi-affine in one copy of ``s`` per factor: imposed on its four Bernstein coefficients on
@@ -50,8 +54,12 @@ from scipy.linalg import expm
 
 from .lmi import _TRY, Certificate, _combined, _solve, _sym
 
-__all__ = ["SampledSystem", "sampled_certificate", "sampled_certificates", "split_sampled",
+__all__ = ["SampledSystem", "sampled_certificate", "sampled_certificates", "split_sampled", "KINDS",
            "DEFAULT_PIECES"]
+
+#: the certificates: robust stability, H-infinity and H2 of the linear loop, and the L2 gain
+#: of the loop with the force command saturated (global sector condition of the dead zone)
+KINDS = ("stability", "hinf", "h2", "saturated")
 
 #: clock pieces of the Lyapunov matrix over one sample interval
 DEFAULT_PIECES = 1
@@ -164,12 +172,15 @@ class _Hybrid:
     def __init__(self, sys: SampledSystem, kind: str) -> None:
         self.sys, self.kind = sys, kind
         self.n, self.nu = sys.n, sys.B_u.shape[1]
-        self.nw = sys.B_w.shape[1] if kind in ("hinf", "h2") else 0
+        self.nw = sys.B_w.shape[1] if kind in ("hinf", "h2", "saturated") else 0
         self.d = sys.delay_samples
         self.nchi = self.n + self.nu + self.nw + self.d * self.nu
-        self.nz = sys.C.shape[0] if kind in ("hinf", "h2") else 0
-        self.w_new = self.nw if kind == "hinf" else 0
-        self.nv = self.nchi + self.w_new            # jump variables: chi- and the new rail
+        self.nz = sys.C.shape[0] if kind in ("hinf", "h2", "saturated") else 0
+        self.w_new = self.nw if kind in ("hinf", "saturated") else 0
+        # saturated: the dead zone psi = K x - sat(K x) of the new command, a jump variable
+        self.npsi = self.nu if kind == "saturated" else 0
+        self.nv = self.nchi + self.w_new + self.npsi     # jump variables: chi-, rail, psi
+        self.ipsi = slice(self.nchi + self.w_new, self.nv)
         self.iu = slice(self.n, self.n + self.nu)
         self.iw = slice(self.n + self.nu, self.n + self.nu + self.nw)
         self.ip = slice(self.n + self.nu + self.nw, self.nchi)
@@ -201,16 +212,17 @@ class _Hybrid:
         L = np.zeros((self.nchi, self.nv))
         L[:n, :n] = self.sys.E(s)
         p0 = self.ip.start
-        if d == 0:
-            L[self.iu, :n] = self.sys.K
-        else:
+        newest = self.iu if d == 0 else slice(p0 + (d - 1) * nu, p0 + d * nu)
+        if d:
             L[self.iu, p0:p0 + nu] = np.eye(nu)
             for i in range(d - 1):
                 L[p0 + i * nu:p0 + (i + 1) * nu, p0 + (i + 1) * nu:p0 + (i + 2) * nu] = \
                     np.eye(nu)
-            L[p0 + (d - 1) * nu:p0 + d * nu, :n] = self.sys.K
-        if self.kind == "hinf":
-            L[self.iw, self.nchi:] = np.eye(self.nw)
+        L[newest, :n] = self.sys.K              # the new command: K x (- psi if saturated)
+        if self.npsi:
+            L[newest, self.ipsi] = -np.eye(nu)
+        if self.w_new:
+            L[self.iw, self.nchi:self.nchi + self.w_new] = np.eye(self.nw)
         # h2: no new rail sample after the impulse (w_h <- 0)
         return L
 
@@ -271,17 +283,28 @@ def _flow(h: _Hybrid, knots: list[Knot], j: int, end: int) -> list[Any]:
     return _bernstein(f, h.sys.n_tol, 2)
 
 
-def _jump(h: _Hybrid, first: Knot, last: Knot, mu: Any) -> list[Any]:
-    """Bernstein coefficients of the jump condition (``|z|^2`` by a Schur complement)."""
+def _jump(h: _Hybrid, first: Knot, last: Knot, mu: Any, sector: Any = None) -> list[Any]:
+    """Bernstein coefficients of the jump condition (``|z|^2`` by a Schur complement;
+    saturated: minus the S-procedure term ``2 psi' T (psi - K x)`` of the dead zone's global
+    sector condition, ``T = diag(sector) >= 0``)."""
     Z = h.z_rows()
+    if h.npsi:
+        Spsi = np.zeros((h.npsi, h.nv))
+        Spsi[:, h.ipsi] = np.eye(h.npsi)
+        Kx = np.zeros((h.npsi, h.nv))
+        Kx[:, :h.n] = h.sys.K
+        T = cp.diag(sector) if isinstance(sector, cp.Expression) else np.diag(sector)
+        sector_term = 2 * (Spsi.T @ T @ (Spsi - Kx))
 
     def f(s1: float, s2: float, s3: float, kP: tuple, _kA: tuple) -> Any:
         core = (_quad(h.after(s1), _at(first, s2, kP), h.after(s3))
                 - _quad(h.before(s1), _at(last, s2, kP), h.before(s3)))
         if h.w_new:
             sel = np.zeros((h.w_new, h.nv))
-            sel[:, h.nchi:] = np.eye(h.w_new)
+            sel[:, h.nchi:h.nchi + h.w_new] = np.eye(h.w_new)
             core = core - mu * (sel.T @ sel)
+        if h.npsi:
+            core = core - sector_term
         if not h.nz:
             return core
         return _bmat([[core, Z.T], [Z, -np.eye(h.nz)]])
@@ -294,13 +317,13 @@ def _bmat(rows: list[list[Any]]) -> Any:
     return cp.bmat(rows)
 
 
-def _conditions(h: _Hybrid, knots: list[Knot], mu: Any) -> list[Any]:
+def _conditions(h: _Hybrid, knots: list[Knot], mu: Any, sector: Any = None) -> list[Any]:
     """Every matrix that must be negative definite (flow and jump Bernstein coefficients)."""
     out = []
     for j in range(len(knots) - 1):
         for end in (0, 1):
             out += _flow(h, knots, j, end)
-    out += _jump(h, knots[0], knots[-1], mu)
+    out += _jump(h, knots[0], knots[-1], mu, sector)
     return out
 
 
@@ -318,9 +341,10 @@ def _unstable_at(sys: SampledSystem, samples: int = 21) -> tuple[float, tuple] |
     return None
 
 
-def _numeric_worst(h: _Hybrid, knots: list[Knot], mu: float | None) -> tuple[float, float]:
+def _numeric_worst(h: _Hybrid, knots: list[Knot], mu: float | None,
+                   sector: np.ndarray | None = None) -> tuple[float, float]:
     worst, cond = -np.inf, 1.0
-    for M in _conditions(h, knots, mu):
+    for M in _conditions(h, knots, mu, sector):
         ev = np.linalg.eigvalsh(M)
         worst = max(worst, float(ev.max()))
         cond = max(cond, float(np.abs(ev).max() / max(np.abs(ev).min(), 1e-300)))
@@ -328,15 +352,16 @@ def _numeric_worst(h: _Hybrid, knots: list[Knot], mu: float | None) -> tuple[flo
 
 
 def _bound_of(h: _Hybrid, knots: list[Knot], kind: str,
-              mu: float | None) -> tuple[float | None, float, float]:
+              mu: float | None, sector: np.ndarray | None = None
+              ) -> tuple[float | None, float, float]:
     """The bound the returned matrices prove (None: they prove nothing), largest eigenvalue
     of the conditions, their condition number."""
     for P in knots:
         for s, k in _box_corners(h.sys):
             if np.linalg.eigvalsh(_sym(_at(P, s, k))).min() <= 0:
                 return None, float("inf"), float("nan")
-    worst, cond = _numeric_worst(h, knots, mu)
-    if kind != "hinf":
+    worst, cond = _numeric_worst(h, knots, mu, sector)
+    if kind not in ("hinf", "saturated"):
         if worst >= 0:
             return None, worst, cond
         if kind == "h2":
@@ -347,7 +372,7 @@ def _bound_of(h: _Hybrid, knots: list[Knot], kind: str,
     if worst >= 0:              # mu a hair short: the smallest mu these matrices prove
         hi = mu * 2.0 + 1e-9
         for _ in range(60):
-            if _numeric_worst(h, knots, hi)[0] < 0:
+            if _numeric_worst(h, knots, hi, sector)[0] < 0:
                 break
             hi *= 2.0
         else:
@@ -355,12 +380,12 @@ def _bound_of(h: _Hybrid, knots: list[Knot], kind: str,
         lo = mu
         for _ in range(60):
             mid = 0.5 * (lo + hi)
-            if _numeric_worst(h, knots, mid)[0] < 0:
+            if _numeric_worst(h, knots, mid, sector)[0] < 0:
                 hi = mid
             else:
                 lo = mid
         mu = hi
-        worst, cond = _numeric_worst(h, knots, mu)
+        worst, cond = _numeric_worst(h, knots, mu, sector)
     return float(np.sqrt(mu)), worst, cond
 
 
@@ -387,16 +412,17 @@ def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
     h = _Hybrid(sys, kind)
     knots = [tuple(cp.Variable((h.nchi, h.nchi), symmetric=True)
                    for _ in range(2 + sys.n_tol)) for _ in range(pieces + 1)]
-    mu = cp.Variable(nonneg=True) if kind == "hinf" else None
+    mu = cp.Variable(nonneg=True) if kind in ("hinf", "saturated") else None
     nu = cp.Variable(nonneg=True) if kind == "h2" else None
-    cons = [M + margin * np.eye(M.shape[0]) << 0 for M in _conditions(h, knots, mu)]
+    sector = cp.Variable(h.npsi, nonneg=True) if h.npsi else None
+    cons = [M + margin * np.eye(M.shape[0]) << 0 for M in _conditions(h, knots, mu, sector)]
     for P in knots:
         for s, k in _box_corners(sys):
             cons.append(_at(P, s, k) >> margin * np.eye(h.nchi))
     if kind == "h2":
         for s, k in _box_corners(sys):
             cons.append(cp.trace(_at(knots[0], s, k)[h.iw, h.iw]) <= nu)
-    objective = mu if kind == "hinf" else (nu if kind == "h2" else cp.Constant(0.0))
+    objective = mu if mu is not None else (nu if kind == "h2" else cp.Constant(0.0))
     prob = cp.Problem(cp.Minimize(objective), cons)
     status, elapsed, info = _solve(prob, solver)
     details.update(info)
@@ -411,8 +437,11 @@ def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
                            data_condition_number=data_cond,
                            what_to_try=_TRY.get(solver, ""), details=details)
     values = [tuple(np.asarray(P.value) for P in knot) for knot in knots]
+    sector_v = None if sector is None else np.asarray(sector.value, float)
     bound, worst, cond = _bound_of(h, values, kind,
-                                   None if mu is None else float(mu.value))
+                                   None if mu is None else float(mu.value), sector_v)
+    if sector_v is not None:
+        details["sector_multiplier"] = sector_v.tolist()
     if bound is None:
         return Certificate(kind, "solver_failure", None, solver,
                            f"{status}, but the a-posteriori check failed (largest eigenvalue "
@@ -479,7 +508,7 @@ def sampled_certificate(sys: SampledSystem, kind: str, solver: str = "clarabel",
     sys : SampledSystem
         The loop (scaled), affine in the load.
     kind : str
-        ``"stability"``, ``"hinf"`` or ``"h2"``.
+        One of :data:`KINDS`: ``"stability"``, ``"hinf"``, ``"h2"`` or ``"saturated"``.
     solver : str
         SDP solver (``"clarabel"`` or ``"scs"``).
     margin : float
@@ -500,8 +529,8 @@ def sampled_certificate(sys: SampledSystem, kind: str, solver: str = "clarabel",
 def _jobs(sys: SampledSystem, kinds: Sequence[str], split: bool
           ) -> list[tuple[str, SampledSystem]]:
     for kind in kinds:
-        if kind not in ("stability", "hinf", "h2"):
-            raise ValueError(f"kind {kind!r}: choose 'stability', 'hinf' or 'h2'")
+        if kind not in KINDS:
+            raise ValueError(f"kind {kind!r}: choose one of {', '.join(KINDS)}")
     blocks = split_sampled(sys) if split else [sys]
     out = []
     for kind in kinds:
@@ -544,7 +573,7 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
     sys : SampledSystem
         The loop (scaled), affine in the load.
     kinds : sequence of str
-        Any of ``"stability"``, ``"hinf"``, ``"h2"``.
+        Any of :data:`KINDS` (``"saturated"``: the L2 gain with the command saturated).
     solver : str
         SDP solver (``"clarabel"`` or ``"scs"``).
     margin : float

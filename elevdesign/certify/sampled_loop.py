@@ -12,6 +12,8 @@ independent construction for the truth check.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import control
 import numpy as np
 
@@ -24,7 +26,8 @@ from ..problem.specs import Problem
 from .robust_loop import _FORCE_SCALE_N, _RAIL_MM, LinearController, _scales
 from .sampled import SampledSystem
 
-__all__ = ["sampled_system", "sampled_true_norms", "delay_samples_of", "discrete_hinf_norm"]
+__all__ = ["sampled_system", "sampled_true_norms", "delay_samples_of", "discrete_hinf_norm",
+           "saturated_gains", "SaturatedTruth", "discrete_loop", "worst_sinusoid"]
 
 _DISPLACEMENTS = tuple(f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4))
 
@@ -134,34 +137,11 @@ def sampled_true_norms(problem: Problem, law: LinearController, desc: LoadDescri
     ke_factor, ce_factor : float
         Every shoe spring / damper multiplied by this.
     """
-    d = int(delay_samples)
     hinf, h2 = [], []
     for load in loads_kg:
-        params = shoe_scaled_parameters(problem, float(load), ke_factor, ce_factor)
-        plant = build_plants([params], actuator.locations, load_kg=[float(load)])[0]
-        model = actuated_plant(plant, actuator)
-        f, r = model.force_input_indices, model.rail_input_indices
-        Kx = -law.state_feedback(desc) @ desc.transform(plant, actuator)     # u = Kx x
-        dt = discretize_zoh(model.A, model.B, model.C, model.D, sample_time_s)
-        Ad, Bf, Bw = dt.Ad, dt.Bd[:, f], dt.Bd[:, r] * _RAIL_MM
-        Cz, Dz = model.signal_matrices(list(_DISPLACEMENTS))
-        if np.any(Dz):
-            raise ModelError("a displacement output has direct feedthrough")
-        n, nu = Ad.shape[0], f.size
-        N = n + d * nu
-        A = np.zeros((N, N))
-        A[:n, :n] = Ad
-        if d == 0:
-            A[:n, :n] += Bf @ Kx
-        else:
-            A[:n, n:n + nu] = Bf
-            for i in range(d - 1):
-                A[n + i * nu:n + (i + 1) * nu, n + (i + 1) * nu:n + (i + 2) * nu] = np.eye(nu)
-            A[n + (d - 1) * nu:, :n] = Kx
-        B = np.zeros((N, Bw.shape[1]))
-        B[:n] = Bw
-        C = np.zeros((Cz.shape[0], N))
-        C[:, :n] = 1e3 * Cz
+        A, B, C = discrete_loop(problem, law, desc, float(load), actuator, sample_time_s,
+                                delay_samples, ke_factor, ce_factor)
+        N = A.shape[0]
         if np.abs(np.linalg.eigvals(A)).max() >= 1.0:
             hinf.append(np.inf)
             h2.append(np.inf)
@@ -205,3 +185,207 @@ def discrete_hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarra
     Cc = np.sqrt(2.0) * C @ inv
     Dc = D - C @ inv @ B
     return float(control.norm(control.ss(Ac, Bc, Cc, Dc), "inf", tol=1e-8, method="scipy"))
+
+
+def discrete_loop(problem: Problem, law: LinearController, desc: LoadDescriptor, load_kg: float,
+                  actuator: ActuatorModel, sample_time_s: float, delay_samples: int,
+                  ke_factor: float = 1.0, ce_factor: float = 1.0
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The discrete loop the simulator runs at one load, from the centre-of-mass plant:
+    ``X+ = A X + B w``, ``z = C X`` (rails in mm, shoe-point car displacements in mm; state
+    ``[x; command buffer]``).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study.
+    law : LinearController
+        The linear law.
+    desc : LoadDescriptor
+        The car in body-fixed coordinates (maps the law to the plant's coordinates).
+    load_kg : float
+        Passenger load, kg.
+    actuator : ActuatorModel
+        The motors and their lag.
+    sample_time_s : float
+        Controller period, s.
+    delay_samples : int
+        Measurement delay in samples.
+    ke_factor, ce_factor : float
+        Every shoe spring / damper multiplied by this.
+    """
+    d = int(delay_samples)
+    params = shoe_scaled_parameters(problem, float(load_kg), ke_factor, ce_factor)
+    plant = build_plants([params], actuator.locations, load_kg=[float(load_kg)])[0]
+    model = actuated_plant(plant, actuator)
+    f, r = model.force_input_indices, model.rail_input_indices
+    Kx = -law.state_feedback(desc) @ desc.transform(plant, actuator)         # u = Kx x
+    dt = discretize_zoh(model.A, model.B, model.C, model.D, sample_time_s)
+    Ad, Bf, Bw = dt.Ad, dt.Bd[:, f], dt.Bd[:, r] * _RAIL_MM
+    Cz, Dz = model.signal_matrices(list(_DISPLACEMENTS))
+    if np.any(Dz):
+        raise ModelError("a displacement output has direct feedthrough")
+    n, nu = Ad.shape[0], f.size
+    N = n + d * nu
+    A = np.zeros((N, N))
+    A[:n, :n] = Ad
+    if d == 0:
+        A[:n, :n] += Bf @ Kx
+    else:
+        A[:n, n:n + nu] = Bf
+        for i in range(d - 1):
+            A[n + i * nu:n + (i + 1) * nu, n + (i + 1) * nu:n + (i + 2) * nu] = np.eye(nu)
+        A[n + (d - 1) * nu:, :n] = Kx
+    B = np.zeros((N, Bw.shape[1]))
+    B[:n] = Bw
+    C = np.zeros((Cz.shape[0], N))
+    C[:, :n] = 1e3 * Cz
+    return A, B, C
+
+
+def worst_sinusoid(A: np.ndarray, B: np.ndarray, C: np.ndarray, sample_time_s: float,
+                   band_hz: tuple[float, float] = (0.05, 100.0)) -> tuple[float, np.ndarray, float]:
+    """The rail input a linear loop amplifies most: ``(frequency_hz, direction, gain)`` with
+    ``direction`` the complex right singular vector at the peak of ``|G(e^(j w T))|``
+    (log grid of 4000 frequencies in ``band_hz``, then a 400-point refinement).
+
+    Parameters
+    ----------
+    A, B, C : numpy.ndarray
+        The discrete loop.
+    sample_time_s : float
+        Its sample time, s.
+    band_hz : tuple of float
+        Frequencies searched, Hz.
+    """
+    def top(fr: float) -> tuple[float, np.ndarray]:
+        z = np.exp(2j * np.pi * fr * sample_time_s)
+        G = C @ np.linalg.solve(z * np.eye(A.shape[0]) - A, B)
+        _u, sv, vh = np.linalg.svd(G)
+        return float(sv[0]), vh[0].conj()
+    grid = np.geomspace(*band_hz, 4000)
+    gains = [top(f)[0] for f in grid]
+    k = int(np.argmax(gains))
+    fine = np.linspace(grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)], 400)
+    best = max(fine, key=lambda f: top(f)[0])
+    g, v = top(best)
+    return float(best), v, g
+
+
+@dataclass(frozen=True)
+class SaturatedTruth:
+    """Energy gains of the saturated loop in simulation (mm of car per mm of rail).
+
+    Attributes
+    ----------
+    probes : list of str
+        What each probe input is (a sinusoid: frequency, direction, length).
+    rows : list of dict
+        One per probe and amplitude: ``probe`` (index), ``amplitude_mm``,
+        ``peak_command_N`` (largest force the law asked for, over loads: above the limit the
+        motor saturates) and ``gain_mm_per_mm`` (one per load).
+    loads_kg : list of float
+        Loads simulated, kg.
+    force_limit_N : float
+        The motor's limit.
+    linear_peak_gain : list of float
+        The linear loop's H-infinity norm at each load (its frequency-response peak).
+    """
+
+    probes: list[str]
+    rows: list[dict]
+    loads_kg: list[float]
+    force_limit_N: float
+    linear_peak_gain: list[float]
+
+    def worst(self) -> float:
+        """Largest gain over every probe, amplitude and load."""
+        return float(max(max(r["gain_mm_per_mm"]) for r in self.rows))
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict."""
+        return {"probes": self.probes, "rows": self.rows, "loads_kg": self.loads_kg,
+                "force_limit_N": self.force_limit_N,
+                "linear_peak_gain_mm_per_mm": self.linear_peak_gain,
+                "worst_gain_mm_per_mm": self.worst()}
+
+
+def saturated_gains(problem: Problem, law: LinearController, desc: LoadDescriptor,
+                    loads_kg: np.ndarray, actuator: ActuatorModel, delay_samples: int,
+                    amplitudes_mm: tuple[float, ...] = (0.1, 1.0, 10.0, 100.0),
+                    periods: int = 100) -> SaturatedTruth:
+    """The saturated loop in the closed-loop simulator (the law as a state feedback, the
+    motor's force limit and lag, measurements ``delay_samples`` old, no noise) under two
+    probe inputs at each amplitude: the sinusoid the *linear* loop amplifies most, and the
+    one the *passive* car amplifies most (where a saturated motor leaves the car: at large
+    amplitude the loop tends to it), each at its peak frequency in its worst direction
+    (:func:`worst_sinusoid`, at the load with the largest norm), ``periods`` periods long (at
+    least 10 s). The energy gain ``sqrt(sum |z_k|^2 / sum |w_k|^2)`` at each load is a lower
+    bound on the saturated loop's L2 gain: a certified bound must be above every entry; where
+    it passes the linear loop's bound, saturation has made the loop worse than the linear
+    certificate says.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (its time grid).
+    law : LinearController
+        The linear law (saturated by the simulator).
+    desc : LoadDescriptor
+        The car in body-fixed coordinates (maps the law to each plant).
+    loads_kg : numpy.ndarray
+        Loads, kg.
+    actuator : ActuatorModel
+        Motors: limit and lag.
+    delay_samples : int
+        Measurement delay in controller samples.
+    amplitudes_mm : tuple of float
+        Peak rail displacement of the sinusoid, mm.
+    periods : int
+        Length of each run in periods of the sinusoid.
+    """
+    from ..model.plant import build_plant
+    from ..model.sensors import SensorModel
+    from ..sim.closed_loop import simulate_closed_loop
+    from ..sim.excitation import Excitation
+    from .robust_loop import simulator_controller
+
+    T = problem.actuator.sample_time_s
+    plants = [build_plant(problem, float(load), actuators=actuator.locations)
+              for load in loads_kg]
+    linear_gain: list[float] = []
+    probes, rows = [], []
+    for p_idx, probe_law in enumerate((law, LinearController("passive"))):
+        peaks = [worst_sinusoid(*discrete_loop(problem, probe_law, desc, float(v), actuator, T,
+                                               delay_samples), T) for v in loads_kg]
+        if p_idx == 0:
+            linear_gain = [float(g) for _f, _v, g in peaks]
+        worst = int(np.argmax([g for _f, _v, g in peaks]))
+        freq, direction, _g = peaks[worst]
+        t = np.arange(0.0, max(10.0, periods / freq), T)
+        shape = np.real(np.outer(np.exp(2j * np.pi * freq * t), direction))
+        shape /= np.abs(shape).max()
+        probes.append(f"worst sinusoid of the {'linear' if p_idx == 0 else 'passive'} loop: "
+                      f"{freq:.3f} Hz, direction at {float(loads_kg[worst]):.0f} kg, "
+                      f"{t[-1]:.0f} s")
+        excs = [Excitation(f"probe{p_idx}@{a:g}mm", t, shape * (a * 1e-3))
+                for a in amplitudes_mm]
+        ctrl = simulator_controller(law, desc, plants, actuator, len(excs), T)
+        res = simulate_closed_loop(plants, excs, ctrl, actuator=actuator,
+                                   sensors=SensorModel(delay_s=delay_samples * T),
+                                   outputs=list(_DISPLACEMENTS))
+        names = list(res.output_names)
+        z = res.outputs[..., [names.index(n) for n in _DISPLACEMENTS]]   # (case, exc, t, 8)
+        cmd = res.outputs[..., [i for i, n in enumerate(names) if n.startswith("command_")]]
+        if not (np.all(np.isfinite(z)) and np.all(np.isfinite(cmd))):
+            raise ModelError("the saturated loop's simulation is not finite")
+        w2 = np.array([float(np.sum(e.rail_m ** 2)) for e in excs])
+        gain = np.sqrt(np.sum(z ** 2, axis=(2, 3)) / w2[None, :])           # (case, exc)
+        peak_cmd = np.abs(cmd).max(axis=(0, 2, 3))
+        for j, a in enumerate(amplitudes_mm):
+            rows.append({"probe": p_idx, "amplitude_mm": float(a),
+                         "peak_command_N": float(peak_cmd[j]),
+                         "gain_mm_per_mm": [float(v) for v in gain[:, j]]})
+    return SaturatedTruth(probes=probes, rows=rows, loads_kg=[float(v) for v in loads_kg],
+                          force_limit_N=float(actuator.force_limit_N),
+                          linear_peak_gain=linear_gain)

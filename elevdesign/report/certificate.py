@@ -29,6 +29,48 @@ def _outcome_line(name: str, c: Certificate, unit: str, contradicted: str = "") 
     return f"- **{name}: SOLVER FAILURE** -- {c.status}. What to try: {c.what_to_try}"
 
 
+def _saturated_lines(r: CertifyReport) -> list[str]:
+    """The saturated loop: its certificate against the simulator, amplitude by amplitude."""
+    st = r.saturated_truth
+    cert = r.certificates.get("saturated")
+    linear = r.certificates["hinf"].bound if r.certificates["hinf"].certified else None
+    bound = cert.bound if cert is not None and cert.certified else None
+    lines = ["", "## Saturated loop (force limit "
+             f"{st['force_limit_N']:.0f} N)", "",
+             "Certificate: the dead zone of the new command obeys the global sector condition "
+             "psi (psi - K x) <= 0, taken into the jump condition by the S-procedure: an L2 "
+             "gain of the saturated loop for *any* rail input and *any* force limit, at every "
+             "load. "
+             + (f"Certified bound {bound:.5g} mm/mm." if bound is not None else
+                f"Not certified ({cert.status if cert else 'not run'}): a law with positive "
+                "feedback (the paper's compensation cancels the spring) need not be stable for "
+                "every gain of the sector [0, K] at once; a regional certificate (bounded "
+                "disturbances) would be needed and is not built."), "",
+             f"Simulator (no noise, the sensors' delay), at {len(st['loads_kg'])} loads; "
+             "energy gain sqrt(sum |z_k|^2 / sum |w_k|^2), a lower bound on the saturated "
+             "loop's L2 gain. Probes: "
+             + "; ".join(f"({i + 1}) {p}" for i, p in enumerate(st["probes"])) + ".", "",
+             "| probe | rail amplitude [mm] | peak command [N] | worst gain [mm/mm] | "
+             "below the saturated bound | below the linear bound |", "|---|---|---|---|---|---|"]
+    for row in st["rows"]:
+        g = max(row["gain_mm_per_mm"])
+        sat_ok = "--" if bound is None else ("yes" if g <= bound * (1 + 1e-9) else "**NO**")
+        lin_ok = "--" if linear is None else ("yes" if g <= linear * (1 + 1e-9) else "no")
+        lines.append(f"| {row['probe'] + 1} | {row['amplitude_mm']:g} | "
+                     f"{row['peak_command_N']:.0f} | {g:.5g} | {sat_ok} | {lin_ok} |")
+    if linear is not None:
+        above = [row["amplitude_mm"] for row in st["rows"]
+                 if max(row["gain_mm_per_mm"]) > linear * (1 + 1e-9)]
+        lines += ["", (f"The saturated loop first exceeds the linear bound {linear:.5g} at "
+                       f"{min(above):g} mm: the linear certificate holds only while the motor "
+                       "stays below its limit." if above else
+                       f"No run exceeds the linear bound {linear:.5g}.")]
+    if bound is not None:
+        lines += ["", f"Tightness (saturated bound / worst simulated gain): "
+                  f"{bound / st['worst_gain_mm_per_mm']:.4f}."]
+    return lines
+
+
 def render_certificate(r: CertifyReport) -> str:
     """CERTIFICATE.md text.
 
@@ -48,8 +90,9 @@ def render_certificate(r: CertifyReport) -> str:
                 "worst of the factors 1 - t, 1, 1 + t at each load)."
                 if (r.ke_tolerance or r.ce_tolerance) else ""), "",
              "## Outcome", ""]
-    names = {"stability": "Robust stability", "hinf": "H-infinity", "h2": "H2"}
-    for key in ("stability", "hinf", "h2"):
+    names = {"stability": "Robust stability", "hinf": "H-infinity", "h2": "H2",
+             "saturated": "L2 gain, force saturated"}
+    for key in r.certificates:
         lines.append(_outcome_line(names[key], r.certificates[key], unit, r.contradicted(key)))
     lines += ["", "## Truth check (python-control, "
               f"{len(r.truth_loads_kg)} loads incl. between the vertices)", "",
@@ -66,6 +109,8 @@ def render_certificate(r: CertifyReport) -> str:
         tight = "--" if t["tightness"] is None else f"{t['tightness']:.4f}"
         lines.append(f"| {names[key]} [{unit}] | {b} | {t['worst_true']:.5g} | "
                      f"{t['at_load_kg']:.0f} | {holds} | {tight} |")
+    if r.saturated_truth:
+        lines += _saturated_lines(r)
     worst_load = r.truth_loads_kg[int(np.argmax(r.true_hinf))]
     lines += ["", f"Worst vertex: the {r.worst_vertex} car (true H-infinity "
               f"{r.true_hinf[0]:.4g} empty, {r.true_hinf[-1]:.4g} full); worst load overall "
