@@ -177,6 +177,12 @@ def write_certificate(report: CertifyReport, out_dir: str | os.PathLike[str]) ->
     unit = "mm/mm" if report.output == "displacement" else "(m/s^2)/mm"
     panels = [("H-infinity norm", report.true_hinf, report.certificates["hinf"].bound, unit),
               ("H2 norm", report.true_h2, report.certificates["h2"].bound, unit)]
+    if report.saturated_truth:
+        st = report.saturated_truth
+        worst = np.max([row["gain_mm_per_mm"] for row in st["rows"]], axis=0)
+        panels.append(("L2 gain, force saturated", worst,
+                       report.certificates["saturated"].bound, unit,
+                       "saturated loop in the simulator (worst probe and amplitude)"))
     plot_certificate(report.truth_loads_kg, panels, out / "certificate.png",
                      title=f"{report.controller} on {report.problem}: {report.output} channel, "
                            f"{report.loop} loop -- bound for every load vs the true norm at "

@@ -338,27 +338,29 @@ def plot_ride_a95(a95: dict[str, dict[str, dict[float, tuple[float, float, float
     finish_figure(fig, path, f"{title}\n{note}" + (f" ({protocol})" if protocol else ""))
 
 
-def plot_certificate(loads_kg: Sequence[float], panels: Sequence[tuple[str, Sequence[float],
-                                                                    float | None, str]],
+def plot_certificate(loads_kg: Sequence[float], panels: Sequence[tuple],
                      path: str | os.PathLike[str], title: str = "") -> None:
     """True norm against load (python-control) with the certified bound over the envelope.
 
-    ``panels``: ``(label, true values, bound or None, unit)`` per norm.
+    ``panels``: ``(label, true values, bound or None, unit[, truth label])`` per norm.
 
     Parameters
     ----------
     loads_kg : sequence of float
         Passenger loads, kg.
-    panels : Sequence[tuple[str, sequence of float, float or None, str]]
-        (title, true norm at each load, certified bound or None, unit) per panel.
+    panels : sequence of tuple
+        (title, true norm at each load, certified bound or None, unit, and optionally what
+        the true values are -- default "true norm (python-control)") per panel.
     path : str or path-like
         File to write (atomically).
     title : str
         Figure title.
     """
     fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), squeeze=False)
-    for ax, (label, values, bound, unit) in zip(axes[0], panels, strict=True):
-        ax.plot(loads_kg, values, "o-", ms=4, label="true norm (python-control)")
+    for ax, panel in zip(axes[0], panels, strict=True):
+        label, values, bound, unit = panel[:4]
+        truth = panel[4] if len(panel) > 4 else "true norm (python-control)"
+        ax.plot(loads_kg, values, "o-", ms=4, label=truth)
         if bound is not None:
             ax.axhline(bound, color="C3", lw=1.5, label=f"certified bound {bound:.4g}")
         else:
