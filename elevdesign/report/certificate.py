@@ -42,10 +42,11 @@ def _saturated_lines(r: CertifyReport) -> list[str]:
              "gain of the saturated loop for *any* rail input and *any* force limit, at every "
              "load. "
              + (f"Certified bound {bound:.5g} mm/mm." if bound is not None else
-                f"Not certified ({cert.status if cert else 'not run'}): a law with positive "
-                "feedback (the paper's compensation cancels the spring) need not be stable for "
-                "every gain of the sector [0, K] at once; a regional certificate (bounded "
-                "disturbances) would be needed and is not built."), "",
+                f"Not certified ({cert.status if cert else 'not run'}): the global sector "
+                "condition asks for stability with every gain between 0 and K at once, which "
+                "a law with positive feedback (the paper's compensation cancels the spring) "
+                "need not have; a regional certificate (bounded rail inputs) would be needed "
+                "and is not built."), "",
              f"Simulator (no noise, the sensors' delay), at {len(st['loads_kg'])} loads; "
              "energy gain sqrt(sum |z_k|^2 / sum |w_k|^2), a lower bound on the saturated "
              "loop's L2 gain. Probes: "
