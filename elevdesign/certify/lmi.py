@@ -54,7 +54,7 @@ from ..solver_stats import SolverStats
 
 __all__ = ["AffineSystem", "Certificate", "hinf_certificate", "h2_certificate",
            "stability_certificate", "OUTCOMES", "gain_step", "central_certificate",
-           "split_blocks"]
+           "split_blocks", "smallest_proven_level"]
 
 OUTCOMES = ("certified", "not_certified", "solver_failure")
 
@@ -519,6 +519,36 @@ def _worst(pieces: _Pieces, P: tuple[np.ndarray, np.ndarray], G: np.ndarray | No
     return worst, max(conds)
 
 
+def smallest_proven_level(worst_at: Any, mu: float) -> float | None:
+    """The smallest level ``mu' >= mu`` at which fixed certificate matrices prove the
+    condition (``worst_at(mu') < 0``, its largest eigenvalue), to bisection precision: the
+    solver's ``mu`` can be a hair short. None if doubling 60 times never gets there.
+
+    Parameters
+    ----------
+    worst_at : callable
+        ``mu -> largest eigenvalue`` of the conditions with the matrices fixed (decreasing
+        in ``mu``).
+    mu : float
+        The solver's level.
+    """
+    hi = mu * 2.0 + 1e-9
+    for _ in range(60):
+        if worst_at(hi) < 0:
+            break
+        hi *= 2.0
+    else:
+        return None
+    lo = mu
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if worst_at(mid) < 0:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
 def _a_posteriori(sys: AffineSystem, pieces: _Pieces, kind: str,
                   P: tuple[np.ndarray, np.ndarray], G: np.ndarray | None, mu: float | None,
                   nu: float | None) -> tuple[float | None, float, float]:
@@ -529,21 +559,9 @@ def _a_posteriori(sys: AffineSystem, pieces: _Pieces, kind: str,
     if kind == "hinf":
         worst, cond = _worst(pieces, P, G, mu)
         if worst >= 0:      # the solver's mu is a hair short: find the mu these matrices prove
-            hi = mu * 2.0 + 1e-9
-            for _ in range(60):
-                if _worst(pieces, P, G, hi)[0] < 0:
-                    break
-                hi *= 2.0
-            else:
+            mu = smallest_proven_level(lambda m: _worst(pieces, P, G, m)[0], mu)
+            if mu is None:
                 return None, worst, cond
-            lo = mu
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                if _worst(pieces, P, G, mid)[0] < 0:
-                    hi = mid
-                else:
-                    lo = mid
-            mu = hi
             worst, cond = _worst(pieces, P, G, mu)
         return float(np.sqrt(mu)), worst, cond
     worst, cond = _worst(pieces, P, G, None)

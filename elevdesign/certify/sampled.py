@@ -52,7 +52,7 @@ import cvxpy as cp
 import numpy as np
 from scipy.linalg import expm
 
-from .lmi import _TRY, Certificate, _combined, _solve, _sym
+from .lmi import _TRY, Certificate, _combined, _solve, _sym, smallest_proven_level
 
 __all__ = ["SampledSystem", "sampled_certificate", "sampled_certificates", "split_sampled", "KINDS",
            "DEFAULT_PIECES"]
@@ -370,21 +370,9 @@ def _bound_of(h: _Hybrid, knots: list[Knot], kind: str,
             return float(np.sqrt(trace)), worst, cond
         return 0.0, worst, cond
     if worst >= 0:              # mu a hair short: the smallest mu these matrices prove
-        hi = mu * 2.0 + 1e-9
-        for _ in range(60):
-            if _numeric_worst(h, knots, hi, sector)[0] < 0:
-                break
-            hi *= 2.0
-        else:
+        mu = smallest_proven_level(lambda m: _numeric_worst(h, knots, m, sector)[0], mu)
+        if mu is None:
             return None, worst, cond
-        lo = mu
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            if _numeric_worst(h, knots, mid, sector)[0] < 0:
-                hi = mid
-            else:
-                lo = mid
-        mu = hi
         worst, cond = _numeric_worst(h, knots, mu, sector)
     return float(np.sqrt(mu)), worst, cond
 
