@@ -7,8 +7,9 @@ whole load envelope (28 states, parameter-dependent Lyapunov matrix), displaceme
 acceleration channels; synthesis: the robust state feedback (P-K iteration) from the PD.
 For each: wall time, outcome and bound per solver, and the time ratio SCS / Clarabel.
 Sampled loop (the default of ``elevdesign certify``): the same PD with the sensors' delay,
-clock-dependent Lyapunov matrix, each SDP (x and y family) timed, Clarabel and SCS.
-Target: each certificate under 10 s on 2 cores.
+clock-dependent Lyapunov matrix, each SDP (x and y family) timed, Clarabel and SCS; and the
+regional certificates of the saturated loop (L2 gain at 1.2 x the linear bound, stability).
+Target: each linear certificate under 10 s, a saturation certificate under 60 s, on 2 cores.
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ import numpy as np
 
 from elevdesign import load_problem
 from elevdesign.certify.lmi import h2_certificate, hinf_certificate, stability_certificate
+from elevdesign.certify.regional import regional_certificate
 from elevdesign.certify.robust_gain import synthesize_robust_gain
-from elevdesign.certify.robust_loop import affine_system, controller_for, true_norms
+from elevdesign.certify.robust_loop import _FORCE_SCALE_N, affine_system, controller_for, true_norms
 from elevdesign.certify.sampled import sampled_certificates
 from elevdesign.certify.sampled_loop import sampled_system, sampled_true_norms
 from elevdesign.control.factory import actuator_model
@@ -73,6 +75,22 @@ def main() -> None:
                   f"({c.status[:60]}){bound}")
         print(f"  {name:9s} ratio SCS / Clarabel time: "
               f"{times['scs'] / max(times['clarabel'], 1e-9):.1f}x")
+    # the saturated loop at the 300 N limit: regional certificates (the PD has no global
+    # one), blocks on 2 workers
+    lin = sampled_certificates(sd, ("hinf",), workers=2)["hinf"]
+    u0 = act.force_limit_N / _FORCE_SCALE_N
+    for name, level in (("regional", 1.2 * lin.bound), ("regional_stability", None)):
+        times = {}
+        for solver in ("clarabel", "scs"):
+            t1 = time.perf_counter()
+            c = regional_certificate(sd, level, u0, solver=solver, workers=2)
+            times[solver] = time.perf_counter() - t1
+            e = c.details.get("energy_bound")
+            got = "" if e is None else f", energy {e * T:.4g} mm^2 s"
+            print(f"  {name:18s} {solver:8s}: {times[solver]:6.1f} s, {c.outcome} "
+                  f"({c.status[:50]}){got}")
+        print(f"  {name:18s} ratio SCS / Clarabel time: "
+              f"{times['scs'] / max(times['clarabel'], 1e-9):.1f}x (target: under 60 s)")
     energy = pulse_energy_mm2_s(problem)
     for solver in ("clarabel", "scs"):
         try:

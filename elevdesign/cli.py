@@ -151,9 +151,14 @@ def build_parser() -> argparse.ArgumentParser:
                      help="processes for the sampled certificate's SDPs (default 2; 1: same "
                           "numbers)")
     cer.add_argument("--saturated", action="store_true",
-                     help="also certify the L2 gain of the loop with the force command "
-                          "saturated (sampled loop; checked against the saturated loop in "
-                          "the simulator)")
+                     help="also certify the loop with the force command saturated (sampled "
+                          "loop): the L2 gain for any rail input (global sector), and the "
+                          "largest rail energy with a bounded gain and with stability at the "
+                          "actual force limit (regional); checked against the saturated "
+                          "loop in the simulator")
+    cer.add_argument("--regional-level-factor", type=float, default=1.2, metavar="F",
+                     help="--saturated: the regional certificate's L2 level, times the "
+                          "linear loop's bound (default 1.2; > 1)")
     cer.add_argument("--out", default=None, metavar="DIR", help="output folder (default: print only)")
 
     mc = sub.add_parser("montecarlo", help="fleet Monte Carlo on Dask: A95, stroke and force "
@@ -421,9 +426,15 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
                              ke_tolerance=args.ke_tolerance, ce_tolerance=args.ce_tolerance,
                              loop=args.loop, clock_pieces=args.clock_pieces,
                              workers=args.workers, progress=_progress(args),
-                             saturated=args.saturated)
+                             saturated=args.saturated,
+                             regional_level_factor=args.regional_level_factor)
         for key, c in report.certificates.items():
-            bound = f", bound {c.bound:.5g}" if c.certified and c.kind != "stability" else ""
+            bound = f", bound {c.bound:.5g}" if c.certified and c.kind not in (
+                "stability", "regional_stability") else ""
+            if c.certified and "energy_bound_mm2_s" in c.details:
+                e = c.details["energy_bound_mm2_s"]
+                bound += (f", rail energy up to {e:.4g} mm^2 s" if e < float("inf") else
+                          ", every rail energy")
             why = report.contradicted(key)
             print(f"{key}: {report.label(key)}{bound} ({c.status})"
                   + (f": {why}" if why else ""))
@@ -441,6 +452,17 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
                   f"{max(r['peak_command_N'] for r in st['rows']):.0f} N against "
                   f"{st['force_limit_N']:.0f} N): worst gain "
                   f"{st['worst_gain_mm_per_mm']:.5g} mm/mm")
+        if report.regional_truth:
+            rt = report.regional_truth
+            lost = rt["first_lost"]
+            where = (f"first exceeds the level at {lost['energy_multiple']:g} x the certified "
+                     f"energy ({rt['probes'][lost['probe']]})") if lost else \
+                (f"never exceeds the level up to {rt['not_lost_up_to_multiple']:g} x the "
+                 "certified energy")
+            print(f"  regional: the linear loop first saturates at "
+                  f"{rt['saturation_energy_mm2_s']:.4g} mm^2 s (certified "
+                  f"{rt['certified_over_saturation_energy']:.3g} x that); in the simulator the "
+                  f"saturated loop {where}")
         if report.synthesis:
             s = report.synthesis
             print(f"robust gain: true worst H-infinity {s['robust_true_worst_hinf']:.5g} vs "

@@ -217,3 +217,8 @@ def test_bundled_saturated_skyhook_certificate_bounds_the_simulator(paper, tmp_p
     assert max(r["peak_command_N"] for r in truth["rows"]) > 10 * 300
     assert truth["worst_gain_mm_per_mm"] <= sat["bound"]
     assert "Saturated loop" in (tmp_path / "c" / "CERTIFICATE.md").read_text()
+    # at the regional level (1.2 x the linear bound, above the global bound) the regional
+    # certificates are the global one's, for every energy: no SDP, no second simulation
+    reg = data["certificates"]["regional"]
+    assert reg["outcome"] == "certified" and reg["details"]["implied_by"] == "saturated"
+    assert data["regional_truth"] is None

@@ -6,7 +6,8 @@ synthesises the robust state feedback, :mod:`elevdesign.certify.robust_gain`), s
 H-infinity and H2 certificates (:mod:`elevdesign.certify.lmi`) and compares every bound with the true
 norms python-control computes at 21 loads from the centre-of-mass plant (an independent
 construction). :func:`elevdesign.report.certificate.write_certificate` writes ``certificate.json``,
-``CERTIFICATE.md`` and ``certificate.png``.
+``CERTIFICATE.md`` and ``certificate.png`` (and ``certificate_regional.png`` with a regional
+certificate of the saturated loop, :mod:`elevdesign.certify.regional`).
 """
 
 from __future__ import annotations
@@ -25,8 +26,11 @@ from ..problem.choices import CERTIFIED_CONTROLLERS, CERTIFIED_OUTPUTS
 from ..problem.specs import Problem
 from ..sim.excitation import pulse_energy_mm2_s
 from .lmi import Certificate, h2_certificate, hinf_certificate, stability_certificate
+from .regional import regional_certificate
+from .regional_truth import ENERGY_MULTIPLES, regional_truth
 from .robust_gain import synthesize_robust_gain
 from .robust_loop import (
+    _FORCE_SCALE_N,
     LinearController,
     affine_system,
     controller_for,
@@ -39,6 +43,9 @@ from .sampled_loop import delay_samples_of, sampled_system, sampled_true_norms, 
 __all__ = ["CertifyReport", "run_certify", "LOOPS"]
 
 N_TRUTH = 21
+
+#: the regional certificate's L2 level, times the linear loop's certified bound
+REGIONAL_LEVEL_FACTOR = 1.2
 
 #: what a certificate covers: the loop as simulated, or its continuous-time idealisation
 LOOPS = {
@@ -78,6 +85,7 @@ class CertifyReport:
     delay_samples: int = 0
     clock_pieces: int | None = None
     saturated_truth: dict[str, Any] | None = None
+    regional_truth: dict[str, Any] | None = None
 
     @property
     def truth_method(self) -> str:
@@ -120,6 +128,8 @@ class CertifyReport:
         cert = self.certificates.get(kind)
         if cert is None or not cert.certified:
             return ""
+        if kind in ("regional", "regional_stability"):
+            return self._regional_contradiction(kind)
         if kind == "saturated":
             sim = self.saturated_truth or {}
             worst = sim.get("worst_gain_mm_per_mm")
@@ -141,6 +151,18 @@ class CertifyReport:
                     f"above the bound {t['bound']:.5g}")
         return ""
 
+    def _regional_contradiction(self, kind: str) -> str:
+        sim = self.regional_truth or {}
+        if kind == "regional":
+            return sim.get("contradicted", "")
+        energy = self.certificates[kind].details.get("energy_bound_mm2_s")
+        for r in sim.get("rows", []):
+            if energy is not None and r["energy_mm2_s"] <= energy * (1 + 1e-9) and \
+                    not all(r["settled"]):
+                return (f"a run of energy {r['energy_mm2_s']:.4g} mm^2 s (certified "
+                        f"{energy:.4g}) does not return to rest")
+        return ""
+
     def label(self, kind: str) -> str:
         """``CERTIFIED``, ``CONTRADICTED``, ``NOT CERTIFIED`` or ``SOLVER FAILURE``: never
         CERTIFIED beside a truth check that disagrees.
@@ -157,10 +179,13 @@ class CertifyReport:
     def verdict(self) -> tuple[bool, str]:
         """``(True, ...)`` if every certificate holds and the truth check agrees, else
         ``(False, the first reason in one line)``."""
+        regional = self.certificates.get("regional")
         for kind, cert in self.certificates.items():
             why = self.contradicted(kind)
             if why:
                 return False, f"{kind}: {why}"
+            if kind == "saturated" and regional is not None and regional.certified:
+                continue            # the global sector failed; the regional one holds
             if not cert.certified:
                 return False, f"{kind}: {cert.outcome.replace('_', ' ')} ({cert.status})"
         return True, "every certificate holds and the truth check agrees"
@@ -181,6 +206,7 @@ class CertifyReport:
             "loop": self.loop, "loop_meaning": LOOPS[self.loop],
             "sample_time_s": self.sample_time_s, "delay_samples": self.delay_samples,
             "clock_pieces": self.clock_pieces, "saturated_truth": self.saturated_truth,
+            "regional_truth": self.regional_truth,
             "ke_tolerance": self.ke_tolerance, "ce_tolerance": self.ce_tolerance,
             "envelope_kg": [self.load_min_kg, self.load_max_kg],
             "enclosure": {"kind": "exact two-vertex segment in body-fixed coordinates",
@@ -216,6 +242,7 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
                 n_truth: int = N_TRUTH, ke_tolerance: float = 0.0,
                 ce_tolerance: float = 0.0, loop: str | None = None,
                 clock_pieces: int = DEFAULT_PIECES, workers: int = 1, saturated: bool = False,
+                regional_level_factor: float = REGIONAL_LEVEL_FACTOR,
                 progress: Callable[[str], None] | None = None) -> CertifyReport:
     """Certificates of one controller over the load envelope, with the truth check.
 
@@ -250,10 +277,16 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     workers : int
         Processes for the sampled certificate's SDPs (1: all here; same numbers).
     saturated : bool
-        Also certify the L2 gain of the loop with the force command saturated (sampled loop
-        only; global sector condition of the dead zone, so for any force limit), checked
-        against the saturated loop in the simulator (:func:`~elevdesign.certify.
-        sampled_loop.saturated_gains`) at every truth load.
+        Also certify the loop with the force command saturated (sampled loop only): the L2
+        gain for any rail input (global sector condition of the dead zone, so for any force
+        limit; kind ``"saturated"``), checked against the saturated loop in the simulator
+        (:func:`~elevdesign.certify.sampled_loop.saturated_gains`) at every truth load; and
+        the regional certificates at the actual force limit (:mod:`.regional`): the largest
+        rail energy with L2 gain at most ``regional_level_factor`` times the linear bound
+        (kind ``"regional"``) and with stability alone (``"regional_stability"``), checked
+        by :func:`~elevdesign.certify.regional_truth.regional_truth`.
+    regional_level_factor : float
+        The regional certificate's L2 level, times the linear loop's certified bound (> 1).
     progress : callable, optional
         Called with a short message as each SDP of the sampled certificate finishes.
     """
@@ -266,6 +299,9 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         loop = "sampled" if output == "displacement" else "continuous"
     if loop not in LOOPS:
         raise ModelError(f"loop {loop!r}: choose one of {', '.join(LOOPS)}")
+    if not (np.isfinite(regional_level_factor) and regional_level_factor > 1.0):
+        raise ModelError(f"regional level factor {regional_level_factor!r}: must be a number "
+                         "above 1 (the level is this times the linear loop's bound)")
     if saturated and loop != "sampled":
         raise ModelError("the saturated certificate is built on the sampled loop: use loop "
                          "'sampled' (the default for the displacement channel)")
@@ -318,12 +354,11 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         def truth(kf: float, cf: float) -> tuple[np.ndarray, np.ndarray]:
             return true_norms(problem, law, desc, output, loads, act, kf, cf)
     t_inf, t_2 = truth(1.0, 1.0)
-    sat_truth = None
+    sat_truth = reg_truth = None
     if saturated:
-        if progress:
-            progress("saturated loop: worst sinusoid of the linear loop in the simulator at "
-                     f"{len(loads)} loads")
-        sat_truth = saturated_gains(problem, law, desc, loads, act, delay).to_dict()
+        sat_truth, reg_truth = _saturated(problem, law, desc, loads, act, delay, sd, certs,
+                                          regional_level_factor, solver, clock_pieces, workers,
+                                          progress)
     kes = (1 - ke_tolerance, 1.0, 1 + ke_tolerance) if ke_tolerance else (1.0,)
     ces = (1 - ce_tolerance, 1.0, 1 + ce_tolerance) if ce_tolerance else (1.0,)
     for kf in kes:                        # worst over the tolerance grid, load by load
@@ -350,4 +385,81 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         wall_time_s=time.perf_counter() - t0, loop=loop,
         sample_time_s=T if loop == "sampled" else None,
         delay_samples=delay if loop == "sampled" else 0,
-        clock_pieces=clock_pieces if loop == "sampled" else None, saturated_truth=sat_truth)
+        clock_pieces=clock_pieces if loop == "sampled" else None, saturated_truth=sat_truth,
+        regional_truth=reg_truth)
+
+
+def _saturated(problem: Problem, law: LinearController, desc: Any, loads: np.ndarray,
+               act: Any, delay: int, sd: Any, certs: dict[str, Certificate], factor: float,
+               solver: str, pieces: int, workers: int,
+               progress: Callable[[str], None] | None) -> tuple[dict, dict | None]:
+    """The saturated loop: the global certificate's simulator truth, the regional
+    certificates (added to ``certs``) and theirs (None where the global one implies them)."""
+    T = problem.actuator.sample_time_s
+    if progress:
+        progress("saturated loop: worst sinusoid of the linear loop in the simulator at "
+                 f"{len(loads)} loads")
+    sat_truth = saturated_gains(problem, law, desc, loads, act, delay).to_dict()
+    certs.update(_regional(sd, certs["hinf"], certs["saturated"], factor, act.force_limit_N, T,
+                           solver, pieces, workers, progress))
+    level = certs["regional"].bound
+    energy = certs["regional"].details.get("energy_bound")
+    if not (certs["regional"].certified and energy is not None and np.isfinite(energy)):
+        return sat_truth, None
+    if progress:
+        progress(f"regional certificate: the saturated loop in the simulator at {len(loads)} "
+                 f"loads, 3 probes x {len(ENERGY_MULTIPLES) + 1} energies")
+    stab_energy = certs["regional_stability"].details.get("energy_bound")
+    multiples = ENERGY_MULTIPLES
+    if stab_energy is not None and np.isfinite(stab_energy) and stab_energy > energy:
+        multiples = tuple(sorted(set(multiples) | {float(stab_energy / energy)}))
+    return sat_truth, regional_truth(problem, law, desc, loads, act, delay, level, energy,
+                                     multiples).to_dict()
+
+
+def _regional(sd: Any, linear: Certificate, global_: Certificate, factor: float,
+              force_limit_N: float, sample_time_s: float, solver: str, pieces: int,
+              workers: int, progress: Callable[[str], None] | None) -> dict[str, Certificate]:
+    """The regional certificates of the saturated loop: L2 gain at ``factor`` times the
+    linear bound, and stability alone; energies also in mm^2 s. Where the global sector
+    certificate already proves as much (its bound at or below the level; stability), the
+    regional one is that certificate for every energy (no SDP)."""
+    out = {}
+    for kind, level in (("regional", None if not linear.certified else factor * linear.bound),
+                        ("regional_stability", None)):
+        if global_.certified and (kind == "regional_stability" or global_.bound <= level):
+            out[kind] = Certificate(
+                kind, "certified", global_.bound if kind == "regional" else 0.0, solver,
+                "implied by the global sector certificate (every rail energy)", 0.0,
+                global_.margin, global_.check_max_eigenvalue, global_.lmi_condition_number,
+                global_.data_condition_number,
+                details={"energy_bound": float("inf"), "energy_bound_mm2_s": float("inf"),
+                         "implied_by": "saturated",
+                         "level_factor": factor if kind == "regional" else None})
+            continue
+        if kind == "regional" and level is None:
+            out[kind] = Certificate(kind, "not_certified", None, solver,
+                                    "the linear loop has no H-infinity certificate: no level "
+                                    "to certify", 0.0, 0.0,
+                                    what_to_try="certify the linear loop first")
+            continue
+        cert = regional_certificate(sd, level, force_limit_N / _FORCE_SCALE_N, solver,
+                                    pieces=pieces, workers=workers, progress=progress)
+        energy = cert.details.get("energy_bound")
+        if energy is not None:
+            cert.details["energy_bound_mm2_s"] = float(energy * sample_time_s)
+        cert.details["level_factor"] = factor if kind == "regional" else None
+        out[kind] = cert
+    gain, stab = out["regional"], out["regional_stability"]
+    if gain.certified and (not stab.certified or gain.details["energy_bound"]
+                           > stab.details["energy_bound"]):
+        # a gain certificate proves stability too: the larger energy of the two (both are
+        # local searches)
+        stab.details = dict(stab.details, energy_bound=gain.details["energy_bound"],
+                            energy_bound_mm2_s=gain.details["energy_bound_mm2_s"],
+                            energy_from="the regional L2-gain certificate",
+                            own_energy_bound=stab.details.get("energy_bound"))
+        if not stab.certified:
+            stab.outcome, stab.status = "certified", f"{stab.status}; implied by 'regional'"
+            stab.bound = 0.0
+    return out

@@ -619,8 +619,15 @@ def split_blocks(sys: AffineSystem) -> list[AffineSystem]:
     return blocks
 
 
-def _combined(kind: str, parts: list[Certificate]) -> Certificate:
-    """One certificate from the blocks': H-inf = max, H2 = root of the sum of squares."""
+def first_failure(parts: list[Certificate]) -> Certificate | None:
+    """The first block that is not certified (not-certified before solver failure), with
+    the blocks' count and their summed solve time; None if every block is certified.
+
+    Parameters
+    ----------
+    parts : list of Certificate
+        The blocks' certificates.
+    """
     for outcome in ("not_certified", "solver_failure"):
         bad = [p for p in parts if p.outcome == outcome]
         if bad:
@@ -628,6 +635,14 @@ def _combined(kind: str, parts: list[Certificate]) -> Certificate:
             first.details = dict(first.details, blocks=len(parts))
             first.solve_time_s = sum(p.solve_time_s for p in parts)
             return first
+    return None
+
+
+def _combined(kind: str, parts: list[Certificate]) -> Certificate:
+    """One certificate from the blocks': H-inf = max, H2 = root of the sum of squares."""
+    failed = first_failure(parts)
+    if failed is not None:
+        return failed
     if kind in ("hinf", "saturated"):
         bound = max(p.bound for p in parts)
     elif kind == "h2":

@@ -283,18 +283,26 @@ def _flow(h: _Hybrid, knots: list[Knot], j: int, end: int) -> list[Any]:
     return _bernstein(f, h.sys.n_tol, 2)
 
 
-def _jump(h: _Hybrid, first: Knot, last: Knot, mu: Any, sector: Any = None) -> list[Any]:
+#: the dead zone's sector condition in the jump: ``(T, G)`` with ``psi' diag(T) (psi - G x)
+#: <= 0`` (``G = K``: the global condition; another ``G``: the generalised, regional one,
+#: valid where ``|(K - G) x| <= u0``); either may be a CVXPY expression, not both
+Sector = tuple[Any, Any]
+
+
+def _jump(h: _Hybrid, first: Knot, last: Knot, mu: Any, sector: Sector | None = None
+          ) -> list[Any]:
     """Bernstein coefficients of the jump condition (``|z|^2`` by a Schur complement;
-    saturated: minus the S-procedure term ``2 psi' T (psi - K x)`` of the dead zone's global
-    sector condition, ``T = diag(sector) >= 0``)."""
+    saturated: minus the S-procedure term ``2 psi' T (psi - G x)`` of the dead zone's
+    sector condition, ``sector = (T, G)``, ``T >= 0`` the diagonal)."""
     Z = h.z_rows()
     if h.npsi:
         Spsi = np.zeros((h.npsi, h.nv))
         Spsi[:, h.ipsi] = np.eye(h.npsi)
-        Kx = np.zeros((h.npsi, h.nv))
-        Kx[:, :h.n] = h.sys.K
-        T = cp.diag(sector) if isinstance(sector, cp.Expression) else np.diag(sector)
-        sector_term = 2 * (Spsi.T @ T @ (Spsi - Kx))
+        Sx = np.zeros((h.n, h.nv))
+        Sx[:, :h.n] = np.eye(h.n)
+        t_diag, G = sector
+        T = cp.diag(t_diag) if isinstance(t_diag, cp.Expression) else np.diag(t_diag)
+        sector_term = 2 * (Spsi.T @ T @ (Spsi - G @ Sx))
 
     def f(s1: float, s2: float, s3: float, kP: tuple, _kA: tuple) -> Any:
         core = (_quad(h.after(s1), _at(first, s2, kP), h.after(s3))
@@ -317,7 +325,8 @@ def _bmat(rows: list[list[Any]]) -> Any:
     return cp.bmat(rows)
 
 
-def _conditions(h: _Hybrid, knots: list[Knot], mu: Any, sector: Any = None) -> list[Any]:
+def _conditions(h: _Hybrid, knots: list[Knot], mu: Any, sector: Sector | None = None
+                ) -> list[Any]:
     """Every matrix that must be negative definite (flow and jump Bernstein coefficients)."""
     out = []
     for j in range(len(knots) - 1):
@@ -342,7 +351,7 @@ def _unstable_at(sys: SampledSystem, samples: int = 21) -> tuple[float, tuple] |
 
 
 def _numeric_worst(h: _Hybrid, knots: list[Knot], mu: float | None,
-                   sector: np.ndarray | None = None) -> tuple[float, float]:
+                   sector: Sector | None = None) -> tuple[float, float]:
     worst, cond = -np.inf, 1.0
     for M in _conditions(h, knots, mu, sector):
         ev = np.linalg.eigvalsh(M)
@@ -352,7 +361,7 @@ def _numeric_worst(h: _Hybrid, knots: list[Knot], mu: float | None,
 
 
 def _bound_of(h: _Hybrid, knots: list[Knot], kind: str,
-              mu: float | None, sector: np.ndarray | None = None
+              mu: float | None, sector: Sector | None = None
               ) -> tuple[float | None, float, float]:
     """The bound the returned matrices prove (None: they prove nothing), largest eigenvalue
     of the conditions, their condition number."""
@@ -403,7 +412,8 @@ def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
     mu = cp.Variable(nonneg=True) if kind in ("hinf", "saturated") else None
     nu = cp.Variable(nonneg=True) if kind == "h2" else None
     sector = cp.Variable(h.npsi, nonneg=True) if h.npsi else None
-    cons = [M + margin * np.eye(M.shape[0]) << 0 for M in _conditions(h, knots, mu, sector)]
+    cons = [M + margin * np.eye(M.shape[0]) << 0
+            for M in _conditions(h, knots, mu, None if sector is None else (sector, sys.K))]
     for P in knots:
         for s, k in _box_corners(sys):
             cons.append(_at(P, s, k) >> margin * np.eye(h.nchi))
@@ -426,8 +436,8 @@ def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
                            what_to_try=_TRY.get(solver, ""), details=details)
     values = [tuple(np.asarray(P.value) for P in knot) for knot in knots]
     sector_v = None if sector is None else np.asarray(sector.value, float)
-    bound, worst, cond = _bound_of(h, values, kind,
-                                   None if mu is None else float(mu.value), sector_v)
+    bound, worst, cond = _bound_of(h, values, kind, None if mu is None else float(mu.value),
+                                   None if sector_v is None else (sector_v, sys.K))
     if sector_v is not None:
         details["sector_multiplier"] = sector_v.tolist()
     if bound is None:
@@ -586,25 +596,10 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
     t0 = time.perf_counter()
     jobs = _jobs(sys, kinds, split)
     args = [(kind, block, solver, margin, int(pieces)) for kind, block in jobs]
-    if workers > 1 and len(args) > 1:
-        from ..process_pool import worker_pool
+    from ..process_pool import map_in_pool
 
-        with worker_pool(min(workers, len(args))) as pool:
-            pending = [pool.apply_async(_solve_job, (a,)) for a in args]
-            done: list[Certificate | None] = [None] * len(args)
-            while any(c is None for c in done):     # wakes every 0.5 s: Ctrl-C stops at once
-                for i, r in enumerate(pending):
-                    if done[i] is None and r.ready():
-                        done[i] = r.get()
-                        say(f"sampled certificate: {sum(c is not None for c in done)} of "
-                            f"{len(args)} SDPs solved")
-                time.sleep(0.5)
-            parts = [c for c in done if c is not None]
-    else:
-        parts = []
-        for i, a in enumerate(args):
-            parts.append(_solve_job(a))
-            say(f"sampled certificate: {i + 1} of {len(args)} SDPs solved")
+    parts = map_in_pool(_solve_job, args, workers,
+                        lambda k, n: say(f"sampled certificate: {k} of {n} SDPs solved"))
     out = {}
     for kind in kinds:
         mine = [c for (k, _b), c in zip(jobs, parts, strict=True) if k == kind]

@@ -27,7 +27,8 @@ from .robust_loop import _FORCE_SCALE_N, _RAIL_MM, LinearController, _scales
 from .sampled import SampledSystem
 
 __all__ = ["sampled_system", "sampled_true_norms", "delay_samples_of", "discrete_hinf_norm",
-           "saturated_gains", "SaturatedTruth", "discrete_loop", "worst_sinusoid"]
+           "saturated_gains", "SaturatedTruth", "discrete_loop", "worst_sinusoid",
+           "plant_and_gain"]
 
 _DISPLACEMENTS = tuple(f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4))
 
@@ -215,11 +216,8 @@ def discrete_loop(problem: Problem, law: LinearController, desc: LoadDescriptor,
         Every shoe spring / damper multiplied by this.
     """
     d = int(delay_samples)
-    params = shoe_scaled_parameters(problem, float(load_kg), ke_factor, ce_factor)
-    plant = build_plants([params], actuator.locations, load_kg=[float(load_kg)])[0]
-    model = actuated_plant(plant, actuator)
+    model, Kx = plant_and_gain(problem, law, desc, load_kg, actuator, ke_factor, ce_factor)
     f, r = model.force_input_indices, model.rail_input_indices
-    Kx = -law.state_feedback(desc) @ desc.transform(plant, actuator)         # u = Kx x
     dt = discretize_zoh(model.A, model.B, model.C, model.D, sample_time_s)
     Ad, Bf, Bw = dt.Ad, dt.Bd[:, f], dt.Bd[:, r] * _RAIL_MM
     Cz, Dz = model.signal_matrices(list(_DISPLACEMENTS))
@@ -241,6 +239,33 @@ def discrete_loop(problem: Problem, law: LinearController, desc: LoadDescriptor,
     C = np.zeros((Cz.shape[0], N))
     C[:, :n] = 1e3 * Cz
     return A, B, C
+
+
+def plant_and_gain(problem: Problem, law: LinearController, desc: LoadDescriptor,
+                   load_kg: float, actuator: ActuatorModel, ke_factor: float = 1.0,
+                   ce_factor: float = 1.0) -> tuple:
+    """The actuated centre-of-mass plant at one load and the law's gain on its state
+    (``u = Kx x``, N per SI state unit).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study.
+    law : LinearController
+        The linear law.
+    desc : LoadDescriptor
+        The car in body-fixed coordinates (maps the law to the plant's coordinates).
+    load_kg : float
+        Passenger load, kg.
+    actuator : ActuatorModel
+        The motors and their lag.
+    ke_factor, ce_factor : float
+        Every shoe spring / damper multiplied by this.
+    """
+    params = shoe_scaled_parameters(problem, float(load_kg), ke_factor, ce_factor)
+    plant = build_plants([params], actuator.locations, load_kg=[float(load_kg)])[0]
+    Kx = -law.state_feedback(desc) @ desc.transform(plant, actuator)
+    return actuated_plant(plant, actuator), Kx
 
 
 def worst_sinusoid(A: np.ndarray, B: np.ndarray, C: np.ndarray, sample_time_s: float,

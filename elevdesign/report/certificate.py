@@ -11,7 +11,7 @@ from ..atomic_io import write_json_atomic, write_text_atomic
 from ..certify.job import LOOPS, CertifyReport
 from ..certify.lmi import Certificate
 from ..problem.choices import CERTIFIED_OUTPUTS
-from .plotting import plot_certificate
+from .plotting import plot_certificate, plot_regional
 
 __all__ = ["write_certificate", "render_certificate"]
 
@@ -22,6 +22,12 @@ def _outcome_line(name: str, c: Certificate, unit: str, contradicted: str = "") 
                 f"{contradicted}: not a guarantee (numerical trouble or a model mismatch)")
     if c.certified:
         what = "robustly stable" if c.kind == "stability" else f"bound {c.bound:.5g} {unit}"
+        if c.kind in ("regional", "regional_stability"):
+            e = c.details.get("energy_bound_mm2_s", float("nan"))
+            reach = "every rail energy" if not np.isfinite(e) else \
+                f"every rail input of energy up to {e:.4g} mm^2 s"
+            what = (f"bound {c.bound:.5g} {unit} for {reach}" if c.kind == "regional" else
+                    f"returns to rest after {reach}")
         return f"- **{name}: CERTIFIED** -- {what} ({c.solver}, {c.solve_time_s:.1f} s)"
     if c.outcome == "not_certified":
         return (f"- **{name}: NOT CERTIFIED** -- {c.status} (not a proof of instability unless "
@@ -45,8 +51,8 @@ def _saturated_lines(r: CertifyReport) -> list[str]:
                 f"Not certified ({cert.status if cert else 'not run'}): the global sector "
                 "condition asks for stability with every gain between 0 and K at once, which "
                 "a law with positive feedback (the paper's compensation cancels the spring) "
-                "need not have; a regional certificate (bounded rail inputs) would be needed "
-                "and is not built."), "",
+                "need not have; see the regional certificate (bounded rail energy) below."),
+             "",
              f"Simulator (no noise, the sensors' delay), at {len(st['loads_kg'])} loads; "
              "energy gain sqrt(sum |z_k|^2 / sum |w_k|^2), a lower bound on the saturated "
              "loop's L2 gain. Probes: "
@@ -72,6 +78,102 @@ def _saturated_lines(r: CertifyReport) -> list[str]:
     return lines
 
 
+def _regional_lines(r: CertifyReport) -> list[str]:
+    """The regional certificates at the actual force limit, against the simulator."""
+    gain = r.certificates.get("regional")
+    stab = r.certificates.get("regional_stability")
+    rt = r.regional_truth
+    lines = ["", "## Saturated loop, regional (the actual force limit)", "",
+             "Certificate: the dead zone obeys the generalised sector condition psi (psi - G x) "
+             "<= 0 wherever |(K - G) x| <= u0 (Gomes da Silva and Tarbouriech 2005); the "
+             "Lyapunov level set W <= gamma^2 E must lie in that region at every load, so "
+             "every rail input of energy at most E keeps the state in it: the saturated "
+             "loop's L2 gain is at most gamma and it returns to rest. G and the multiplier "
+             "alternate between SDPs (a local search: E is a certified lower bound on the "
+             "largest energy)."]
+    for c, what in ((gain, "L2 gain"), (stab, "stability alone")):
+        if c is None:
+            continue
+        if c.certified and c.details.get("implied_by"):
+            lvl = f" at level {c.bound:.5g} mm/mm" if c.kind == "regional" else ""
+            lines.append(f"- **{what}{lvl}: CERTIFIED for every rail input** -- implied by the "
+                         "global sector certificate above (no SDP posed; its simulator check "
+                         "is the saturated loop's above)")
+        elif c.certified:
+            e = c.details.get("energy_bound_mm2_s")
+            lvl = f" at level {c.bound:.5g} mm/mm" if c.kind == "regional" else ""
+            src = f"; from {c.details['energy_from']}" if c.details.get("energy_from") else ""
+            lines.append(f"- **{what}{lvl}: CERTIFIED** for every rail input of energy up to "
+                         f"**{e:.4g} mm^2 s** ({c.details.get('solves', '?')} SDPs, "
+                         f"{c.solve_time_s:.0f} s{src})")
+        else:
+            lines.append(f"- **{what}: {c.outcome.replace('_', ' ').upper()}** -- {c.status}. "
+                         f"{c.what_to_try}")
+    if not rt:
+        return lines
+    pulse_mm = None
+    for p in rt["probes"]:
+        if p.startswith("design pulse"):
+            pulse_mm = p
+    lines += ["", f"The linear loop first reaches {rt['force_limit_N']:.0f} N with a rail "
+              f"energy of {rt['saturation_energy_mm2_s']:.4g} mm^2 s (the least any input "
+              "needs: the least-energy saturating input below); the gain certificate covers "
+              f"{rt['certified_over_saturation_energy']:.3g} x that. The design pulse has "
+              f"{rt['design_pulse_energy_mm2_s']:.4g} mm^2 s at its problem-file amplitude.", "",
+              f"Simulator (no noise, the sensors' delay, {len(rt['loads_kg'])} loads, from "
+              "rest, 10 s of rest after the input): energy gain at multiples of the "
+              "certified energy. Probes: "
+              + "; ".join(f"({i + 1}) {p}" for i, p in enumerate(rt["probes"])) + ".", "",
+              "| probe | energy [x certified] | energy [mm^2 s] | peak rail [mm] | peak command "
+              "[N] | worst gain [mm/mm] | within the level | back to rest |",
+              "|---|---|---|---|---|---|---|---|"]
+    for row in rt["rows"]:
+        gs = [g for g in row["gain_mm_per_mm"] if g is not None]
+        g = f"{max(gs):.4g}" if len(gs) == len(row["gain_mm_per_mm"]) else "diverged"
+        ok = all(v is not None and v <= rt["level_mm_per_mm"] * (1 + 1e-9)
+                 for v in row["gain_mm_per_mm"])
+        lines.append(f"| {row['probe'] + 1} | {row['energy_multiple']:g} | "
+                     f"{row['energy_mm2_s']:.4g} | {row['peak_rail_mm']:.3g} | "
+                     f"{row['peak_command_N']:.0f} | {g} | {'yes' if ok else '**no**'} | "
+                     f"{'yes' if all(row['settled']) else '**no**'} |")
+    lost = rt["first_lost"]
+    lines += ["", ("At the certified energy every run stays within the level and returns to "
+                   "rest." if not rt["contradicted"] else
+                   f"**CONTRADICTED**: {rt['contradicted']}."),
+              (f"The saturated loop first exceeds the level at {lost['energy_multiple']:g} x "
+               f"the certified energy (probe {lost['probe'] + 1}, rail peak "
+               f"{lost['peak_rail_mm']:.3g} mm): ratio of losing to certified energy "
+               f"{lost['energy_multiple']:g} (amplitude ratio "
+               f"{np.sqrt(lost['energy_multiple']):.3g})." if lost else
+               f"No run exceeds the level up to {rt['not_lost_up_to_multiple']:g} x the "
+               "certified energy: the ratio of losing to certified energy is above that -- "
+               "the certificate is conservative by at least this factor for these inputs "
+               "(the L2 level is set by long resonant inputs, which reach saturation only at "
+               "energies far above the certified one).")]
+    if pulse_mm is not None and gain is not None and gain.certified:
+        share = np.sqrt(rt["energy_mm2_s"] / rt["design_pulse_energy_mm2_s"])
+        lines.append(f"In design-pulse terms the certified energy is that pulse at "
+                     f"{share:.3g} x its problem-file amplitude (energy is a worst-case "
+                     "measure: the least-energy input saturates the motor with "
+                     f"{rt['design_pulse_energy_mm2_s'] / rt['saturation_energy_mm2_s']:.3g} x "
+                     "less energy than the design pulse has).")
+    gained = []
+    for c in (gain, stab):
+        if c is None or not c.certified or "iterations" not in c.details:
+            continue
+        runs = c.details.get("block_iterations") or [c.details["iterations"]]
+        for b, it in enumerate(runs):
+            lin = it[0]["energy"]
+            best = max(s["energy"] for s in it if s["energy"] is not None)
+            if lin:
+                gained.append(f"{c.kind} block {b + 1}: {100 * (best / lin - 1):+.1f} %")
+    if gained:
+        lines.append("Energy the generalised sector gain G buys over the linear region (G = 0, "
+                     "the first SDP): " + "; ".join(gained) + ".")
+    lines += ["", "![regional certificate against the simulator](certificate_regional.png)"]
+    return lines
+
+
 def render_certificate(r: CertifyReport) -> str:
     """CERTIFICATE.md text.
 
@@ -92,7 +194,9 @@ def render_certificate(r: CertifyReport) -> str:
                 if (r.ke_tolerance or r.ce_tolerance) else ""), "",
              "## Outcome", ""]
     names = {"stability": "Robust stability", "hinf": "H-infinity", "h2": "H2",
-             "saturated": "L2 gain, force saturated"}
+             "saturated": "L2 gain, force saturated (global)",
+             "regional": "L2 gain, force saturated (regional)",
+             "regional_stability": "Stability, force saturated (regional)"}
     for key in r.certificates:
         lines.append(_outcome_line(names[key], r.certificates[key], unit, r.contradicted(key)))
     lines += ["", "## Truth check (python-control, "
@@ -112,6 +216,8 @@ def render_certificate(r: CertifyReport) -> str:
                      f"{t['at_load_kg']:.0f} | {holds} | {tight} |")
     if r.saturated_truth:
         lines += _saturated_lines(r)
+    if "regional" in r.certificates:
+        lines += _regional_lines(r)
     worst_load = r.truth_loads_kg[int(np.argmax(r.true_hinf))]
     lines += ["", f"Worst vertex: the {r.worst_vertex} car (true H-infinity "
               f"{r.true_hinf[0]:.4g} empty, {r.true_hinf[-1]:.4g} full); worst load overall "
@@ -184,8 +290,22 @@ def write_certificate(report: CertifyReport, out_dir: str | os.PathLike[str]) ->
         panels.append(("L2 gain, force saturated", worst,
                        report.certificates["saturated"].bound, unit,
                        "saturated loop in the simulator (worst probe and amplitude)"))
+    paths = [out / "certificate.json", out / "CERTIFICATE.md", out / "certificate.png"]
+    if report.regional_truth:
+        rt = report.regional_truth
+        marks = {"saturation onset (linear loop)": rt["saturation_energy_mm2_s"]}
+        for key, label in (("regional", "certified, L2 gain"),
+                           ("regional_stability", "certified, stability")):
+            c = report.certificates.get(key)
+            if c is not None and c.certified and np.isfinite(c.details["energy_bound_mm2_s"]):
+                marks[label] = c.details["energy_bound_mm2_s"]
+        plot_regional(rt, marks, out / "certificate_regional.png",
+                      title=f"{report.controller} on {report.problem}: saturated loop "
+                            f"({rt['force_limit_N']:.0f} N) in the simulator against the "
+                            "regional certificate")
+        paths.append(out / "certificate_regional.png")
     plot_certificate(report.truth_loads_kg, panels, out / "certificate.png",
                      title=f"{report.controller} on {report.problem}: {report.output} channel, "
                            f"{report.loop} loop -- bound for every load vs the true norm at "
                            f"{len(report.truth_loads_kg)} loads")
-    return [out / "certificate.json", out / "CERTIFICATE.md", out / "certificate.png"]
+    return paths

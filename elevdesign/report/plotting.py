@@ -374,6 +374,51 @@ def plot_certificate(loads_kg: Sequence[float], panels: Sequence[tuple],
     finish_figure(fig, path, title)
 
 
+def plot_regional(truth: dict, energies_mm2_s: dict[str, float], path: str | os.PathLike[str],
+                  title: str = "") -> None:
+    """The saturated loop's simulated energy gain against rail energy (worst over loads, one
+    curve per probe), with the regional certificate's level and certified energies.
+
+    Parameters
+    ----------
+    truth : dict
+        :meth:`~elevdesign.certify.regional_truth.RegionalTruth.to_dict`.
+    energies_mm2_s : dict of str to float
+        Vertical markers: label -> rail energy, mm^2 s (certified energies, saturation onset).
+    path : str or path-like
+        File to write (atomically).
+    title : str
+        Figure title.
+    """
+    fig, (ax, axc) = plt.subplots(1, 2, figsize=(12, 4.4))
+    for p_idx, probe in enumerate(truth["probes"]):
+        rows = [r for r in truth["rows"] if r["probe"] == p_idx]
+        e = [r["energy_mm2_s"] for r in rows]
+        g = [max((v for v in r["gain_mm_per_mm"] if v is not None), default=np.nan)
+             for r in rows]
+        short = probe.split(" (")[0]
+        ax.semilogx(e, g, "o-", ms=4, color=f"C{p_idx}", label=short)
+        axc.loglog(e, [r["peak_command_N"] for r in rows], "o-", ms=4, color=f"C{p_idx}",
+                   label=short)
+    ax.axhline(truth["level_mm_per_mm"], color="C3", lw=1.5,
+               label=f"certified level {truth['level_mm_per_mm']:.4g}")
+    axc.axhline(truth["force_limit_N"], color="C3", lw=1.5,
+                label=f"force limit {truth['force_limit_N']:.0f} N")
+    for k, (label, energy) in enumerate(energies_mm2_s.items()):
+        for a in (ax, axc):
+            a.axvline(energy, color="0.3", ls=("--", ":", "-.")[k % 3], lw=1.2,
+                      label=f"{label} {energy:.3g} mm^2 s")
+    ax.set_xlabel("rail energy integral |w|^2 dt [mm^2 s]")
+    ax.set_ylabel("energy gain, worst over loads [mm/mm]")
+    ax.set_ylim(bottom=0)
+    axc.set_xlabel("rail energy integral |w|^2 dt [mm^2 s]")
+    axc.set_ylabel("largest force command asked [N]")
+    for a in (ax, axc):
+        a.grid(True, alpha=0.3, which="both")
+        a.legend(fontsize=7, loc="best")
+    finish_figure(fig, path, title)
+
+
 def plot_static_strokes(strokes_mm: dict[str, dict[str, float]], limit_mm: float,
                         path: str | os.PathLike[str], title: str = "") -> None:
     """Static stroke at every shoe and axis for each quasi-static case (its worst load),
