@@ -10,7 +10,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "lmi": ['AffineSystem', 'Certificate', 'hinf_certificate', 'h2_certificate', 'stability_certificate'],
     "robust_gain": ['RobustGain', 'synthesize_robust_gain'],
     "robust_loop": ['LinearController', 'controller_for', 'true_norms'],
-    "regional": ['regional_certificate'],
+    "regional": ['regional_certificate', 'regional_certificates'],
     "regional_truth": ['RegionalTruth', 'regional_truth'],
     "sampled": ['SampledSystem', 'sampled_certificate', 'sampled_certificates'],
     "sampled_loop": ['sampled_system', 'sampled_true_norms'],

@@ -26,7 +26,7 @@ from ..problem.choices import CERTIFIED_CONTROLLERS, CERTIFIED_OUTPUTS
 from ..problem.specs import Problem
 from ..sim.excitation import pulse_energy_mm2_s
 from .lmi import Certificate, h2_certificate, hinf_certificate, stability_certificate
-from .regional import regional_certificate
+from .regional import regional_certificates
 from .regional_truth import ENERGY_MULTIPLES, regional_truth
 from .robust_gain import synthesize_robust_gain
 from .robust_loop import (
@@ -424,7 +424,8 @@ def _regional(sd: Any, linear: Certificate, global_: Certificate, factor: float,
     linear bound, and stability alone; energies also in mm^2 s. Where the global sector
     certificate already proves as much (its bound at or below the level; stability), the
     regional one is that certificate for every energy (no SDP)."""
-    out = {}
+    out: dict[str, Certificate] = {}
+    todo: dict[str, float | None] = {}
     for kind, level in (("regional", None if not linear.certified else factor * linear.bound),
                         ("regional_stability", None)):
         if global_.certified and (kind == "regional_stability" or global_.bound <= level):
@@ -436,20 +437,23 @@ def _regional(sd: Any, linear: Certificate, global_: Certificate, factor: float,
                 details={"energy_bound": float("inf"), "energy_bound_mm2_s": float("inf"),
                          "implied_by": "saturated",
                          "level_factor": factor if kind == "regional" else None})
-            continue
-        if kind == "regional" and level is None:
+        elif kind == "regional" and level is None:
             out[kind] = Certificate(kind, "not_certified", None, solver,
                                     "the linear loop has no H-infinity certificate: no level "
                                     "to certify", 0.0, 0.0,
                                     what_to_try="certify the linear loop first")
-            continue
-        cert = regional_certificate(sd, level, force_limit_N / _FORCE_SCALE_N, solver,
-                                    pieces=pieces, workers=workers, progress=progress)
+        else:
+            todo[kind] = level
+    certs = regional_certificates(sd, list(todo.values()), force_limit_N / _FORCE_SCALE_N,
+                                  solver, pieces=pieces, workers=workers,
+                                  progress=progress) if todo else []
+    for kind, cert in zip(todo, certs, strict=True):
         energy = cert.details.get("energy_bound")
         if energy is not None:
             cert.details["energy_bound_mm2_s"] = float(energy * sample_time_s)
         cert.details["level_factor"] = factor if kind == "regional" else None
         out[kind] = cert
+    out = {k: out[k] for k in ("regional", "regional_stability")}
     gain, stab = out["regional"], out["regional_stability"]
     if gain.certified and (not stab.certified or gain.details["energy_bound"]
                            > stab.details["energy_bound"]):

@@ -32,7 +32,7 @@ largest one, not the largest.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -54,7 +54,8 @@ from .sampled import (
     split_sampled,
 )
 
-__all__ = ["RegionalStep", "regional_certificate", "REGIONAL_TOLERANCE", "REGIONAL_SOLVES"]
+__all__ = ["RegionalStep", "regional_certificate", "regional_certificates", "REGIONAL_TOLERANCE",
+           "REGIONAL_SOLVES"]
 
 #: a solve that raises the certified energy by less than this (relative) ends the iterations
 REGIONAL_TOLERANCE = 0.02
@@ -298,20 +299,73 @@ def regional_certificate(sys: SampledSystem, level: float | None, force_limit: f
         raise ValueError(f"level {level!r}: must be a positive number")
     if not (np.isfinite(force_limit) and force_limit > 0):
         raise ValueError(f"force_limit {force_limit!r}: must be a positive number")
+    return regional_certificates(sys, [level], force_limit, solver, margin, pieces,
+                                 max_solves, tolerance, split, workers, progress)[0]
+
+
+def regional_certificates(sys: SampledSystem, levels: Sequence[float | None],
+                          force_limit: float, solver: str = "clarabel", margin: float = 1e-6,
+                          pieces: int = DEFAULT_PIECES, max_solves: int = REGIONAL_SOLVES,
+                          tolerance: float = REGIONAL_TOLERANCE, split: bool = True,
+                          workers: int = 1, progress: Callable[[str], None] | None = None
+                          ) -> list[Certificate]:
+    """:func:`regional_certificate` at several levels, every (level, block) search on one
+    worker pool (the largest blocks first), so that no worker waits for another level's.
+
+    Parameters
+    ----------
+    sys : SampledSystem
+        The loop (scaled).
+    levels : sequence of float or None
+        The L2 levels (None: stability only), one certificate each.
+    force_limit : float
+        The motors' force limit in the scaled command units of ``sys.K``.
+    solver : str
+        SDP solver (``"clarabel"`` or ``"scs"``).
+    margin : float
+        Strictness margin of the flow and jump conditions (scaled units).
+    pieces : int
+        Clock pieces of the Lyapunov matrix per sample.
+    max_solves : int
+        Most SDPs per block.
+    tolerance : float
+        Stop when a solve raises the energy by less than this, relative.
+    split : bool
+        Certify decoupled blocks apart.
+    workers : int
+        Processes for the searches.
+    progress : callable, optional
+        Called with a short message as each search finishes.
+
+    Returns
+    -------
+    list of Certificate
+        One per level, in their order.
+    """
+    for level in levels:
+        if level is not None and not (np.isfinite(level) and level > 0):
+            raise ValueError(f"level {level!r}: must be a positive number")
+    if not (np.isfinite(force_limit) and force_limit > 0):
+        raise ValueError(f"force_limit {force_limit!r}: must be a positive number")
     say = progress or (lambda _msg: None)
     t0 = time.perf_counter()
     blocks = split_sampled(sys) if split else [sys]
-    blocks = [b for b in blocks if b.B_u.shape[1] > 0 and np.any(b.K)]
-    lv = None if level is None else float(level)
-    args = [(b, lv, float(force_limit), solver, margin, int(pieces), int(max_solves),
-             float(tolerance)) for b in blocks]
+    blocks = sorted((b for b in blocks if b.B_u.shape[1] > 0 and np.any(b.K)),
+                    key=lambda b: -b.n)
+    jobs = [(i, j) for j in range(len(blocks)) for i in range(len(levels))]
+    args = [(blocks[j], None if levels[i] is None else float(levels[i]), float(force_limit),
+             solver, margin, int(pieces), int(max_solves), float(tolerance)) for i, j in jobs]
     from ..process_pool import map_in_pool
 
     parts = map_in_pool(_regional_job, args, workers,
-                        lambda k, n: say(f"regional certificate: {k} of {n} blocks done"))
-    cert = _combined_regional(parts)
-    cert.details = dict(cert.details, wall_time_s=time.perf_counter() - t0)
-    return cert
+                        lambda k, n: say(f"regional certificates: {k} of {n} searches done"))
+    out = []
+    for i in range(len(levels)):
+        cert = _combined_regional([p for (li, _j), p in zip(jobs, parts, strict=True)
+                                   if li == i])
+        cert.details = dict(cert.details, wall_time_s=time.perf_counter() - t0)
+        out.append(cert)
+    return out
 
 
 def _regional_job(args: tuple) -> Certificate:
