@@ -149,3 +149,12 @@ def test_bundled_pd_saturated_regional_certificate_holds_in_the_simulator(tmp_pa
     assert rc == 0 and data["verdict"]["certified"]
     assert (tmp_path / "c" / "certificate_regional.png").stat().st_size > 10_000
     assert "regional" in (tmp_path / "c" / "CERTIFICATE.md").read_text()
+
+
+@pytest.mark.parametrize("factor", ["0.5", "1", "nan"])
+def test_a_regional_level_factor_not_above_one_is_refused(factor, capsys):
+    from elevdesign.cli import main
+
+    assert main(["certify", str(PAPER), "--controller", "pd", "--saturated",
+                 "--regional-level-factor", factor]) == 2
+    assert "regional level factor" in capsys.readouterr().err
