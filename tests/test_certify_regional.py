@@ -125,7 +125,7 @@ def test_least_energy_saturating_input_reaches_the_limit_at_the_saturation_energ
         assert peak_command(r * np.sqrt(e_sat / np.sum(r ** 2))) < act.force_limit_N
 
 
-@pytest.mark.slow   # ~4 min: run with `pytest -m slow`
+@pytest.mark.slow   # ~5-6 min: run with `pytest -m slow`
 def test_bundled_pd_saturated_regional_certificate_holds_in_the_simulator(tmp_path):
     # The paper's PD: the global sector certificate fails (its compensation is positive
     # feedback of the spring); the regional ones hold at the 300 N limit, and every
