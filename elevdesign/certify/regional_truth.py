@@ -34,7 +34,12 @@ from ..model.actuator import ActuatorModel
 from ..model.descriptor import LoadDescriptor
 from ..problem.specs import Problem
 from .robust_loop import _RAIL_MM, LinearController
-from .sampled_loop import _DISPLACEMENTS, discrete_loop, plant_and_gain, worst_sinusoid
+from .sampled_loop import (
+    loop_of,
+    plant_and_gain,
+    saturated_runs,
+    worst_sinusoid_over_loads,
+)
 
 __all__ = ["RegionalTruth", "regional_truth", "least_energy_saturating_input",
            "ENERGY_MULTIPLES"]
@@ -67,7 +72,8 @@ class RegionalTruth:
     rows : list of dict
         One per probe and energy: ``probe``, ``energy_multiple``, ``energy_mm2_s``,
         ``peak_rail_mm``, ``peak_command_N`` (largest asked, over loads),
-        ``gain_mm_per_mm`` (one per load; None where the run diverged), ``settled`` (one per
+        ``gain_mm_per_mm`` (one per load; None where the run diverged; the JSON adds
+        ``within_level``: every load's gain at or below the level), ``settled`` (one per
         load: returning to rest after the input -- its tail decays, the last second's peak
         below 80 % of the peak 5 s earlier).
     loads_kg : list of float
@@ -130,7 +136,9 @@ class RegionalTruth:
                 "certified_over_saturation_energy": self.energy_mm2_s
                 / self.saturation_energy_mm2_s,
                 "design_pulse_energy_mm2_s": self.design_pulse_energy_mm2_s,
-                "probes": self.probes, "rows": self.rows, "loads_kg": self.loads_kg,
+                "probes": self.probes,
+                "rows": [dict(r, within_level=not self._exceeds(r)) for r in self.rows],
+                "loads_kg": self.loads_kg,
                 "force_limit_N": self.force_limit_N, "first_lost": lost,
                 "lost_over_certified_energy": None if lost is None else lost["energy_multiple"],
                 "not_lost_up_to_multiple": None if lost is not None
@@ -174,8 +182,8 @@ def least_energy_saturating_input(problem: Problem, law: LinearController, desc:
     n_max = int(round(max_length_s / T))
     best: tuple[float, np.ndarray, float, int] | None = None
     for load in loads_kg:
-        A, B, _C = discrete_loop(problem, law, desc, float(load), actuator, T, delay_samples)
-        Kx = plant_and_gain(problem, law, desc, float(load), actuator)[1]
+        model, Kx = plant_and_gain(problem, law, desc, float(load), actuator)
+        A, B, _C = loop_of(model, Kx, T, delay_samples)
         R = np.zeros((Kx.shape[0], A.shape[0]))
         R[:, :Kx.shape[1]] = Kx
         h = np.empty((n_max, Kx.shape[0], B.shape[1]))
@@ -224,6 +232,7 @@ def regional_truth(problem: Problem, law: LinearController, desc: LoadDescriptor
     multiples : tuple of float
         Energies simulated, times the certified one.
     """
+    from ..model.plant import build_plant
     from ..sim.excitation import Excitation, pulse, pulse_energy_mm2_s
 
     if not (np.isfinite(energy_per_sample_mm2) and energy_per_sample_mm2 > 0):
@@ -245,16 +254,16 @@ def regional_truth(problem: Problem, law: LinearController, desc: LoadDescriptor
               f" N at {e_sat * T:.4g} mm^2 s)",
               f"design pulse {problem.design.pulse_scenario!r} ({sc.shape}, {sc.duration_s:g} s,"
               f" shoe(s) {', '.join(map(str, sc.shoes))}, {sc.axis})"]
-    peaks = [worst_sinusoid(*discrete_loop(problem, law, desc, float(v), actuator, T,
-                                           delay_samples), T) for v in loads_kg]
-    k_sine = int(np.argmax([g for _f, _v, g in peaks]))
-    freq, direction, _g = peaks[k_sine]
+    freq, direction, k_sine, _gains = worst_sinusoid_over_loads(
+        problem, law, desc, loads_kg, actuator, delay_samples)
     t_sine = np.arange(0.0, max(10.0, _SINE_PERIODS / freq) + _TAIL_S, T)
     on = t_sine < t_sine[-1] - _TAIL_S
     sine = np.real(np.outer(np.exp(2j * np.pi * freq * t_sine), direction)) * on[:, None]
     sine_e = float(np.sum(sine ** 2))
     probes.append(f"worst sinusoid of the linear loop ({freq:.3f} Hz, direction at "
                   f"{float(loads_kg[k_sine]):.0f} kg, {t_sine[-1] - _TAIL_S:.0f} s)")
+    plants = [build_plant(problem, float(load), actuators=actuator.locations)
+              for load in loads_kg]
     rows = []
     for p_idx, (t, unit, unit_e) in enumerate(((t_probe, probe, 1.0),
                                                 (t_pulse, unit_pulse, pulse_e),
@@ -262,8 +271,7 @@ def regional_truth(problem: Problem, law: LinearController, desc: LoadDescriptor
         scales = [float(np.sqrt(m * energy_per_sample_mm2 / unit_e)) for m in multiples]
         excs = [Excitation(f"regional{p_idx}@{m:g}", t, unit * (a * _RAIL_MM))
                 for m, a in zip(multiples, scales, strict=True)]
-        z, cmd, finite = _saturated_runs(problem, law, desc, loads_kg, actuator, delay_samples,
-                                         excs)
+        z, cmd, finite = saturated_runs(plants, law, desc, actuator, delay_samples, T, excs)
         w2 = np.array([float(np.sum((e.rail_m / _RAIL_MM) ** 2)) for e in excs])
         gain = np.sqrt(np.sum(np.where(finite[..., None, None], z, 0.0) ** 2, axis=(2, 3))
                        / w2[None, :])
@@ -300,28 +308,3 @@ def _settled(z: np.ndarray, second: int) -> np.ndarray:
         end = np.abs(z[:, :, -second:]).max(axis=(2, 3))
         before = np.abs(z[:, :, -6 * second:-5 * second]).max(axis=(2, 3))
         return (end <= _DECAY_SHARE * before) | (end <= 1e-6 * peak)
-
-
-def _saturated_runs(problem: Problem, law: LinearController, desc: LoadDescriptor,
-                    loads_kg: np.ndarray, actuator: ActuatorModel, delay_samples: int,
-                    excs: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Shoe-point displacements (mm) and commands (N) of the saturated loop, ``(case, exc,
-    t, channel)``, and which runs stayed finite ``(case, exc)``."""
-    from ..model.plant import build_plant
-    from ..model.sensors import SensorModel
-    from ..sim.closed_loop import simulate_closed_loop
-    from .robust_loop import simulator_controller
-
-    T = problem.actuator.sample_time_s
-    plants = [build_plant(problem, float(load), actuators=actuator.locations)
-              for load in loads_kg]
-    ctrl = simulator_controller(law, desc, plants, actuator, len(excs), T)
-    with np.errstate(all="ignore"):
-        res = simulate_closed_loop(plants, excs, ctrl, actuator=actuator,
-                                   sensors=SensorModel(delay_s=delay_samples * T),
-                                   outputs=list(_DISPLACEMENTS))
-    names = list(res.output_names)
-    z = res.outputs[..., [names.index(n) for n in _DISPLACEMENTS]] * 1e3
-    cmd = res.outputs[..., [i for i, n in enumerate(names) if n.startswith("command_")]]
-    finite = np.all(np.isfinite(z), axis=(2, 3)) & np.all(np.isfinite(cmd), axis=(2, 3))
-    return z, cmd, finite

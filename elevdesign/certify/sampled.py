@@ -55,7 +55,7 @@ from scipy.linalg import expm
 from .lmi import _TRY, Certificate, _combined, _solve, _sym, smallest_proven_level
 
 __all__ = ["SampledSystem", "sampled_certificate", "sampled_certificates", "split_sampled", "KINDS",
-           "DEFAULT_PIECES"]
+           "DEFAULT_PIECES", "delayed_feedback"]
 
 #: the certificates: robust stability, H-infinity and H2 of the linear loop, and the L2 gain
 #: of the loop with the force command saturated (global sector condition of the dead zone)
@@ -147,23 +147,41 @@ class SampledSystem:
         blk[:n, :n], blk[:n, n:] = Ac, Bc
         ph = expm(blk * self.sample_time_s)
         Ad, Bu, Bw = ph[:n, :n], ph[:n, n:n + nu], ph[:n, n + nu:]
-        d = self.delay_samples
-        N = n + d * nu
-        Phi = np.zeros((N, N))
-        Phi[:n, :n] = Ad
-        if d == 0:
-            Phi[:n, :n] += Bu @ self.K
-        else:                       # buffer p_1 (applied now) .. p_d (newest)
-            Phi[:n, n:n + nu] = Bu
-            for i in range(d - 1):
-                Phi[n + i * nu:n + (i + 1) * nu, n + (i + 1) * nu:n + (i + 2) * nu] = \
-                    np.eye(nu)
-            Phi[n + (d - 1) * nu:, :n] = self.K
+        Phi = delayed_feedback(Ad, Bu, self.K, self.delay_samples)
+        N = Phi.shape[0]
         Gamma = np.zeros((N, nw))
         Gamma[:n] = Bw
         Cz = np.zeros((self.C.shape[0], N))
         Cz[:, :n] = self.C
         return Phi, Gamma, Cz
+
+
+def delayed_feedback(Ad: np.ndarray, Bu: np.ndarray, K: np.ndarray, delay_samples: int
+                     ) -> np.ndarray:
+    """The discrete loop ``x+ = Ad x + Bu u_k``, ``u_k = K x_(k-d)``, as one matrix on
+    ``[x; p_1 .. p_d]`` (the command buffer: ``p_1`` applied now, ``p_d`` the newest).
+
+    Parameters
+    ----------
+    Ad, Bu : numpy.ndarray
+        The plant over one sample.
+    K : numpy.ndarray
+        The gain.
+    delay_samples : int
+        ``d``, samples.
+    """
+    n, nu, d = Ad.shape[0], Bu.shape[1], int(delay_samples)
+    N = n + d * nu
+    Phi = np.zeros((N, N))
+    Phi[:n, :n] = Ad
+    if d == 0:
+        Phi[:n, :n] += Bu @ K
+        return Phi
+    Phi[:n, n:n + nu] = Bu
+    for i in range(d - 1):
+        Phi[n + i * nu:n + (i + 1) * nu, n + (i + 1) * nu:n + (i + 2) * nu] = np.eye(nu)
+    Phi[n + (d - 1) * nu:, :n] = K
+    return Phi
 
 
 class _Hybrid:

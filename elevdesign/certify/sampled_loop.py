@@ -13,6 +13,7 @@ independent construction for the truth check.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import control
 import numpy as np
@@ -24,11 +25,11 @@ from ..model.discretize import discretize_zoh
 from ..model.plant import build_plants
 from ..problem.specs import Problem
 from .robust_loop import _FORCE_SCALE_N, _RAIL_MM, LinearController, _scales
-from .sampled import SampledSystem
+from .sampled import SampledSystem, delayed_feedback
 
 __all__ = ["sampled_system", "sampled_true_norms", "delay_samples_of", "discrete_hinf_norm",
            "saturated_gains", "SaturatedTruth", "discrete_loop", "worst_sinusoid",
-           "plant_and_gain"]
+           "plant_and_gain", "loop_of", "worst_sinusoid_over_loads", "saturated_runs"]
 
 _DISPLACEMENTS = tuple(f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4))
 
@@ -215,25 +216,35 @@ def discrete_loop(problem: Problem, law: LinearController, desc: LoadDescriptor,
     ke_factor, ce_factor : float
         Every shoe spring / damper multiplied by this.
     """
-    d = int(delay_samples)
     model, Kx = plant_and_gain(problem, law, desc, load_kg, actuator, ke_factor, ce_factor)
+    return loop_of(model, Kx, sample_time_s, delay_samples)
+
+
+def loop_of(model: Any, Kx: np.ndarray, sample_time_s: float, delay_samples: int
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`discrete_loop` of an actuated plant and a gain on its state (both from
+    :func:`plant_and_gain`).
+
+    Parameters
+    ----------
+    model : Plant
+        The actuated centre-of-mass plant.
+    Kx : numpy.ndarray
+        The gain, ``u = Kx x``.
+    sample_time_s : float
+        Controller period, s.
+    delay_samples : int
+        Measurement delay in samples.
+    """
     f, r = model.force_input_indices, model.rail_input_indices
     dt = discretize_zoh(model.A, model.B, model.C, model.D, sample_time_s)
     Ad, Bf, Bw = dt.Ad, dt.Bd[:, f], dt.Bd[:, r] * _RAIL_MM
     Cz, Dz = model.signal_matrices(list(_DISPLACEMENTS))
     if np.any(Dz):
         raise ModelError("a displacement output has direct feedthrough")
-    n, nu = Ad.shape[0], f.size
-    N = n + d * nu
-    A = np.zeros((N, N))
-    A[:n, :n] = Ad
-    if d == 0:
-        A[:n, :n] += Bf @ Kx
-    else:
-        A[:n, n:n + nu] = Bf
-        for i in range(d - 1):
-            A[n + i * nu:n + (i + 1) * nu, n + (i + 1) * nu:n + (i + 2) * nu] = np.eye(nu)
-        A[n + (d - 1) * nu:, :n] = Kx
+    n = Ad.shape[0]
+    A = delayed_feedback(Ad, Bf, Kx, delay_samples)
+    N = A.shape[0]
     B = np.zeros((N, Bw.shape[1]))
     B[:n] = Bw
     C = np.zeros((Cz.shape[0], N))
@@ -370,10 +381,7 @@ def saturated_gains(problem: Problem, law: LinearController, desc: LoadDescripto
         Length of each run in periods of the sinusoid.
     """
     from ..model.plant import build_plant
-    from ..model.sensors import SensorModel
-    from ..sim.closed_loop import simulate_closed_loop
     from ..sim.excitation import Excitation
-    from .robust_loop import simulator_controller
 
     T = problem.actuator.sample_time_s
     plants = [build_plant(problem, float(load), actuators=actuator.locations)
@@ -381,12 +389,10 @@ def saturated_gains(problem: Problem, law: LinearController, desc: LoadDescripto
     linear_gain: list[float] = []
     probes, rows = [], []
     for p_idx, probe_law in enumerate((law, LinearController("passive"))):
-        peaks = [worst_sinusoid(*discrete_loop(problem, probe_law, desc, float(v), actuator, T,
-                                               delay_samples), T) for v in loads_kg]
+        freq, direction, worst, gains = worst_sinusoid_over_loads(
+            problem, probe_law, desc, loads_kg, actuator, delay_samples)
         if p_idx == 0:
-            linear_gain = [float(g) for _f, _v, g in peaks]
-        worst = int(np.argmax([g for _f, _v, g in peaks]))
-        freq, direction, _g = peaks[worst]
+            linear_gain = gains
         t = np.arange(0.0, max(10.0, periods / freq), T)
         shape = np.real(np.outer(np.exp(2j * np.pi * freq * t), direction))
         shape /= np.abs(shape).max()
@@ -395,16 +401,10 @@ def saturated_gains(problem: Problem, law: LinearController, desc: LoadDescripto
                       f"{t[-1]:.0f} s")
         excs = [Excitation(f"probe{p_idx}@{a:g}mm", t, shape * (a * 1e-3))
                 for a in amplitudes_mm]
-        ctrl = simulator_controller(law, desc, plants, actuator, len(excs), T)
-        res = simulate_closed_loop(plants, excs, ctrl, actuator=actuator,
-                                   sensors=SensorModel(delay_s=delay_samples * T),
-                                   outputs=list(_DISPLACEMENTS))
-        names = list(res.output_names)
-        z = res.outputs[..., [names.index(n) for n in _DISPLACEMENTS]]   # (case, exc, t, 8)
-        cmd = res.outputs[..., [i for i, n in enumerate(names) if n.startswith("command_")]]
-        if not (np.all(np.isfinite(z)) and np.all(np.isfinite(cmd))):
+        z, cmd, finite = saturated_runs(plants, law, desc, actuator, delay_samples, T, excs)
+        if not np.all(finite):
             raise ModelError("the saturated loop's simulation is not finite")
-        w2 = np.array([float(np.sum(e.rail_m ** 2)) for e in excs])
+        w2 = np.array([float(np.sum((e.rail_m / _RAIL_MM) ** 2)) for e in excs])
         gain = np.sqrt(np.sum(z ** 2, axis=(2, 3)) / w2[None, :])           # (case, exc)
         peak_cmd = np.abs(cmd).max(axis=(0, 2, 3))
         for j, a in enumerate(amplitudes_mm):
@@ -414,3 +414,74 @@ def saturated_gains(problem: Problem, law: LinearController, desc: LoadDescripto
     return SaturatedTruth(probes=probes, rows=rows, loads_kg=[float(v) for v in loads_kg],
                           force_limit_N=float(actuator.force_limit_N),
                           linear_peak_gain=linear_gain)
+
+
+def worst_sinusoid_over_loads(problem: Problem, law: LinearController, desc: LoadDescriptor,
+                              loads_kg: np.ndarray, actuator: ActuatorModel,
+                              delay_samples: int) -> tuple[float, np.ndarray, int, list[float]]:
+    """The discrete loop's worst sinusoid (:func:`worst_sinusoid`) at the load where its
+    H-infinity peak is largest: ``(frequency_hz, direction, index of that load, the peak
+    gain at every load)``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study.
+    law : LinearController
+        The linear law.
+    desc : LoadDescriptor
+        The car in body-fixed coordinates.
+    loads_kg : numpy.ndarray
+        Loads searched, kg.
+    actuator : ActuatorModel
+        The motors and their lag.
+    delay_samples : int
+        Measurement delay in controller samples.
+    """
+    T = problem.actuator.sample_time_s
+    peaks = [worst_sinusoid(*discrete_loop(problem, law, desc, float(v), actuator, T,
+                                           delay_samples), T) for v in loads_kg]
+    gains = [float(g) for _f, _v, g in peaks]
+    k = int(np.argmax(gains))
+    return float(peaks[k][0]), peaks[k][1], k, gains
+
+
+def saturated_runs(plants: list, law: LinearController, desc: LoadDescriptor,
+                   actuator: ActuatorModel, delay_samples: int, sample_time_s: float,
+                   excs: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The saturated loop in the closed-loop simulator (the law as a state feedback, the
+    force limit and lag, measurements ``delay_samples`` old, no noise) at every plant under
+    every excitation: shoe-point displacements (mm) and commands (N), ``(case, exc, t,
+    channel)``, and which runs stayed finite, ``(case, exc)``.
+
+    Parameters
+    ----------
+    plants : list of Plant
+        The centre-of-mass plants (one per load), with the actuators.
+    law : LinearController
+        The linear law (saturated by the simulator).
+    desc : LoadDescriptor
+        The car in body-fixed coordinates (maps the law to each plant).
+    actuator : ActuatorModel
+        Motors: limit and lag.
+    delay_samples : int
+        Measurement delay in controller samples.
+    sample_time_s : float
+        Controller period, s.
+    excs : list of Excitation
+        The rail inputs.
+    """
+    from ..model.sensors import SensorModel
+    from ..sim.closed_loop import simulate_closed_loop
+    from .robust_loop import simulator_controller
+
+    ctrl = simulator_controller(law, desc, plants, actuator, len(excs), sample_time_s)
+    with np.errstate(all="ignore"):
+        res = simulate_closed_loop(plants, excs, ctrl, actuator=actuator,
+                                   sensors=SensorModel(delay_s=delay_samples * sample_time_s),
+                                   outputs=list(_DISPLACEMENTS))
+    names = list(res.output_names)
+    z = res.outputs[..., [names.index(n) for n in _DISPLACEMENTS]] * 1e3
+    cmd = res.outputs[..., [i for i, n in enumerate(names) if n.startswith("command_")]]
+    finite = np.all(np.isfinite(z), axis=(2, 3)) & np.all(np.isfinite(cmd), axis=(2, 3))
+    return z, cmd, finite

@@ -88,9 +88,9 @@ def _regional_lines(r: CertifyReport) -> list[str]:
              "<= 0 wherever |(K - G) x| <= u0 (Gomes da Silva and Tarbouriech 2005); the "
              "Lyapunov level set W <= gamma^2 E must lie in that region at every load, so "
              "every rail input of energy at most E keeps the state in it: the saturated "
-             "loop's L2 gain is at most gamma and it returns to rest. G and the multiplier "
-             "alternate between SDPs (a local search: E is a certified lower bound on the "
-             "largest energy)."]
+             "loop's L2 gain is at most gamma and it returns to rest. Each SDP fixes G or the "
+             "multiplier and frees the other, from G = 0 (a local search: E is a certified "
+             "lower bound on the largest energy)."]
     for c, what in ((gain, "L2 gain"), (stab, "stability alone")):
         if c is None:
             continue
@@ -111,10 +111,6 @@ def _regional_lines(r: CertifyReport) -> list[str]:
                          f"{c.what_to_try}")
     if not rt:
         return lines
-    pulse_mm = None
-    for p in rt["probes"]:
-        if p.startswith("design pulse"):
-            pulse_mm = p
     lines += ["", f"The linear loop first reaches {rt['force_limit_N']:.0f} N with a rail "
               f"energy of {rt['saturation_energy_mm2_s']:.4g} mm^2 s (the least any input "
               "needs: the least-energy saturating input below); the gain certificate covers "
@@ -130,8 +126,7 @@ def _regional_lines(r: CertifyReport) -> list[str]:
     for row in rt["rows"]:
         gs = [g for g in row["gain_mm_per_mm"] if g is not None]
         g = f"{max(gs):.4g}" if len(gs) == len(row["gain_mm_per_mm"]) else "diverged"
-        ok = all(v is not None and v <= rt["level_mm_per_mm"] * (1 + 1e-9)
-                 for v in row["gain_mm_per_mm"])
+        ok = row["within_level"]
         lines.append(f"| {row['probe'] + 1} | {row['energy_multiple']:g} | "
                      f"{row['energy_mm2_s']:.4g} | {row['peak_rail_mm']:.3g} | "
                      f"{row['peak_command_N']:.0f} | {g} | {'yes' if ok else '**no**'} | "
@@ -150,7 +145,7 @@ def _regional_lines(r: CertifyReport) -> list[str]:
                "the certificate is conservative by at least this factor for these inputs "
                "(the L2 level is set by long resonant inputs, which reach saturation only at "
                "energies far above the certified one).")]
-    if pulse_mm is not None and gain is not None and gain.certified:
+    if gain is not None and gain.certified:        # the truth runs only then
         share = np.sqrt(rt["energy_mm2_s"] / rt["design_pulse_energy_mm2_s"])
         lines.append(f"In design-pulse terms the certified energy is that pulse at "
                      f"{share:.3g} x its problem-file amplitude (energy is a worst-case "
