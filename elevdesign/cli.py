@@ -277,9 +277,11 @@ def _progress_bar(args: argparse.Namespace) -> Callable[[int, int, str], None]:
 def _run_montecarlo(args: argparse.Namespace, argv: Sequence[str], problem: Problem) -> int:
     """``elevdesign montecarlo``: the study folder is written chunk by chunk (so that a killed
     run can resume), then its report; ``run.json`` last."""
+    from .atomic_io import write_json_atomic
     from .montecarlo.study import montecarlo_study
+    from .report.html import HTML_REPORT, write_html_report
     from .report.montecarlo import write_montecarlo
-    from .run_output import utc_now, write_manifest
+    from .run_output import MANIFEST, manifest_record, utc_now
 
     if str(args.out).strip() == "" or Path(args.out).is_file():
         raise OutputDirError(f"--out {args.out!r}: give a folder name (not a file, not empty)")
@@ -290,9 +292,11 @@ def _run_montecarlo(args: argparse.Namespace, argv: Sequence[str], problem: Prob
                               command_line=["elevdesign", *argv], max_time_s=args.max_time)
     study = json.loads((Path(args.out) / "study.json").read_text())
     written = write_montecarlo(report, study["population"], args.out)
-    write_manifest(args.out, ["elevdesign", *argv], args.problem, args.overrides, started,
-                   time.perf_counter() - t0,
-                   [str(p.relative_to(Path(args.out))) for p in written] + ["study.json"])
+    files = [str(p.relative_to(Path(args.out))) for p in written] + ["study.json"]
+    manifest = manifest_record(["elevdesign", *argv], args.problem, args.overrides, started,
+                               time.perf_counter() - t0, [*files, HTML_REPORT])
+    write_html_report(args.out, manifest)           # the page first: run.json marks the end
+    write_json_atomic(Path(args.out) / MANIFEST, manifest)
     s = report.summary
     for e in s.exceedances:
         p = e.probability
@@ -313,8 +317,10 @@ def _write(stage: StagedOutput | None, writer: Callable[[Path], Sequence[Path]])
     """Write a command's files into its staged folder, swap it in, and list them."""
     if stage is None:
         return
+    from .report.html import write_html_report
+
     with stage:
-        paths = stage.commit(writer(stage.path))
+        paths = stage.commit(writer(stage.path), finish=write_html_report)
     for path in paths:
         print(f"wrote {path}")
 

@@ -17,7 +17,7 @@ import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
@@ -26,7 +26,7 @@ from .atomic_io import write_json_atomic
 from .errors import ElevdesignError
 
 __all__ = ["StagedOutput", "OutputDirError", "MANIFEST", "package_version", "file_sha256",
-           "write_manifest", "utc_now", "check_output_dir"]
+           "write_manifest", "manifest_record", "utc_now", "check_output_dir"]
 
 #: the manifest every output folder holds
 MANIFEST = "run.json"
@@ -104,6 +104,36 @@ def check_output_dir(out: str | os.PathLike[str]) -> Path:
     return target
 
 
+def manifest_record(argv: Sequence[str], problem_path: str | os.PathLike[str] | None,
+                    overrides: Sequence[str], started_utc: str, wall_time_s: float,
+                    files: Sequence[str]) -> dict:
+    """The run manifest (what ``run.json`` holds), finished now.
+
+    Parameters
+    ----------
+    argv : sequence of str
+        The command line.
+    problem_path : path-like or None
+        The problem file (hashed).
+    overrides : sequence of str
+        The ``--set`` arguments.
+    started_utc : str
+        Start time, ISO 8601 UTC.
+    wall_time_s : float
+        Duration of the run, s.
+    files : sequence of str
+        Files written, relative to the output folder.
+    """
+    path = None if problem_path is None else Path(problem_path)
+    return {"command": list(argv), "elevdesign_version": package_version(),
+                "python": sys.version.split()[0],
+                "problem_file": None if path is None else str(path),
+                "problem_sha256": None if path is None or not path.is_file() else file_sha256(path),
+                "overrides": list(overrides), "started_utc": started_utc,
+                "finished_utc": utc_now(), "wall_time_s": round(wall_time_s, 3),
+                "files": sorted(files)}
+
+
 def write_manifest(folder: str | os.PathLike[str], argv: Sequence[str],
                    problem_path: str | os.PathLike[str] | None, overrides: Sequence[str],
                    started_utc: str, wall_time_s: float, files: Sequence[str]) -> Path:
@@ -131,15 +161,8 @@ def write_manifest(folder: str | os.PathLike[str], argv: Sequence[str],
     pathlib.Path
         The manifest.
     """
-    path = None if problem_path is None else Path(problem_path)
-    manifest = {"command": list(argv), "elevdesign_version": package_version(),
-                "python": sys.version.split()[0],
-                "problem_file": None if path is None else str(path),
-                "problem_sha256": None if path is None or not path.is_file() else file_sha256(path),
-                "overrides": list(overrides), "started_utc": started_utc,
-                "finished_utc": utc_now(), "wall_time_s": round(wall_time_s, 3),
-                "files": sorted(files)}
-    return write_json_atomic(Path(folder) / MANIFEST, manifest)
+    return write_json_atomic(Path(folder) / MANIFEST, manifest_record(
+        argv, problem_path, overrides, started_utc, wall_time_s, files))
 
 
 class StagedOutput:
@@ -192,18 +215,29 @@ class StagedOutput:
         assert self.path is not None
         return self.target / Path(path).relative_to(self.path)
 
-    def commit(self, written: Sequence[str | os.PathLike[str]]) -> list[Path]:
-        """Write the manifest and swap the staged folder in; return the final paths.
+    def commit(self, written: Sequence[str | os.PathLike[str]],
+               finish: Callable[[Path, dict], Path] | None = None) -> list[Path]:
+        """Write the manifest (and, if given, ``finish``'s file) and swap the staged folder
+        in; return the final paths.
 
         Parameters
         ----------
         written : sequence of path-like
             The files the command wrote into :attr:`path`.
+        finish : callable, optional
+            ``finish(folder, manifest) -> path``: one more file made from the finished
+            folder and its manifest (the HTML report), written before the swap; the
+            manifest lists it.
         """
         assert self.path is not None
         files = sorted(str(Path(p).relative_to(self.path)) for p in written)
-        write_manifest(self.path, self.argv, self.problem_path, self.overrides, self.started,
-                       time.perf_counter() - self._t0, files)
+        manifest = manifest_record(self.argv, self.problem_path, self.overrides, self.started,
+                                   time.perf_counter() - self._t0, files)
+        if finish is not None:
+            extra = str(Path(finish(self.path, manifest)).relative_to(self.path))
+            files = sorted({*files, extra})
+            manifest["files"] = files
+        write_json_atomic(self.path / MANIFEST, manifest)
         check_output_dir(self.target)        # still ours to replace (nothing moved in since)
         old = None
         if self.target.exists():

@@ -15,6 +15,7 @@ from elevdesign.cli import main
 from elevdesign.control.factory import actuator_model
 from elevdesign.model.descriptor import check_against_plant, load_descriptor
 
+from .browser import check_report_page, table_row
 from .conftest import PAPER
 
 
@@ -143,6 +144,10 @@ def test_robust_gain_no_worse_than_pd_and_cli(paper, tmp_path, capsys):
     text = (tmp_path / "CERTIFICATE.md").read_text()
     assert "Worst vertex" in text and "tightness" in text
     assert "CERTIFIED" in capsys.readouterr().out
+    reading = check_report_page(tmp_path, expect_live={"certificate.png"})
+    truth = data["truth_check"]["hinf"]
+    row = table_row(reading, "H-infinity [mm/mm]")
+    assert row[1] == f"{truth['bound']:.5g}" and row[2] == f"{truth['worst_true']:.5g}"
 
 
 def test_body_fixed_state_feedback_reproduces_the_pd_in_the_simulator(paper, descriptor):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -19,6 +21,7 @@ from elevdesign.sim.simulator import input_array
 from elevdesign.studies.compare import CONTROLLERS, run_comparison
 from elevdesign.studies.ride_protocol import RideProtocol
 
+from .browser import check_report_page, table_row
 from .conftest import PAPER
 
 PAPER_PROBLEM = load_problem(PAPER)
@@ -133,6 +136,18 @@ def test_comparison_reports_timing_force_and_files(short_comparison, tmp_path):
     # on the car's real sensors the report says which laws run on the filter's estimate
     assert "**Sensing:** the car's sensors" in text
     assert "| PD + compensation (paper), on the filter's estimate |" in text
+    # the page (a library call writes it from the folder, as the command does)
+    from elevdesign.report.html import write_html_report
+
+    write_html_report(tmp_path)
+    reading = check_report_page(tmp_path, expect_live={"traces_pulse_xy_shoe4.png",
+                                                       "floor_acc_ride_10.png"})
+    data = json.loads((tmp_path / "comparison.json").read_text())
+    for r in data["robustness"]:
+        if r["cases"]:
+            row = table_row(reading, cmp.labels.get(r["controller"], r["controller"]))
+            assert row[1].startswith(f"{r['stable_cases']} of {r['cases']}")
+            assert row[2] == f"{r['worst_spectral_radius']:.6f}"
     assert cmp.labels["mpc_kf"] == CONTROLLERS["mpc_kf"]          # reads the sensors itself
     rob = {r.controller: r for r in cmp.robustness}
     assert rob["lqr"].stable and rob["lqr"].cases == 21 * 5
@@ -307,3 +322,26 @@ def test_a_file_without_the_default_scenarios_loads_and_compare_names_the_field(
     with pytest.raises(ProblemError, match=r"mine\.toml: field 'design\.ride_scenario'.*"
                                            r"its ride scenarios: none"):
         run_comparison(problem)
+
+
+def test_the_robust_lmi_gain_runs_the_ride_protocol_one_load_at_a_time(paper, monkeypatch):
+    # The ride protocol runs each load on its own (the sensors' noise streams per load), so a
+    # law holding one gain per run must be mapped for each load's runs: compare's ride job
+    # used to hand the gains of every load x realisation to a one-load batch and stop with
+    # "15 per-run gains for 5 runs". The law here is the PD written as the same body-fixed
+    # state feedback (the synthesis, a minute of SDPs, is not the point).
+    from elevdesign.certify.robust_loop import controller_for
+    from elevdesign.studies import compare as cmp_mod
+
+    def pd_law(problem, act, say):
+        from elevdesign.model.descriptor import load_descriptor
+        desc = load_descriptor(problem, act)
+        return controller_for(problem, "pd", desc), desc
+
+    monkeypatch.setattr(cmp_mod, "_robust_lmi_law", pd_law)
+    protocol = RideProtocol(duration_s=1.0, realisations=2)
+    _, _, both, _ = cmp_mod._ride_job((paper, "robust_lmi", "ride_10", protocol, [0.0, 1600.0]))
+    _, _, alone, _ = cmp_mod._ride_job((paper, "robust_lmi", "ride_10", protocol, [1600.0]))
+    assert both.outputs.shape[:2] == (2, 2) and np.all(np.isfinite(both.outputs))
+    # the full car's runs are the same whether or not the empty car ran first
+    np.testing.assert_allclose(both.outputs[1], alone.outputs[0], rtol=0, atol=1e-12)

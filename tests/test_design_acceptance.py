@@ -14,6 +14,7 @@ import pytest
 
 from elevdesign.cli import main
 
+from .browser import check_report_page, table_row
 from .conftest import PAPER
 
 REDUCED = ["--set", "design.loads=2", "--set", "design.multistart=1",
@@ -26,6 +27,15 @@ def design_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("design")
     status = main(["design", str(PAPER), "--out", str(out), "--passive-only", *REDUCED])
     return status, out, json.loads((out / "spec.json").read_text())
+
+
+def test_design_report_page_renders_in_chromium_with_the_specs_numbers(design_run):
+    _, out, spec = design_run
+    reading = check_report_page(out, expect_live={"objective_vs_load.png"})
+    rob = spec["designs"]["robust_passive"]["values"]
+    for name, unit in (("ke_x", "N/m"), ("ke_y", "N/m"), ("ce_x", "N s/m"), ("ce_y", "N s/m")):
+        assert table_row(reading, f"{name} [{unit}]")[1] == f"{rob[name]:.4g}"
+    assert "report.html" in json.loads((out / "run.json").read_text())["files"]
 
 
 def test_design_writes_spec_and_succeeds(design_run):

@@ -13,6 +13,7 @@ from elevdesign.cli import main
 from elevdesign.problem.bundled import bundled_problem_path
 from elevdesign.studies.paper_reference import PAPER_TABLE2
 
+from .browser import check_report_page, table_row
 from .conftest import PAPER
 
 
@@ -103,3 +104,12 @@ def test_reproduce_end_to_end(tmp_path, capsys):
     assert ideal["x"]["iae_change_pct"] < real["x"]["iae_change_pct"] < 0
     assert "The same with ideal sensors" in text and "**Sensing**" in text
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    # the page: every figure drawn (the time traces and the sweeps interactive), Table 2's
+    # numbers as report.json has them
+    reading = check_report_page(out, expect_live={"fig04_pulse_x.png", "fig13_far_shoe.png",
+                                                  "fig07_passive_stiffness.png",
+                                                  "fig14_ride_floor_acceleration.png"})
+    q = real["x"]
+    row = table_row(reading, "x [m; IAE m s]")
+    assert row[4] == f"{q['passive_max']:.4f} / {q['passive_iae']:.4f}"
+    assert row[5] == f"{q['active_max']:.4f} / {q['active_iae']:.4f}"

@@ -4,6 +4,7 @@ scheduler with two workers), the statistics' coverage, the physics of the popula
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -29,6 +30,7 @@ from elevdesign.montecarlo.statistics import (
 from elevdesign.montecarlo.store import StudyMismatchError
 from elevdesign.sim.excitation import ride_realisations
 
+from .browser import check_report_page, table_row
 from .conftest import PAPER, process_group_ends
 
 #: a small, fast study: 6 s rides (every sample still a full, exact ride of that length)
@@ -275,10 +277,15 @@ def test_montecarlo_command_writes_its_report(tmp_path, capsys):
             "a95_distribution.png", "tornado.png", "chunks"} <= names
     report = (out / "REPORT.md").read_text()
     assert "controller **pd**" in report and "Wilson" in report
-    import json
     summary = json.loads((out / "summary.json").read_text())
     assert summary["summary"]["n_samples"] == 6
     assert "A95 above 10 mg in x or y" in capsys.readouterr().out
+    reading = check_report_page(out)
+    for e in summary["summary"]["exceedances"]:
+        row = table_row(reading, e["event"])
+        assert row[1] == f"{e['count']} / {e['n']}"
+        assert row[2] == f"{e['probability']['value']:.2%}"
+    assert "report.html" in json.loads((out / "run.json").read_text())["files"]
     # a second run into the same folder without --resume is refused with the reason (exit 2)
     rc = main(["montecarlo", str(PAPER), "--samples", "6", "--out", str(out), "--workers", "0",
                "--quiet", *_sets(SMALL)])

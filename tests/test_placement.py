@@ -11,10 +11,12 @@ import pytest
 from elevdesign import build_plant, load_problem
 from elevdesign.control.factory import actuator_model, comfort_cost, mpc_controller
 from elevdesign.errors import ProblemError
+from elevdesign.report.html import write_html_report
 from elevdesign.report.placement import write_placement
 from elevdesign.studies.placement import placement_actuator, run_placement
 from elevdesign.studies.ride_protocol import RideProtocol, run_rides
 
+from .browser import check_report_page
 from .conftest import PAPER
 
 SHORT = RideProtocol(duration_s=2.0, realisations=2)
@@ -92,6 +94,8 @@ def test_placement_files_and_a_short_protocol_is_labelled(study, tmp_path):
     assert data["full_length"] is False and len(data["runs"]) == 3
     text = (tmp_path / "REPORT.md").read_text()
     assert "SHORT PROTOCOL" in text and "| top | 1, 3 | 0 |" in text
+    write_html_report(tmp_path)
+    check_report_page(tmp_path, expect_live={"placement_a95.png"})
 
 
 def test_an_unknown_placement_is_refused_with_the_field():

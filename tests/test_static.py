@@ -3,6 +3,8 @@ independent linear solve of the rigid car on its eight spring chains."""
 
 from __future__ import annotations
 
+import json
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -16,6 +18,7 @@ from elevdesign.model.load_model import mass_properties
 from elevdesign.sim.excitation import excitation_for
 from elevdesign.units import G_M_S2
 
+from .browser import check_report_page, table_row
 from .conftest import PAPER
 
 BODY = slice(0, 5)          # x, y, yaw, pitch, tilt
@@ -162,6 +165,12 @@ def test_static_report_covers_every_case_and_load(capsys, tmp_path):
     out = capsys.readouterr().out
     assert "sill_loading" in out and (tmp_path / "static.json").exists()
     assert (tmp_path / "STATIC.md").read_text().count("|") > 20
+    reading = check_report_page(tmp_path)
+    data = json.loads((tmp_path / "static.json").read_text())
+    worst = max((r for r in data["results"] if r["case"] == "sill_loading"),
+                key=lambda r: r["max_stroke_m"])
+    row = table_row(reading, "sill_loading")
+    assert row[2] == f"{worst['load_kg']:.0f}" and row[3] == f"{1e3 * worst['max_stroke_m']:.2f}"
 
 
 def test_a_static_case_is_not_an_excitation_and_must_lie_on_the_floor():

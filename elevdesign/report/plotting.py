@@ -24,6 +24,7 @@ from ..model.signals import signal
 from ..sim.results import SimulationResult
 from ..studies.sweeps import SweepResult
 from ..units import MG_M_S2
+from .interactive import embed_in_png, figure_to_plotly
 
 __all__ = ["Trace", "plot_six_panel", "plot_sweep", "plot_floor_acceleration",
            "plot_objective_vs_load", "plot_controller_traces", "plot_cost_ratios",
@@ -62,11 +63,18 @@ def finish_figure(fig: plt.Figure, path: str | os.PathLike[str], title: str = ""
 
 
 def save_figure(fig: plt.Figure, path: str | os.PathLike[str], dpi: int = 120) -> None:
-    """Render ``fig`` to PNG and write it atomically; the figure is closed."""
+    """Render ``fig`` to PNG and write it atomically; the figure is closed.
+
+    A figure of lines (time traces, sweeps) also carries its interactive Plotly form inside
+    the PNG (:func:`~elevdesign.report.interactive.embed_in_png`), which the HTML report
+    draws instead of the image.
+    """
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    interactive = figure_to_plotly(fig)
     plt.close(fig)
-    write_bytes_atomic(path, buf.getvalue())
+    png = buf.getvalue()
+    write_bytes_atomic(path, png if interactive is None else embed_in_png(png, interactive))
 
 
 def plot_six_panel(traces: Sequence[Trace], path: str | os.PathLike[str],

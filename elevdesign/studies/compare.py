@@ -341,12 +341,11 @@ def _ride_row(rows: Sequence[ComparisonRow], bounds: Sequence[tuple[float, float
     return dataclasses.replace(first, **(mean | fixed))
 
 
-def _robust_lmi(problem: Problem, act: Any, plants: list[Plant], n_scenarios: int,
-                say: Callable[[str], None]) -> Any:
+def _robust_lmi_law(problem: Problem, act: Any, say: Callable[[str], None]) -> tuple[Any, Any]:
     """The robust state feedback of ``elevdesign certify --controller robust`` (synthesised
-    over the envelope from the PD, displacement channel), in each run's coordinates."""
+    over the envelope from the PD, displacement channel) and its load descriptor."""
     from ..certify.robust_gain import synthesize_robust_gain
-    from ..certify.robust_loop import controller_for, simulator_controller
+    from ..certify.robust_loop import controller_for
     from ..model.descriptor import load_descriptor
     from ..sim.excitation import pulse_energy_mm2_s
 
@@ -354,7 +353,17 @@ def _robust_lmi(problem: Problem, act: Any, plants: list[Plant], n_scenarios: in
     desc = load_descriptor(problem, act)
     res = synthesize_robust_gain(desc, controller_for(problem, "pd", desc), "displacement",
                                  act.force_limit_N, pulse_energy_mm2_s(problem))
-    return simulator_controller(res.controller, desc, plants, act, n_scenarios,
+    return res.controller, desc
+
+
+def _robust_lmi(problem: Problem, act: Any, plants: list[Plant], n_scenarios: int,
+                say: Callable[[str], None], law: tuple[Any, Any] | None = None) -> Any:
+    """The robust LMI gain (``law``, default synthesised here) in each run's coordinates:
+    runs of ``plants`` x ``n_scenarios``, case-major."""
+    from ..certify.robust_loop import simulator_controller
+
+    gain, desc = law or _robust_lmi_law(problem, act, say)
+    return simulator_controller(gain, desc, plants, act, n_scenarios,
                                 problem.actuator.sample_time_s)
 
 
@@ -413,9 +422,17 @@ def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float]
     plants = [build_plant(problem, load, actuators=act.locations) for load in loads]
     model = build_plant(problem, problem.load.nominal_kg, actuators=act.locations)
     delay = (problem.car.a_m + problem.car.b_m) / problem.scenarios[ride].speed_m_s
-    controller = _build_controller(problem, key, model, plants, protocol.realisations,
-                                   delay if key == "mpc_kf_preview" else None,
-                                   lambda _m: None)
+    if key == "robust_lmi":      # one gain per run: mapped for each load's runs in turn
+        law = _robust_lmi_law(problem, act, lambda _m: None)
+
+        def controller(plant: Plant) -> Any:
+            return with_sensors(problem, _robust_lmi(problem, act, [plant],
+                                                     protocol.realisations, lambda _m: None,
+                                                     law), model)
+    else:
+        controller = _build_controller(problem, key, model, plants, protocol.realisations,
+                                       delay if key == "mpc_kf_preview" else None,
+                                       lambda _m: None)
     result, _ = run_rides(problem, controller, ride, label=key, loads_kg=loads,
                           protocol=protocol, plants=plants, outputs=_outputs(act.force_names),
                           actuator=act)

@@ -16,7 +16,7 @@ controller, car and ride give the same figure in every command.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -240,8 +240,8 @@ def ride_statistics(result: SimulationResult, controller: str, scenario: str,
     return out
 
 
-def run_rides(problem: Problem, controller: Controller, scenario: str, *,
-              label: str, loads_kg: Sequence[float] | None = None,
+def run_rides(problem: Problem, controller: Controller | Callable[[Plant], Controller],
+              scenario: str, *, label: str, loads_kg: Sequence[float] | None = None,
               protocol: RideProtocol | None = None, plants: Sequence[Plant] | None = None,
               costs: Mapping[str, ControlCost] | None = None,
               outputs: Sequence[str] = RIDE_OUTPUTS, sensors: Any = None,
@@ -252,8 +252,11 @@ def run_rides(problem: Problem, controller: Controller, scenario: str, *,
     ----------
     problem : Problem
         The study (actuator, sensors, the ride).
-    controller : Controller
-        Drives the problem's actuator (a passive car: a zero-force controller).
+    controller : Controller or callable
+        Drives the problem's actuator (a passive car: a zero-force controller); or a function
+        of the car at one load returning the controller of that load's runs (a law written in
+        each run's own coordinates, such as the robust LMI gain: the loads run one at a
+        time, so a controller holding one gain per run of *every* load cannot be used).
     scenario : str
         A ride scenario of the file.
     label : str
@@ -294,7 +297,10 @@ def run_rides(problem: Problem, controller: Controller, scenario: str, *,
     # whatever else is run beside it, so every command gives the same figure for the same
     # controller, car and ride (noise is drawn per run of a batch)
     sensors = sensor_model(problem) if sensors is None else sensors
-    result = stack_results([[simulate_closed_loop([plant], excitations, controller, actuator=act,
+    per_load = controller if not hasattr(controller, "step") else None
+    result = stack_results([[simulate_closed_loop([plant], excitations,
+                                                  controller if per_load is None
+                                                  else per_load(plant), actuator=act,
                                                   sensors=sensors, outputs=wanted)]
                             for plant in plants])
     stats = ride_statistics(result, label, scenario, loads, protocol.seeds(problem, scenario),
