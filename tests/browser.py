@@ -199,10 +199,14 @@ HOVER_AND_ZOOM_JS = """async () => {
 }"""
 
 
-def table_row(reading: PageReading, first_cell: str) -> list[str]:
-    """The first row of the page's report tables whose first cell is ``first_cell``."""
+def table_row(reading: PageReading, first_cell: str, header: str | None = None) -> list[str]:
+    """The first row of the page's report tables whose first cell is ``first_cell`` (only in
+    tables with a column named ``header``, if given)."""
     for table in reading.tables:
+        if header is not None and (not table or header not in table[0]):
+            continue
         for row in table:
             if row and row[0] == first_cell:
                 return row
-    raise AssertionError(f"no table row starts with {first_cell!r}")
+    raise AssertionError(f"no table row starts with {first_cell!r}"
+                         + (f" in a table with a column {header!r}" if header else ""))

@@ -145,7 +145,8 @@ def test_comparison_reports_timing_force_and_files(short_comparison, tmp_path):
     data = json.loads((tmp_path / "comparison.json").read_text())
     for r in data["robustness"]:
         if r["cases"]:
-            row = table_row(reading, cmp.labels.get(r["controller"], r["controller"]))
+            row = table_row(reading, cmp.labels.get(r["controller"], r["controller"]),
+                            header="worst spectral radius")
             assert row[1].startswith(f"{r['stable_cases']} of {r['cases']}")
             assert row[2] == f"{r['worst_spectral_radius']:.6f}"
     assert cmp.labels["mpc_kf"] == CONTROLLERS["mpc_kf"]          # reads the sensors itself
@@ -331,6 +332,7 @@ def test_the_robust_lmi_gain_runs_the_ride_protocol_one_load_at_a_time(paper, mo
     # "15 per-run gains for 5 runs". The law here is the PD written as the same body-fixed
     # state feedback (the synthesis, a minute of SDPs, is not the point).
     from elevdesign.certify.robust_loop import controller_for
+    from elevdesign.control.factory import actuator_model
     from elevdesign.studies import compare as cmp_mod
 
     def pd_law(problem, act, say):
@@ -340,8 +342,10 @@ def test_the_robust_lmi_gain_runs_the_ride_protocol_one_load_at_a_time(paper, mo
 
     monkeypatch.setattr(cmp_mod, "_robust_lmi_law", pd_law)
     protocol = RideProtocol(duration_s=1.0, realisations=2)
-    _, _, both, _ = cmp_mod._ride_job((paper, "robust_lmi", "ride_10", protocol, [0.0, 1600.0]))
-    _, _, alone, _ = cmp_mod._ride_job((paper, "robust_lmi", "ride_10", protocol, [1600.0]))
+    _, _, both, _ = cmp_mod._ride_job((paper, "robust_lmi", "ride_10", protocol, [0.0, 1600.0],
+                                       None))
+    law = pd_law(paper, actuator_model(paper), None)     # as run_comparison passes it
+    _, _, alone, _ = cmp_mod._ride_job((paper, "robust_lmi", "ride_10", protocol, [1600.0], law))
     assert both.outputs.shape[:2] == (2, 2) and np.all(np.isfinite(both.outputs))
     # the full car's runs are the same whether or not the empty car ran first
     np.testing.assert_allclose(both.outputs[1], alone.outputs[0], rtol=0, atol=1e-12)

@@ -103,22 +103,31 @@ def _captions(tokens: list[Token]) -> dict[str, str]:
     return captions
 
 
+def _own_title(interactive: dict | None) -> str:
+    """A chart's own title (the figure's, else its first panel's), for a figure the report
+    gives no caption."""
+    if interactive is None:
+        return ""
+    texts = [a.get("text", "") for a in interactive["layout"].get("annotations", [])]
+    return texts[0].replace("<br>", " ") if texts else ""
+
+
 def _figure_html(fig: _Figure, index: int) -> str:
-    caption = html.escape(fig.caption or fig.name)
+    caption = html.escape(fig.caption)
     name = html.escape(fig.name)
     if fig.interactive is not None:
         spec = json.dumps(fig.interactive, separators=(",", ":"), allow_nan=False)
         spec = spec.replace("</", "<\\/")
         body = (f'<div class="plot" id="plot-{index}" data-spec="spec-{index}" '
-                f'data-name="{name}" role="img" aria-label="{caption}"></div>\n'
+                f'data-name="{name}" role="img" aria-label="{caption or name}"></div>\n'
                 f'<script type="application/json" id="spec-{index}">{spec}</script>')
         kind = "interactive: drag to zoom, double-click to reset, hover for values"
     else:
         data = base64.b64encode(fig.png).decode("ascii")
-        body = f'<img src="data:image/png;base64,{data}" alt="{caption}">'
+        body = f'<img src="data:image/png;base64,{data}" alt="{caption or name}">'
         kind = "static image"
     return (f'<figure id="{fig.anchor}" class="{"live" if fig.interactive else "static"}">'
-            f'\n{body}\n<figcaption><code>{name}</code>: {caption} '
+            f'\n{body}\n<figcaption><code>{name}</code>{": " + caption if caption else ""} '
             f'<span class="kind">({kind})</span></figcaption>\n</figure>\n')
 
 
@@ -239,8 +248,10 @@ def render_html_report(folder: str | os.PathLike[str], manifest: dict | None = N
     figures: dict[str, _Figure] = {}
     for png in sorted(folder.glob("*.png")):
         data = png.read_bytes()
+        interactive = read_from_png(data)
         figures[png.name] = _Figure(png.name, _slug("figure " + png.stem, taken),
-                                    captions.get(png.name, ""), read_from_png(data), data)
+                                    captions.get(png.name) or _own_title(interactive),
+                                    interactive, data)
     title, toc = source.stem, []
     for k, tok in enumerate(tokens):
         if tok.type == "heading_open":

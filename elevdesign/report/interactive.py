@@ -25,6 +25,7 @@ from __future__ import annotations
 import base64
 import json
 import struct
+import textwrap
 import zlib
 from itertools import pairwise
 from typing import Any
@@ -49,6 +50,8 @@ MIN_POINTS_PER_LINE = 400
 _TYPED_ARRAY_FROM = 64
 #: the PNG text chunk holding the figure
 PNG_KEYWORD = "elevdesign:plotly"
+#: a figure title's line is wrapped beyond this many characters
+_TITLE_CHARS = 120
 #: screen pixels per inch of the page (CSS)
 _PX_PER_INCH = 96.0
 _PX_PER_PT = _PX_PER_INCH / 72.0
@@ -215,7 +218,7 @@ def _axis(ax: Axes, which: str, domain: tuple[float, float], anchor: str, label:
         "domain": [round(domain[0], 4), round(domain[1], 4)], "anchor": anchor,
         "type": "log" if log else "linear",
         "range": [float(np.log10(lo)), float(np.log10(hi))] if log else [float(lo), float(hi)],
-        "title": {"text": label, "font": {"size": 12}, "standoff": 4},
+        "title": {"text": label, "font": {"size": 11}, "standoff": 4},
         "showgrid": True, "gridcolor": "rgba(0,0,0,0.12)", "zeroline": False,
         "linecolor": "black", "mirror": True, "ticks": "outside", "automargin": False,
         "exponentformat": "power" if log else "B",
@@ -263,8 +266,10 @@ def figure_to_plotly(fig: Figure) -> dict | None:
         "meta": {"aspect": round(float(width_in / height_in), 4)},
     }
     title = fig.get_suptitle()
-    if title:
-        layout["annotations"].append({"text": title.replace("\n", "<br>"), "xref": "paper",
+    if title:        # long lines wrapped: a page is narrower than matplotlib's tight canvas
+        title = "<br>".join(textwrap.fill(line, _TITLE_CHARS).replace("\n", "<br>")
+                            for line in title.split("\n"))
+        layout["annotations"].append({"text": title, "xref": "paper",
                                       "yref": "paper", "x": 0.5, "y": 1.0, "xanchor": "center",
                                       "yanchor": "top", "showarrow": False,
                                       "font": {"size": 13}})

@@ -385,12 +385,14 @@ def _bound_job(args: tuple) -> ClairvoyantBound:
 
 def _build_controller(problem: Problem, key: str, model: Plant, plants: list[Plant],
                       n_scenarios: int, preview_delay_s: float | None,
-                      say: Callable[[str], None]) -> Any:
+                      say: Callable[[str], None], robust_law: tuple[Any, Any] | None = None
+                      ) -> Any:
     """The controller ``key`` of the comparison, built at the nominal-load ``model``, on the
-    problem's sensors (:func:`~elevdesign.control.factory.with_sensors`)."""
+    problem's sensors (:func:`~elevdesign.control.factory.with_sensors`); ``robust_law``:
+    the robust LMI gain if already synthesised."""
     if key == "robust_lmi":
         return with_sensors(problem, _robust_lmi(problem, actuator_model(problem), plants,
-                                                 n_scenarios, say), model)
+                                                 n_scenarios, say, robust_law), model)
     builders: dict[str, Callable[[], Any]] = {
         "passive": lambda: passive_controller(problem),
         "pd": lambda: pd_controller(problem),
@@ -416,14 +418,16 @@ def _build_controller(problem: Problem, key: str, model: Plant, plants: list[Pla
 
 
 def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float] | None]:
-    """One controller over the ride protocol (every load x realisation): in a worker."""
-    problem, key, ride, protocol, loads = args
+    """One controller over the ride protocol (every load x realisation): in a worker.
+    ``args``: problem, controller key, ride, protocol, loads, and the robust LMI gain already
+    synthesised (or None: synthesised here)."""
+    problem, key, ride, protocol, loads, robust_law = args
     act = actuator_model(problem)
     plants = [build_plant(problem, load, actuators=act.locations) for load in loads]
     model = build_plant(problem, problem.load.nominal_kg, actuators=act.locations)
     delay = (problem.car.a_m + problem.car.b_m) / problem.scenarios[ride].speed_m_s
     if key == "robust_lmi":      # one gain per run: mapped for each load's runs in turn
-        law = _robust_lmi_law(problem, act, lambda _m: None)
+        law = robust_law or _robust_lmi_law(problem, act, lambda _m: None)
 
         def controller(plant: Plant) -> Any:
             return with_sensors(problem, _robust_lmi(problem, act, [plant],
@@ -499,9 +503,8 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     every_run = excitations + [e for r in rides for e in realisations[r]]
     bound_jobs = [(k, c, exc) for k in range(2) for c in range(len(loads)) for exc in every_run]
     bound_args = [(plants[c], act, exc, costs[k], dt_ctrl) for k, c, exc in bound_jobs]
-    ride_args = [(problem, key, ride, protocol, loads) for ride in rides for key in keys]
-    say(f"{len(bound_jobs)} clairvoyant bounds and {len(ride_args)} ride-protocol runs "
-        f"({protocol.describe()}, {len(loads)} loads) on {workers} processes")
+    say(f"{len(bound_jobs)} clairvoyant bounds and {len(rides) * len(keys)} ride-protocol "
+        f"runs ({protocol.describe()}, {len(loads)} loads) on {workers} processes")
     results: dict[str, SimulationResult] = {}
     timing: dict[str, dict[str, float]] = {}
     built: dict[str, Any] = {}
@@ -509,13 +512,22 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
         pool = stack.enter_context(worker_pool(workers)) if workers > 1 else None
         if pool is not None:
             bound_async = [pool.apply_async(_bound_job, (a,)) for a in bound_args]
+        # the robust LMI gain once (a minute of SDPs), here while the workers solve bounds;
+        # the short runs and the ride job take it from here
+        robust_law = (_robust_lmi_law(problem, act, say) if "robust_lmi" in keys
+                      and (rides or short) else None)
+        ride_args = [(problem, key, ride, protocol, loads,
+                      robust_law if key == "robust_lmi" else None)
+                     for ride in rides for key in keys]
+        if pool is not None:
             ride_async = [pool.apply_async(_ride_job, (a,)) for a in ride_args]
         # the short runs here, while the workers solve and ride
         for key in keys if short else ():
             if key == "mpc_kf_preview":
                 continue                  # preview only means something on a run along rails
             say(f"{CONTROLLERS[key]}: {len(plants) * len(excitations)} short runs")
-            ctrl = _build_controller(problem, key, model, plants, len(excitations), None, say)
+            ctrl = _build_controller(problem, key, model, plants, len(excitations), None, say,
+                                     robust_law)
             built[key] = ctrl
             results[key] = simulate_closed_loop(plants, excitations, ctrl, actuator=act,
                                                 sensors=sensors, outputs=outputs)
