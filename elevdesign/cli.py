@@ -279,7 +279,7 @@ def _run_montecarlo(args: argparse.Namespace, argv: Sequence[str], problem: Prob
     run can resume), then its report; ``run.json`` last."""
     from .atomic_io import write_json_atomic
     from .montecarlo.study import montecarlo_study
-    from .report.html import HTML_REPORT, write_html_report
+    from .report.html import HTML_REPORT
     from .report.montecarlo import write_montecarlo
     from .run_output import MANIFEST, manifest_record, utc_now
 
@@ -295,7 +295,8 @@ def _run_montecarlo(args: argparse.Namespace, argv: Sequence[str], problem: Prob
     files = [str(p.relative_to(Path(args.out))) for p in written] + ["study.json"]
     manifest = manifest_record(["elevdesign", *argv], args.problem, args.overrides, started,
                                time.perf_counter() - t0, [*files, HTML_REPORT])
-    write_html_report(args.out, manifest)           # the page first: run.json marks the end
+    if _html_page(Path(args.out), manifest) is None:   # the page first: run.json marks the end
+        manifest["files"] = sorted(files)
     write_json_atomic(Path(args.out) / MANIFEST, manifest)
     s = report.summary
     for e in s.exceedances:
@@ -313,14 +314,26 @@ def _run_montecarlo(args: argparse.Namespace, argv: Sequence[str], problem: Prob
     return 0
 
 
+def _html_page(folder: Path, manifest: dict) -> Path | None:
+    """``report.html`` of a finished folder; a failure to make it costs the page only (the
+    job's results are still written), said on stderr."""
+    from .report.html import write_html_report
+
+    try:
+        return write_html_report(folder, manifest)
+    except Exception as exc:            # the results matter more than the page
+        print(f"elevdesign: warning: report.html not written ({type(exc).__name__}: {exc}); "
+              "the other files are complete; run elevdesign.report.html.write_html_report on "
+              "the folder to retry", file=sys.stderr)
+        return None
+
+
 def _write(stage: StagedOutput | None, writer: Callable[[Path], Sequence[Path]]) -> None:
     """Write a command's files into its staged folder, swap it in, and list them."""
     if stage is None:
         return
-    from .report.html import write_html_report
-
     with stage:
-        paths = stage.commit(writer(stage.path), finish=write_html_report)
+        paths = stage.commit(writer(stage.path), finish=_html_page)
     for path in paths:
         print(f"wrote {path}")
 

@@ -216,7 +216,7 @@ class StagedOutput:
         return self.target / Path(path).relative_to(self.path)
 
     def commit(self, written: Sequence[str | os.PathLike[str]],
-               finish: Callable[[Path, dict], Path] | None = None) -> list[Path]:
+               finish: Callable[[Path, dict], Path | None] | None = None) -> list[Path]:
         """Write the manifest (and, if given, ``finish``'s file) and swap the staged folder
         in; return the final paths.
 
@@ -225,17 +225,17 @@ class StagedOutput:
         written : sequence of path-like
             The files the command wrote into :attr:`path`.
         finish : callable, optional
-            ``finish(folder, manifest) -> path``: one more file made from the finished
-            folder and its manifest (the HTML report), written before the swap; the
-            manifest lists it.
+            ``finish(folder, manifest) -> path or None``: one more file made from the
+            finished folder and its manifest (the HTML report), written before the swap; the
+            manifest lists it (None: no file was made).
         """
         assert self.path is not None
         files = sorted(str(Path(p).relative_to(self.path)) for p in written)
         manifest = manifest_record(self.argv, self.problem_path, self.overrides, self.started,
                                    time.perf_counter() - self._t0, files)
-        if finish is not None:
-            extra = str(Path(finish(self.path, manifest)).relative_to(self.path))
-            files = sorted({*files, extra})
+        made = None if finish is None else finish(self.path, manifest)
+        if made is not None:
+            files = sorted({*files, str(Path(made).relative_to(self.path))})
             manifest["files"] = files
         write_json_atomic(self.path / MANIFEST, manifest)
         check_output_dir(self.target)        # still ours to replace (nothing moved in since)

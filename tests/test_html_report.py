@@ -227,3 +227,19 @@ def test_a_library_folder_without_manifest_still_gets_a_page(tmp_path):
     path = write_html_report(_folder(tmp_path))
     text = path.read_text()
     assert "No <code>run.json</code> in this folder" in text
+
+
+def test_a_page_that_cannot_be_made_costs_the_page_only(tmp_path, monkeypatch, capsys):
+    import elevdesign.report.html as html_mod
+
+    def broken(folder, manifest=None):
+        raise RuntimeError("no template")
+
+    monkeypatch.setattr(html_mod, "write_html_report", broken)
+    out = tmp_path / "run"
+    assert main(["simulate", str(PAPER), "--scenario", "pulse_y", "--out", str(out),
+                 "--set", "simulation.duration_s=2"]) == 0
+    assert "report.html not written (RuntimeError: no template)" in capsys.readouterr().err
+    manifest = json.loads((out / "run.json").read_text())
+    assert "report.html" not in manifest["files"] and not (out / "report.html").exists()
+    assert {"REPORT.md", "metrics.json", "response.png", "timeseries.csv"} <= set(manifest["files"])
