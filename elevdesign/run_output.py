@@ -126,12 +126,12 @@ def manifest_record(argv: Sequence[str], problem_path: str | os.PathLike[str] | 
     """
     path = None if problem_path is None else Path(problem_path)
     return {"command": list(argv), "elevdesign_version": package_version(),
-                "python": sys.version.split()[0],
-                "problem_file": None if path is None else str(path),
-                "problem_sha256": None if path is None or not path.is_file() else file_sha256(path),
-                "overrides": list(overrides), "started_utc": started_utc,
-                "finished_utc": utc_now(), "wall_time_s": round(wall_time_s, 3),
-                "files": sorted(files)}
+            "python": sys.version.split()[0],
+            "problem_file": None if path is None else str(path),
+            "problem_sha256": None if path is None or not path.is_file() else file_sha256(path),
+            "overrides": list(overrides), "started_utc": started_utc,
+            "finished_utc": utc_now(), "wall_time_s": round(wall_time_s, 3),
+            "files": sorted(files)}
 
 
 def write_manifest(folder: str | os.PathLike[str], argv: Sequence[str],

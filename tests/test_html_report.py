@@ -243,3 +243,17 @@ def test_a_page_that_cannot_be_made_costs_the_page_only(tmp_path, monkeypatch, c
     manifest = json.loads((out / "run.json").read_text())
     assert "report.html" not in manifest["files"] and not (out / "report.html").exists()
     assert {"REPORT.md", "metrics.json", "response.png", "timeseries.csv"} <= set(manifest["files"])
+
+
+def test_a_figure_the_converter_cannot_read_is_still_written_as_its_image(tmp_path, monkeypatch):
+    import elevdesign.report.plotting as plotting
+
+    def broken(fig):
+        raise KeyError("artist")
+
+    monkeypatch.setattr(plotting, "figure_to_plotly", broken)
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    with pytest.warns(UserWarning, match="f.png: no interactive form"):
+        save_figure(fig, tmp_path / "f.png")
+    assert read_from_png((tmp_path / "f.png").read_bytes()) is None

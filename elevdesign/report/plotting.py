@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import io
 import os
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import matplotlib
 
@@ -71,7 +73,12 @@ def save_figure(fig: plt.Figure, path: str | os.PathLike[str], dpi: int = 120) -
     """
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-    interactive = figure_to_plotly(fig)
+    try:
+        interactive = figure_to_plotly(fig)
+    except Exception as exc:        # the PNG is right either way: the page shows it static
+        warnings.warn(f"{Path(path).name}: no interactive form for the HTML report "
+                      f"({type(exc).__name__}: {exc}); it is shown as the image", stacklevel=2)
+        interactive = None
     plt.close(fig)
     png = buf.getvalue()
     write_bytes_atomic(path, png if interactive is None else embed_in_png(png, interactive))
