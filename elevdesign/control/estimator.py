@@ -75,6 +75,7 @@ class DisturbanceKalmanFilter:
     displacement_noise_m: float = 1e-5
     state_noise: float = 1e-9
     _z: dict[int, np.ndarray] = field(default_factory=dict, init=False, repr=False)
+    _step_maps: tuple = field(default=(), init=False, repr=False)
 
     def __post_init__(self) -> None:
         model = actuated_plant(self.plant, self.actuator)
@@ -99,6 +100,7 @@ class DisturbanceKalmanFilter:
                        what="the Kalman filter's gain")
         S = self.C @ P @ self.C.T + np.diag(r)
         self.L = P @ self.C.T @ np.linalg.inv(S)          # filtered (current) estimate gain
+        self._step_maps = self.update_map()               # the step as three products
         err = (np.eye(self.A.shape[0]) - self.L @ self.C) @ self.A
         self.error_spectral_radius = float(np.abs(np.linalg.eigvals(err)).max())
 
@@ -145,6 +147,7 @@ class DisturbanceKalmanFilter:
             Force applied over the last sample, N.
         """
         f_prev = np.asarray(f_prev, float)
-        z_pred = (np.zeros(f_prev.shape[:-1] + (self.A.shape[0],)) if z_prev is None
-                  else z_prev @ self.A.T + f_prev @ self.B.T)
-        return z_pred + (y - z_pred @ self.C.T - f_prev @ self.D.T) @ self.L.T
+        if z_prev is None:                 # from zero: the measurement's correction only
+            return (y - f_prev @ self.D.T) @ self.L.T
+        Mz, Mf, L = self._step_maps        # = z_pred + (y - C z_pred - D f) L' (update_map)
+        return z_prev @ Mz.T + f_prev @ Mf.T + y @ L.T

@@ -269,6 +269,12 @@ class MPCController:
         self._hu_inverse = scipy.linalg.cho_solve(factor, np.eye(N * nu))
         self._g_slack = np.full(nc, self.stroke_penalty * N / nc * self._SLACK_UNIT_M)
         self._A_qp = A_qp
+        # the unconstrained minimiser and the strokes it predicts, as maps of the state and
+        # the rails (one product per step): zu = -Hu^-1 (Gu x0 + Gw W), strokes Au zu + dx
+        kx, kw = -self._hu_inverse @ self._Gu, -self._hu_inverse @ self._Gw
+        self._free_x = np.vstack([kx, self._Au @ kx + self._Ax])
+        self._free_w = np.vstack([kw, self._Au @ kw + self._Aw])
+        self._free_held = self._free_w @ self._hold
         self._nu, self._nw, self._N, self._nd, self._nc = nu, nw, N, nd, nc
         self._scale = scale
         self._lbx = np.r_[-np.ones(N * nu), np.zeros(nc)]
@@ -322,6 +328,12 @@ class MPCController:
                                        float(self._g_slack[0]), self._SLACK_UNIT_M,
                                        wm.state_names)
         self._preview_map = self._bottom_from_top() if self.preview_delay_s is not None else None
+        if self._preview_map is not None:    # (lag, lag of each prediction step 1..N-1, ...)
+            lag = int(round(self.preview_delay_s / self.sample_time_s))
+            backs = np.array([max(int(round((self.preview_delay_s - j * self._step)
+                                            / self.sample_time_s)), 0) for j in range(1, N)])
+            take = self._preview_map >= 0
+            self._preview_lags = (lag, backs, take, self._preview_map[take])
         self.reset()
         self.setup_time_s = time.perf_counter() - t_setup
 
@@ -340,7 +352,7 @@ class MPCController:
         self._plans: dict[int, np.ndarray] = {}
         self._wd_states: dict[int, np.ndarray] = {}
         self._applied: dict[int, np.ndarray] = {}
-        self._rail_history: dict[int, list[np.ndarray]] = {}
+        self._rail_history: dict[int, tuple[np.ndarray, int]] = {}
         if self.estimator is not None:
             self.estimator.reset()
         self.solve_times_s = []
@@ -438,16 +450,31 @@ class MPCController:
                 rail_m = np.asarray(rail_m, float)
                 seq = np.tile(rail_m, (self._N, 1)) if rail_m.ndim == 1 else rail_m
             return self._sparse.solve(x0, seq)
-        d = self.qp_data(x0, rail_m, last_force_N)
         # the unconstrained minimiser, when it keeps every constraint, is the QP's optimum
-        # (convex QP; the stroke slacks cost > 0 and are zero there): one pre-factored solve
-        zu = -(self._hu_inverse @ d["g"][:self._N * self._nu])
-        if np.abs(zu).max() <= 1.0 and np.all(self._A_qp[:, :zu.size] @ zu <= d["uba"]):
+        # (convex QP; the stroke slacks cost > 0 and are zero there): one pre-factored map
+        if np.isfinite(self.force_rate_limit_N_s):
+            d = self.qp_data(x0, rail_m, last_force_N)
+            zu = -(self._hu_inverse @ d["g"][:self._N * self._nu])
+            free = np.abs(zu).max() <= 1.0 and bool(np.all(self._A_qp[:, :zu.size] @ zu
+                                                           <= d["uba"]))
+        else:
+            v = self._free_x @ x0
+            if rail_m is not None:
+                rail_m = np.asarray(rail_m, float)
+                v = v + (self._free_held @ rail_m if rail_m.ndim == 1
+                         else self._free_w @ rail_m.ravel())
+            nz = self._N * self._nu
+            zu = v[:nz]
+            free = np.abs(zu).max() <= 1.0 and np.abs(v[nz:]).max() <= self.stroke_limit_m
+            d = None
+        if free:
             self.unconstrained_steps += 1
             plan = self.forces_of(zu)
             self.max_unconstrained_force_N = max(self.max_unconstrained_force_N,
                                                  float(np.abs(plan).max()))
             return plan, True
+        if d is None:
+            d = self.qp_data(x0, rail_m, last_force_N)
         if self._daqp is not None:
             self._daqp.update(f=d["g"], bupper=np.r_[self._daqp_upper_x,
                                                      np.minimum(d["uba"], 1e30)])
@@ -477,7 +504,7 @@ class MPCController:
             x0 = np.concatenate([x_plant, xw])
             prev = self._plans.get(r)
             warm = None
-            if prev is not None:
+            if prev is not None and self._daqp is None and self._sparse is None:
                 shifted = np.vstack([prev[1:], prev[-1:]]) / self._scale.reshape(self._N, -1)
                 warm = np.concatenate([shifted.ravel(), np.zeros(self._nc)])
             t0 = time.perf_counter()
@@ -510,20 +537,19 @@ class MPCController:
             return x, None
         if self._preview_map is None:
             return x, w
-        history = self._rail_history.setdefault(run, [])
-        history.append(w.copy())
-        now = len(history) - 1
+        lag, backs, take, src = self._preview_lags
+        ring, count = self._rail_history.get(run, (np.zeros((lag + 1, w.size)), 0))
+        now = count                        # samples seen before this one
+        ring[now % (lag + 1)] = w
+        self._rail_history[run] = (ring, count + 1)
         seq = np.tile(w, (self._N, 1))
-        take = self._preview_map >= 0
-        src = self._preview_map[take]
-        lag = int(round(self.preview_delay_s / self.sample_time_s))
-        base = history[max(now - lag, 0)][src]       # what the top shoe met as the bottom's now
-        for j in range(1, self._N):
-            back = int(round((self.preview_delay_s - j * self._step) / self.sample_time_s))
-            if back < 0:
-                back = 0                   # beyond what the top shoes have met: hold the latest
-            # the bottom shoe's own estimate now, plus the change the top shoe has met since
-            seq[j, take] = w[take] + history[max(now - back, 0)][src] - base
+        # what the top shoe met as the bottom's now, and at each later prediction step
+        # (beyond what the top shoes have met: the latest); the ring holds the last lag + 1
+        # estimates, and an index before the first sample takes the first
+        base = ring[max(now - lag, 0) % (lag + 1)][src]
+        rows = np.maximum(now - backs, 0) % (lag + 1)
+        # the bottom shoe's own estimate now, plus the change the top shoe has met since
+        seq[1:, take] = w[take] + ring[rows][:, src] - base
         return x, seq
 
     def timing(self) -> dict[str, float]:
