@@ -349,3 +349,22 @@ def test_the_robust_lmi_gain_runs_the_ride_protocol_one_load_at_a_time(paper, mo
     assert both.outputs.shape[:2] == (2, 2) and np.all(np.isfinite(both.outputs))
     # the full car's runs are the same whether or not the empty car ran first
     np.testing.assert_allclose(both.outputs[1], alone.outputs[0], rtol=0, atol=1e-12)
+
+
+def test_a_relaxed_bound_says_so_in_the_trace_legend(short_comparison):
+    # a ride bound too long for the QP is the Riccati sweep without limits (a lower bound):
+    # its replayed forces may pass the motor's limit, so the figure's legend says so
+    import dataclasses
+
+    from elevdesign.report.compare import _traces
+
+    cmp = short_comparison
+    load = cmp.loads_kg[0]
+    first = cmp.ride_results[("clairvoyant_comfort", "ride_10")].scenario_names[0]
+    plain = _traces(cmp, "ride_10", load, ("clairvoyant_comfort",))[0].label
+    assert "relaxed" not in plain
+    relaxed = dict(cmp.comfort_bounds)
+    relaxed[(first, load)] = dataclasses.replace(relaxed[(first, load)], method="relaxed")
+    label = _traces(dataclasses.replace(cmp, comfort_bounds=relaxed), "ride_10", load,
+                    ("clairvoyant_comfort",))[0].label
+    assert label == plain + ", relaxed: no force limit (a lower bound)"

@@ -234,7 +234,13 @@ def _traces(cmp: Comparison, scenario: str, load: float, keys: tuple[str, ...]) 
             res = cmp.results.get(key)
             index = res.scenario_names.index(scenario) if res is not None else 0
         if res is not None:
-            out.append(Trace(res, cmp.labels.get(key, CONTROLLERS[key]), case, index))
+            label = cmp.labels.get(key, CONTROLLERS[key])
+            table = {"clairvoyant": cmp.bounds, "clairvoyant_comfort": cmp.comfort_bounds
+                     }.get(key, {})
+            bound = table.get((res.scenario_names[index], load))
+            if bound is not None and bound.relaxed:    # its forces may pass the limit
+                label += ", relaxed: no force limit (a lower bound)"
+            out.append(Trace(res, label, case, index))
     return out
 
 
