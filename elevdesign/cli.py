@@ -184,6 +184,10 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--max-time", type=float, default=None, metavar="SECONDS",
                     help="refuse (exit 2, before any work) a study whose run-time estimate "
                          "exceeds this")
+    page = sub.add_parser("html", help="(re)write report.html of an output folder (every job "
+                                       "writes it; this renders it again, e.g. after a "
+                                       "library call)")
+    page.add_argument("folder", metavar="DIR", help="an elevdesign output folder")
     return parser
 
 
@@ -323,8 +327,8 @@ def _html_page(folder: Path, manifest: dict) -> Path | None:
         return write_html_report(folder, manifest)
     except Exception as exc:            # the results matter more than the page
         print(f"elevdesign: warning: report.html not written ({type(exc).__name__}: {exc}); "
-              "the other files are complete; run elevdesign.report.html.write_html_report on "
-              "the folder to retry", file=sys.stderr)
+              "the other files are complete; `elevdesign html` on the output folder retries",
+              file=sys.stderr)
         return None
 
 
@@ -338,7 +342,27 @@ def _write(stage: StagedOutput | None, writer: Callable[[Path], Sequence[Path]])
         print(f"wrote {path}")
 
 
+def _run_html(args: argparse.Namespace) -> int:
+    """``elevdesign html DIR``: the folder's page, from its markdown, figures and manifest."""
+    from .report.html import HtmlReportError, write_html_report
+
+    folder = Path(args.folder)
+    if not folder.is_dir():
+        print(f"elevdesign: error: html {args.folder}: not a folder; give an elevdesign "
+              "output folder", file=sys.stderr)
+        return 2
+    try:
+        path = write_html_report(folder)
+    except HtmlReportError as exc:
+        print(f"elevdesign: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {path}")
+    return 0
+
+
 def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    if args.command == "html":
+        return _run_html(args)
     out = getattr(args, "out", None)
     stage = (None if out is None or args.command == "montecarlo" else
              StagedOutput(out, ["elevdesign", *argv], args.problem, args.overrides))

@@ -257,3 +257,14 @@ def test_a_figure_the_converter_cannot_read_is_still_written_as_its_image(tmp_pa
     with pytest.warns(UserWarning, match="f.png: no interactive form"):
         save_figure(fig, tmp_path / "f.png")
     assert read_from_png((tmp_path / "f.png").read_bytes()) is None
+
+
+def test_the_html_command_renders_a_folder_again_and_refuses_a_non_output(tmp_path, capsys):
+    folder = _folder(tmp_path / "job")
+    assert main(["html", str(folder)]) == 0
+    assert (folder / "report.html").is_file() and "wrote" in capsys.readouterr().out
+    (tmp_path / "empty").mkdir()
+    assert main(["html", str(tmp_path / "empty")]) == 2
+    assert "no markdown report" in capsys.readouterr().err
+    assert main(["html", str(tmp_path / "nowhere")]) == 2
+    assert "not a folder" in capsys.readouterr().err
