@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from elevdesign.report.html import MARKDOWN_REPORTS
+
 #: flags for a closed network (no background connections, no first-run, no GPU)
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update",
@@ -162,18 +164,18 @@ def check_report_page(folder: str | os.PathLike[str], expect_live: set[str] = fr
     reading = read_page(page, screenshot, probe_js=probe_js)
     assert reading.console_errors == [] and reading.page_errors == []
     assert reading.outside_requests == []
-    pngs = sorted(p.stem for p in folder.glob("*.png"))
+    def slug(stem: str) -> str:
+        return re.sub(r"[^a-z0-9]+", "-", stem.lower()).strip("-")
+
     drawn = {f["id"].removeprefix("figure-"): f for f in reading.figures}
-    assert sorted(drawn) == sorted(re.sub(r"[^a-z0-9]+", "-", s.lower()).strip("-")
-                                   for s in pngs)
+    assert sorted(drawn) == sorted(slug(p.stem) for p in folder.glob("*.png"))
     for name, fig in drawn.items():
         assert fig["width"] > 100 and fig["height"] > 100, (name, fig)
         if fig["live"]:
             assert fig["paths"] >= 1 and fig["traces"] >= 1, (name, fig)
     for name in expect_live:
-        slug = re.sub(r"[^a-z0-9]+", "-", Path(name).stem.lower()).strip("-")
-        assert drawn[slug]["live"], f"{name} should be interactive"
-    markdown = next(folder / n for n in ("SPEC.md", "CERTIFICATE.md", "STATIC.md", "REPORT.md")
+        assert drawn[slug(Path(name).stem)]["live"], f"{name} should be interactive"
+    markdown = next(folder / n for n in MARKDOWN_REPORTS
                     if (folder / n).is_file()).read_text(encoding="utf-8")
     want = collections.Counter(markdown_numbers(markdown))
     have = collections.Counter(re.findall(_NUMBER, reading.text))

@@ -268,3 +268,15 @@ def test_the_html_command_renders_a_folder_again_and_refuses_a_non_output(tmp_pa
     assert "no markdown report" in capsys.readouterr().err
     assert main(["html", str(tmp_path / "nowhere")]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+def test_a_heading_never_takes_an_id_of_the_page_itself(tmp_path):
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    save_figure(fig, tmp_path / "unnamed.png")
+    (tmp_path / "REPORT.md").write_text("# Job\n\n## Figures\n\n## Run manifest\n\n"
+                                        "## Report\n", encoding="utf-8")
+    page = render_html_report(tmp_path)
+    ids = re.findall(r'\bid="([^"]+)"', re.sub(r"(?s)<script>.*?</script>", "", page))
+    assert len(ids) == len(set(ids)), sorted(ids)
+    assert '<h2 id="figures-2">Figures</h2>' in page and 'href="#figures-2"' in page

@@ -51,6 +51,10 @@ MARKDOWN_REPORTS = ("SPEC.md", "CERTIFICATE.md", "STATIC.md", "REPORT.md")
 PLOTLY_ASSET = "plotly-basic-4.2.0.min.js"
 
 
+#: element ids the template itself uses (the closing sections, the report's article)
+_PAGE_IDS = ("report", "figures", "run-manifest")
+
+
 class HtmlReportError(ElevdesignError, ValueError):
     """A folder the HTML report cannot be made from (no markdown report in it)."""
 
@@ -60,6 +64,7 @@ class _Figure:
     """One figure of the page."""
 
     name: str
+    index: int
     anchor: str
     caption: str
     interactive: dict | None
@@ -112,9 +117,10 @@ def _own_title(interactive: dict | None) -> str:
     return texts[0].replace("<br>", " ") if texts else ""
 
 
-def _figure_html(fig: _Figure, index: int) -> str:
+def _figure_html(fig: _Figure) -> str:
     caption = html.escape(fig.caption)
     name = html.escape(fig.name)
+    index = fig.index
     if fig.interactive is not None:
         spec = json.dumps(fig.interactive, separators=(",", ":"), allow_nan=False)
         spec = spec.replace("</", "<\\/")
@@ -144,7 +150,6 @@ def _place_figures(tokens: list[Token], figures: dict[str, _Figure]) -> tuple[li
     out: list[Token] = []
     placed: set[str] = set()
     pending: list[str] = []
-    order = {name: k for k, name in enumerate(figures)}
     i = 0
     while i < len(tokens):
         tok = tokens[i]
@@ -153,7 +158,7 @@ def _place_figures(tokens: list[Token], figures: dict[str, _Figure]) -> tuple[li
                 and [c.type for c in tokens[i + 1].children if c.type != "softbreak"] == ["image"]):
             src = str(tokens[i + 1].children[0].attrGet("src") or "")
             if src in figures and src not in placed:
-                out.append(_html_token(_figure_html(figures[src], order[src])))
+                out.append(_html_token(_figure_html(figures[src])))
                 placed.add(src)
                 i += 3
                 continue
@@ -177,7 +182,7 @@ def _place_figures(tokens: list[Token], figures: dict[str, _Figure]) -> tuple[li
         if closes_block and pending:
             for name in pending:
                 if name not in placed:
-                    out.append(_html_token(_figure_html(figures[name], order[name])))
+                    out.append(_html_token(_figure_html(figures[name])))
                     placed.add(name)
             pending = []
         i += 1
@@ -244,12 +249,12 @@ def render_html_report(folder: str | os.PathLike[str], manifest: dict | None = N
     md = MarkdownIt("commonmark", {"html": False, "linkify": False}).enable("table")
     tokens = md.parse(source.read_text(encoding="utf-8"))
     captions = _captions(tokens)
-    taken: set[str] = set()
+    taken = set(_PAGE_IDS)            # the template's own ids: no heading may take them
     figures: dict[str, _Figure] = {}
-    for png in sorted(folder.glob("*.png")):
+    for k, png in enumerate(sorted(folder.glob("*.png"))):
         data = png.read_bytes()
         interactive = read_from_png(data)
-        figures[png.name] = _Figure(png.name, _slug("figure " + png.stem, taken),
+        figures[png.name] = _Figure(png.name, k, _slug("figure " + png.stem, taken),
                                     captions.get(png.name) or _own_title(interactive),
                                     interactive, data)
     title, toc = source.stem, []
@@ -264,8 +269,7 @@ def render_html_report(folder: str | os.PathLike[str], manifest: dict | None = N
                 toc.append((int(tok.tag[1]), anchor, text))
     tokens, leftover = _place_figures(tokens, figures)
     body = md.renderer.render(tokens, md.options, {})
-    order = {name: k for k, name in enumerate(figures)}
-    extra = "".join(_figure_html(figures[n], order[n]) for n in leftover)
+    extra = "".join(_figure_html(figures[n]) for n in leftover)
     if leftover:
         toc.append((2, "figures", "Figures"))
     toc.append((2, "run-manifest", "Run manifest"))

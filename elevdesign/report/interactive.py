@@ -256,14 +256,13 @@ def figure_to_plotly(fig: Figure) -> dict | None:
     axes = [ax for ax in fig.axes if ax.get_visible()]
     if not axes or not all(_convertible(ax) for ax in axes):
         return None
-    width_in, height_in = fig.get_size_inches()
+    _, height_in = fig.get_size_inches()
     data: list[dict] = []
     layout: dict[str, Any] = {
         "height": round(float(height_in) * _PX_PER_INCH),
         "margin": {"l": 8, "r": 8, "t": 8, "b": 8}, "showlegend": False,
         "paper_bgcolor": "white", "plot_bgcolor": "white", "hovermode": "closest",
         "font": {"family": "DejaVu Sans, Arial, sans-serif", "size": 11}, "annotations": [],
-        "meta": {"aspect": round(float(width_in / height_in), 4)},
     }
     title = fig.get_suptitle()
     if title:        # long lines wrapped: a page is narrower than matplotlib's tight canvas
