@@ -277,14 +277,18 @@ def test_reproduce_and_compare_report_the_same_ride_a95(paper):
     assert pd_row.a95_pp_floor_acc_x_worst_mg == pytest.approx(max(st.a95_x_mg), rel=1e-9)
 
 
+def _pulse_case(seconds: float, load_kg: float, cost_of=comfort_cost):
+    """(actuator, car, pulse_xy, cost) of the bundled problem cut to ``seconds``."""
+    problem = load_problem(PAPER, [f"simulation.duration_s={seconds}"])
+    act = actuator_model(problem)
+    plant = build_plant(problem, load_kg, actuators=act.locations)
+    return act, plant, excitation_for(problem, "pulse_xy"), cost_of(problem)
+
+
 def test_relaxed_bound_brackets_the_exact_optimum(paper):
     # Where a limit binds, the unconstrained optimum (relaxed) is below the QP's optimum and
     # the same trajectory limited to the motor is above it.
-    problem = load_problem(PAPER, ["simulation.duration_s=1.5"])
-    act = actuator_model(problem)
-    plant = build_plant(problem, 0.0, actuators=act.locations)
-    exc = excitation_for(problem, "pulse_xy")
-    cost = comfort_cost(problem)
+    act, plant, exc, cost = _pulse_case(1.5, 0.0)
     exact = clairvoyant_bound(plant, act, exc, cost, 1e-3, method="qp")
     relaxed = clairvoyant_bound(plant, act, exc, cost, 1e-3, method="relaxed")
     assert relaxed.relaxed and not exact.relaxed and exact.feasible_cost == exact.cost
@@ -292,3 +296,25 @@ def test_relaxed_bound_brackets_the_exact_optimum(paper):
     # 'auto' beyond max_qp_steps takes the relaxed bound instead of the QP
     auto = clairvoyant_bound(plant, act, exc, cost, 1e-3, max_qp_steps=100)
     assert auto.method == "relaxed" and auto.cost == pytest.approx(relaxed.cost, rel=1e-12)
+
+
+@pytest.mark.parametrize("cost_of", [comfort_cost, control_cost])
+def test_windowed_qp_is_the_whole_runs_optimum(cost_of):
+    # A pulse binds the force limit only early in the run: 'auto' solves the QP over a window
+    # with the unconstrained rest's exact cost to go as terminal cost, checks that the rest
+    # keeps every limit, and so has the whole QP's optimum: equal to the whole-run QP (an
+    # independent solve) to 1e-8, the forces replayed give its cost, every force within the
+    # limit, in fewer variables.
+    act, plant, exc, cost = _pulse_case(3.0, 800.0, cost_of)
+    whole = clairvoyant_bound(plant, act, exc, cost, 1e-3, method="qp")
+    window = clairvoyant_bound(plant, act, exc, cost, 1e-3)
+    assert "QP over the first" in window.status and window.method == "qp"
+    assert window.n_variables < 0.8 * whole.n_variables
+    assert window.cost == pytest.approx(whole.cost, rel=1e-8)
+    assert np.abs(window.forces_N).max() <= act.force_limit_N
+    assert np.abs(window.forces_N).max() == pytest.approx(act.force_limit_N)   # it binds
+    replay = simulate_closed_loop(plant, exc, window.controller(), actuator=act)
+    assert cost.evaluate(replay).total == pytest.approx(window.cost, rel=1e-9)
+    # a window longer than max_qp_steps: 'auto' falls back to the relaxed bound, as before
+    tight = clairvoyant_bound(plant, act, exc, cost, 1e-3, max_qp_steps=10)
+    assert tight.method == "relaxed"

@@ -153,3 +153,40 @@ def test_hpipm_sparse_form_drives_the_loop_like_the_condensed_qp(plant):
     assert np.abs(f_d - f_h).max() < 1.0
     with pytest.raises(ModelError, match="force-rate limit"):
         make_mpc(plant, act, solver="hpipm", force_rate_limit_N_s=1e5)
+
+
+@pytest.mark.parametrize("config", ["full_state", "kalman", "comfort", "preview"])
+def test_vectorised_step_gives_the_forces_of_one_run_at_a_time(config):
+    # A batch of runs where the force limit binds on some (pulses at shoe 1 and at the far
+    # shoe) and not on others (a ride): the vectorised step (every run's unconstrained plan
+    # at once, QPs only where a constraint binds) gives the forces, outputs and counts of
+    # stepping one run at a time, to round-off (1e-12 relative).
+    from elevdesign.control.factory import actuator_model, mpc_controller, sensor_model
+
+    problem = short_problem(1.5)
+    act = actuator_model(problem)
+    model = build_plant(problem, 0.0, actuators=act.locations)
+    car = build_plant(problem, 800.0, actuators=act.locations)
+    runs = [excitation_for(problem, n) for n in ("pulse_xy", "ride_10", "pulse_xy_shoe4")]
+    kw = {"full_state": {"estimator": "full_state", "cost": "displacement"},
+          "kalman": {"estimator": "kalman", "cost": "displacement"},
+          "comfort": {"estimator": "kalman", "cost": "comfort"},
+          "preview": {"estimator": "kalman", "cost": "displacement",
+                      "preview_delay_s": 0.1}}[config]
+    out = {}
+    for vectorised in (False, True):
+        mpc = mpc_controller(problem, model, **kw)
+        mpc.vectorised = vectorised
+        res = simulate_closed_loop([car], runs, mpc, actuator=act,     # full state: ideal
+                                   sensors=None if mpc.estimator is None
+                                   else sensor_model(problem))
+        out[vectorised] = (res.outputs, mpc.unconstrained_steps, mpc.failures,
+                           mpc.max_unconstrained_force_N, len(mpc.solve_times_s))
+        assert mpc.timing()["steps"] == mpc.run_steps == 3 * runs[0].time_s.size
+    (a, free_a, fail_a, peak_a, n_a), (b, free_b, fail_b, peak_b, n_b) = out[False], out[True]
+    assert np.abs(a - b).max() <= 1e-12 * np.abs(a).max()
+    assert (free_a, fail_a) == (free_b, fail_b) and peak_b == pytest.approx(peak_a, rel=1e-12)
+    steps = runs[0].time_s.size
+    assert free_a < 3 * steps            # some steps of the batch needed the QP
+    # the timed solves: every step of the first run, plus each QP of the others
+    assert steps <= n_b < n_a == 3 * steps

@@ -185,7 +185,6 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
         raise ModelError(f"sample time {sample_time_s!r} s is not a whole multiple of the "
                          f"simulation step {dt!r} s")
     K = time_s.size
-    M = -(-K // hold)
     f_idx, r_idx = model.force_input_indices, model.rail_input_indices
     names = cost.output_names
     wm = weighted_model(model, dt, names)          # Wd filter states for wd_* outputs
@@ -203,7 +202,6 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
     Ddw = Dd[:, r_idx]
     if np.any(Dd[:, f_idx]):
         raise ModelError("a stroke signal depends directly on the force; not supported")
-    nd = Cd.shape[0]
     F = actuator.force_limit_N
     lim = cost.stroke_limit_m
     if method not in BOUND_METHODS:
@@ -215,8 +213,8 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
                                  "the simulation step; use method='qp'")
         else:
             t0 = time.perf_counter()
-            forces, states = _unconstrained_optimum(A, Bf, Bw, Cy, Dyf, Dyw, w, x0,
-                                                    cost.force_weight)
+            sweep = _unconstrained_optimum(A, Bf, Bw, Cy, Dyf, Dyw, w, x0, cost.force_weight)
+            forces, states = sweep.forces, sweep.states
             stroke = np.abs(states @ Cd.T + w @ Ddw.T).max()
             within = np.abs(forces).max() <= F and stroke <= lim
             broken = (f"peak force {np.abs(forces).max():.1f} N of {F:g} N, peak stroke "
@@ -224,6 +222,12 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
             if not within and method == "riccati":
                 raise ModelError(f"the unconstrained optimum breaks a constraint ({broken}): "
                                  "use method='qp' (or 'auto')")
+            if not within and method == "auto":
+                windowed = _windowed_qp(plant, excitation, wm, actuator, cost, sweep, w, x0,
+                                        (Cy, Dyf, Dyw, Cd, Ddw), tolerance, max_qp_steps,
+                                        t0)
+                if windowed is not None:
+                    return windowed
             if within or method == "relaxed" or K > max_qp_steps:
                 # within the limits: the QP's optimum; else a valid, looser bound (the optimum
                 # without the limits is below the optimum with them; the clipped trajectory's
@@ -242,12 +246,112 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
                     solve_time_s=time.perf_counter() - t0, n_variables=K * (n + nf + 1),
                     method="riccati" if within else "relaxed", feasible_cost=feasible)
 
+    qp = _solve_qp(plant, excitation, wm, actuator, cost, w, x0,
+                   (Cy, Dyf, Dyw, Cd, Ddw), tolerance, hold, K, None)
+    return ClairvoyantBound(cost=qp.value, forces_N=qp.forces,
+                            force_names=tuple(model.input_names[k] for k in f_idx),
+                            sample_time_s=float(sample_time_s), status=qp.status,
+                            iterations=qp.iterations, solve_time_s=qp.solve_time_s,
+                            n_variables=qp.n_variables, method="qp")
+
+
+
+def _windowed_qp(plant: Plant, excitation: Excitation, wm: WeightedModel,
+                 actuator: ActuatorModel, cost: ControlCost, sweep: _Sweep, w: np.ndarray,
+                 x0: np.ndarray, rows: tuple[np.ndarray, ...], tolerance: float,
+                 max_qp_steps: int, t0: float) -> ClairvoyantBound | None:
+    """The exact QP optimum from a QP over the run's first ``W`` steps only, or None.
+
+    The unconstrained optimum (``sweep``) breaks a limit only up to some step (a pulse, a
+    step): the QP over the first ``W`` steps, that step plus a margin, with the unconstrained
+    rest's exact cost to go ``V_W`` as its terminal cost, is a relaxation of the whole run's
+    QP (``V_W`` is at most the constrained rest's cost to go); when the unconstrained rest
+    from the window's last state keeps every force and stroke within its limit, that
+    trajectory is feasible for the whole QP at the relaxation's cost, so it is the whole QP's
+    optimum. Else ``W`` doubles; None when ``W`` would reach the run's end or
+    ``max_qp_steps`` (the caller solves the whole QP, or relaxes).
+    """
+    Cy, Dyf, Dyw, Cd, Ddw = rows
+    K = w.shape[0]
+    f_idx = wm.plant.force_input_indices
+    A, Bf, Bw = wm.A, wm.B[:, f_idx], wm.B[:, wm.plant.rail_input_indices]
+    c = w @ Bw.T
+    F, lim = actuator.force_limit_N, cost.stroke_limit_m
+    strokes = np.abs(sweep.states @ Cd.T + w @ Ddw.T).max(axis=1)
+    broken = (np.abs(sweep.forces).max(axis=1) > F) | (strokes > lim)
+    W = int(np.flatnonzero(broken).max()) + 1 + min(max(K // 8, 250), 1000)
+    dt = float(excitation.time_s[1] - excitation.time_s[0])
+    iterations, attempts = 0, []
+    while W < K and W <= max_qp_steps:
+        terminal = _cost_to_go(sweep, W)
+        qp = _solve_qp(plant, excitation, wm, actuator, cost, w, x0, rows, tolerance, 1, W,
+                       terminal)
+        iterations += qp.iterations
+        attempts.append(W)
+        tail_f, tail_x = _tail_from(sweep, A, Bf, c, W, qp.states[-1])
+        tail_stroke = np.abs(tail_x @ Cd.T + w[W:] @ Ddw.T).max()
+        if np.abs(tail_f).max() <= F and tail_stroke <= lim:
+            forces = np.vstack([qp.forces, tail_f])
+            value = _clipped_cost(A, Bf, Bw, Cy, Dyf, Dyw, Cd, Ddw, w, x0, forces, F, lim,
+                                  cost, dt)
+            steps = ", ".join(str(a) for a in attempts)
+            return ClairvoyantBound(
+                cost=value, forces_N=forces,
+                force_names=tuple(wm.plant.input_names[k] for k in f_idx),
+                sample_time_s=dt, iterations=iterations,
+                status=(f"{qp.status} (QP over the first {W} of {K} steps, window(s) {steps}, "
+                        "with the unconstrained rest's cost to go; the rest keeps every "
+                        "limit: the whole run's optimum)"),
+                solve_time_s=time.perf_counter() - t0, n_variables=qp.n_variables,
+                method="qp")
+        W *= 2
+    return None
+
+
+@dataclass(frozen=True)
+class _QPSolution:
+    """A solved clairvoyant QP: forces per controller sample, states per step, objective
+    (with the constant of the rail-only output), Clarabel's status and effort."""
+
+    forces: np.ndarray
+    states: np.ndarray
+    value: float
+    status: str
+    iterations: int
+    solve_time_s: float
+    n_variables: int
+
+
+def _solve_qp(plant: Plant, excitation: Excitation, wm: WeightedModel, actuator: ActuatorModel,
+              cost: ControlCost, w: np.ndarray, x0: np.ndarray, rows: tuple[np.ndarray, ...],
+              tolerance: float, hold: int, K: int,
+              terminal: tuple[np.ndarray, np.ndarray] | None) -> _QPSolution:
+    """The clairvoyant QP over the first ``K`` steps, solved with Clarabel.
+
+    ``terminal = (P, q)``: the state after the last step is a variable too, and costs
+    ``x'P x + 2 q'x`` (the exact cost to go of the unconstrained rest of the run); None: the
+    run ends after step ``K - 1``. ``rows``: the weighted output rows ``(Cy, Dyf, Dyw)`` and
+    the stroke rows ``(Cd, Ddw)``.
+    """
+    Cy, Dyf, Dyw, Cd, Ddw = rows
+    dt = float(excitation.time_s[1] - excitation.time_s[0])
+    f_idx = wm.plant.force_input_indices
+    nf, n = f_idx.size, wm.n_states
+    A, Bf, Bw = wm.A, wm.B[:, f_idx], wm.B[:, wm.plant.rail_input_indices]
+    nd = Cd.shape[0]
+    F = actuator.force_limit_N
+    lim = cost.stroke_limit_m
+    w = w[:K]
+    M = -(-K // hold)
+    Kx = K + (terminal is not None)            # states X_0 .. X_{Kx-1}
+
     E = sp.csr_matrix((np.ones(K), (np.arange(K), np.arange(K) // hold)), shape=(K, M))
     IK = sp.identity(K, format="csr")
-    Lx = sp.kron(IK, sp.csr_matrix(Cy))
+    pad = sp.csr_matrix((K, Kx - K))           # the terminal state has no stage cost
+    Lx = sp.kron(sp.hstack([IK, pad]), sp.csr_matrix(Cy))
     Lu = sp.kron(E, sp.csr_matrix(Dyf))
     yw = (w @ Dyw.T).ravel()
-    nx, nu_, ns = K * n, M * nf, K
+    nx, nu_, ns = Kx * n, M * nf, K
     L = sp.hstack([Lx, Lu, sp.csr_matrix((Lx.shape[0], ns))]).tocsc()
     Ru = sp.kron(E, sp.identity(nf))
     R = sp.hstack([sp.csr_matrix((Ru.shape[0], nx)), Ru, sp.csr_matrix((Ru.shape[0], ns))])
@@ -255,16 +359,21 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
     q = 2 * dt * (L.T @ yw)
     q[nx + nu_:] = dt * cost.stroke_penalty
     const = dt * float(yw @ yw)
+    if terminal is not None:                   # dt (x'P x + 2 q'x) on the last state
+        ii, jj = np.meshgrid(np.arange(nx - n, nx), np.arange(nx - n, nx), indexing="ij")
+        P = (P + sp.csc_matrix((2 * dt * terminal[0].ravel(), (ii.ravel(), jj.ravel())),
+                               shape=P.shape)).tocsc()
+        q[nx - n:nx] += 2 * dt * terminal[1]
 
     # dynamics: X_0 = x0; X_k - A X_{k-1} - Bf U_{(k-1)//hold} = Bw w_{k-1}
-    sub = sp.diags(np.ones(K - 1), -1, shape=(K, K), format="csr")
-    G = sp.csr_matrix((np.ones(K - 1), (np.arange(1, K), np.arange(K - 1) // hold)),
-                      shape=(K, M))
-    A_eq = sp.hstack([sp.kron(IK, sp.identity(n)) - sp.kron(sub, sp.csr_matrix(A)),
-                      -sp.kron(G, sp.csr_matrix(Bf)), sp.csr_matrix((K * n, ns))])
-    b_eq = np.r_[x0, (w[:-1] @ Bw.T).ravel()]
+    sub = sp.diags(np.ones(Kx - 1), -1, shape=(Kx, Kx), format="csr")
+    G = sp.csr_matrix((np.ones(Kx - 1), (np.arange(1, Kx), np.arange(Kx - 1) // hold)),
+                      shape=(Kx, M))
+    A_eq = sp.hstack([sp.identity(Kx * n, format="csr") - sp.kron(sub, sp.csr_matrix(A)),
+                      -sp.kron(G, sp.csr_matrix(Bf)), sp.csr_matrix((Kx * n, ns))])
+    b_eq = np.r_[x0, (w[:Kx - 1] @ Bw.T).ravel()]
     # stroke: |Cd X_k + Ddw w_k| - S_k <= limit; S >= 0; |U| <= limit
-    Cdk = sp.kron(IK, sp.csr_matrix(Cd))
+    Cdk = sp.kron(sp.hstack([IK, pad]), sp.csr_matrix(Cd))
     slack = sp.kron(IK, sp.csr_matrix(np.ones((nd, 1))))
     def zeros(r: int, c: int) -> sp.csr_matrix:
         return sp.csr_matrix((r, c))
@@ -283,8 +392,8 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
 
     # scaling: z = D zs (states by the passive response, forces by the limit, slack in mm)
     sx = _state_scale(plant, excitation, wm, F)
-    Dz = np.r_[np.tile(sx, K), np.full(nu_, F if np.isfinite(F) else 1e3), np.full(ns, 1e-3)]
-    row_eq = 1.0 / np.tile(sx, K)
+    Dz = np.r_[np.tile(sx, Kx), np.full(nu_, F if np.isfinite(F) else 1e3), np.full(ns, 1e-3)]
+    row_eq = 1.0 / np.tile(sx, Kx)
     Ds = sp.diags(Dz)
     P_s = (Ds @ P @ Ds)
     q_s = Dz * q
@@ -295,7 +404,7 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
     settings.verbose = False
     settings.tol_gap_abs = settings.tol_gap_rel = tolerance
     settings.tol_feas = tolerance
-    cones = [clarabel.ZeroConeT(K * n), clarabel.NonnegativeConeT(A_in.shape[0])]
+    cones = [clarabel.ZeroConeT(Kx * n), clarabel.NonnegativeConeT(A_in.shape[0])]
     t0 = time.perf_counter()
     solver = clarabel.DefaultSolver(sp.triu(P_s * obj_scale).tocsc(), q_s * obj_scale, A_s, b_s,
                                     cones, settings)
@@ -311,11 +420,9 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
     if np.isfinite(F):
         forces = np.clip(forces, -F, F)
     value = float(sol.obj_val) / obj_scale + const
-    return ClairvoyantBound(cost=value, forces_N=forces,
-                            force_names=tuple(model.input_names[k] for k in f_idx),
-                            sample_time_s=float(sample_time_s), status=status,
-                            iterations=int(sol.iterations), solve_time_s=elapsed,
-                            n_variables=int(P.shape[0]), method="qp")
+    return _QPSolution(forces=forces, states=z[:nx].reshape(Kx, n), value=value, status=status,
+                       iterations=int(sol.iterations), solve_time_s=elapsed,
+                       n_variables=int(P.shape[0]))
 
 
 def _clipped_cost(A: np.ndarray, Bf: np.ndarray, Bw: np.ndarray, Cy: np.ndarray,
@@ -337,41 +444,117 @@ def _clipped_cost(A: np.ndarray, Bf: np.ndarray, Bw: np.ndarray, Cy: np.ndarray,
                       + cost.stroke_penalty * np.sum(excess))
 
 
+@dataclass(frozen=True)
+class _Sweep:
+    """The unconstrained optimum of a run: forces and states, the time-varying law
+    ``u_k = -gains_k x_k - feed_k``, and the cost to go ``V_k(x) = x'P_k x + 2 q_k'x + c_k`` at
+    checkpoints (``value_at``: k -> (P_k, q_k)); ``model`` its backward step."""
+
+    forces: np.ndarray
+    states: np.ndarray
+    gains: np.ndarray
+    feed: np.ndarray
+    value_at: dict[int, tuple[np.ndarray, np.ndarray]]
+    model: _SweepModel
+
+
+#: the sweep keeps its cost to go every this many steps (a window's terminal cost resumes
+#: the backward recursion from the next one)
+_CHECKPOINT_STEPS = 250
+
+
 def _unconstrained_optimum(A: np.ndarray, B: np.ndarray, Bw: np.ndarray, C: np.ndarray,
                            Df: np.ndarray, Dw: np.ndarray, w: np.ndarray, x0: np.ndarray,
-                           r: float) -> tuple[np.ndarray, np.ndarray]:
+                           r: float) -> _Sweep:
     """The exact minimiser of ``sum_k |C x_k + Df u_k + Dw w_k|^2 + r |u_k|^2`` over the run
     (k = 0 .. K-1; ``x_{k+1} = A x_k + B u_k + Bw w_k``, ``x_0`` given, the whole ``w``
     known): dynamic programming with ``V_k(x) = x'P_k x + 2 q_k'x + c``, ``V_K = 0``,
-    swept backwards, then the optimal forces forwards. Returns (forces (K, nf), states (K, n)).
+    swept backwards, then the optimal forces forwards; ``(P_k, q_k)`` kept every
+    :data:`_CHECKPOINT_STEPS` steps and at ``K``.
     """
     K, n, nf = w.shape[0], A.shape[0], B.shape[1]
-    Q, S = C.T @ C, C.T @ Df
-    R = Df.T @ Df + r * np.eye(nf)
-    e = w @ Dw.T                       # output offset of each step
-    c = w @ Bw.T                       # state offset of each step
+    model = _SweepModel(A, B, Bw, C, Df, Dw, w, r)
     gains = np.empty((K, nf, n))
     feed = np.empty((K, nf))
     P = np.zeros((n, n))
     q = np.zeros(n)
+    value_at = {K: (P, q)}
     for k in range(K - 1, -1, -1):
-        PA, PB = P @ A, P @ B
-        G = R + B.T @ PB
-        H = S.T + PB.T @ A                           # (nf, n)
-        h = Df.T @ e[k] + PB.T @ c[k] + B.T @ q      # (nf,)
-        sol = np.linalg.solve(G, np.column_stack([H, h]))
-        Kk, vk = sol[:, :n], sol[:, n]
-        gains[k], feed[k] = Kk, vk
-        M = S + A.T @ PB                             # (n, nf)
-        q = C.T @ e[k] + A.T @ (P @ c[k] + q) - M @ vk
-        P = Q + A.T @ PA - M @ Kk
-        P = 0.5 * (P + P.T)
+        P, q, gains[k], feed[k] = model.backward(P, q, k)
+        if k % _CHECKPOINT_STEPS == 0:
+            value_at[k] = (P, q)
     forces = np.empty((K, nf))
     states = np.empty((K, n))
     x = x0.copy()
+    c = w @ Bw.T                       # state offset of each step
     for k in range(K):
         states[k] = x
         u = -gains[k] @ x - feed[k]
         forces[k] = u
         x = A @ x + B @ u + c[k]
+    return _Sweep(forces=forces, states=states, gains=gains, feed=feed, value_at=value_at,
+                  model=model)
+
+
+@dataclass(frozen=True)
+class _SweepModel:
+    """The data of one backward Riccati step of :func:`_unconstrained_optimum`."""
+
+    A: np.ndarray
+    B: np.ndarray
+    Bw: np.ndarray
+    C: np.ndarray
+    Df: np.ndarray
+    Dw: np.ndarray
+    w: np.ndarray
+    r: float
+
+    def __post_init__(self) -> None:
+        nf = self.B.shape[1]
+        object.__setattr__(self, "_Q", self.C.T @ self.C)
+        object.__setattr__(self, "_S", self.C.T @ self.Df)
+        object.__setattr__(self, "_R", self.Df.T @ self.Df + self.r * np.eye(nf))
+
+    def backward(self, P: np.ndarray, q: np.ndarray, k: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(P_k, q_k)`` and step ``k``'s law ``(K_k, v_k)`` from ``(P_{k+1}, q_{k+1})``."""
+        A, B, C, Df = self.A, self.B, self.C, self.Df
+        n = A.shape[0]
+        e = self.Dw @ self.w[k]                      # output offset of the step
+        c = self.Bw @ self.w[k]                      # state offset of the step
+        S = self._S
+        PA, PB = P @ A, P @ B
+        G = self._R + B.T @ PB
+        H = S.T + PB.T @ A                           # (nf, n)
+        h = Df.T @ e + PB.T @ c + B.T @ q            # (nf,)
+        sol = np.linalg.solve(G, np.column_stack([H, h]))
+        Kk, vk = sol[:, :n], sol[:, n]
+        M = S + A.T @ PB                             # (n, nf)
+        q = C.T @ e + A.T @ (P @ c + q) - M @ vk
+        P = self._Q + A.T @ PA - M @ Kk
+        return 0.5 * (P + P.T), q, Kk, vk
+
+
+def _cost_to_go(sweep: _Sweep, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(P, q)`` of the unconstrained rest's cost to go at ``step``: the sweep's backward
+    recursion resumed from the next checkpoint (the same numbers as one whole sweep)."""
+    start = min(k for k in sweep.value_at if k >= step)
+    P, q = sweep.value_at[start]
+    for k in range(start - 1, step - 1, -1):
+        P, q, _, _ = sweep.model.backward(P, q, k)
+    return P, q
+
+
+def _tail_from(sweep: _Sweep, A: np.ndarray, B: np.ndarray, c: np.ndarray, start: int,
+               x_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The unconstrained optimum's law from state ``x_start`` at step ``start`` to the end:
+    (forces, states) of steps ``start .. K-1``."""
+    K = sweep.forces.shape[0]
+    forces = np.empty((K - start, B.shape[1]))
+    states = np.empty((K - start, A.shape[0]))
+    x = x_start.copy()
+    for i, k in enumerate(range(start, K)):
+        states[i] = x
+        forces[i] = -sweep.gains[k] @ x - sweep.feed[k]
+        x = A @ x + B @ forces[i] + c[k]
     return forces, states

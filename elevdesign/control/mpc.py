@@ -31,7 +31,7 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import casadi as ca
 import daqp
@@ -111,6 +111,11 @@ class MPCController:
         rail met this long ago (``(a + b) / v`` on a run at speed ``v``): their rail over the
         horizon is their own estimate now plus the change the top shoes' estimate went through
         over the matching stretch (preview). None: hold every estimate.
+    vectorised : bool
+        Step every run of a batch at once where the plan is unconstrained (default True; no
+        force-rate limit, dense solver): the same forces as one run at a time (tested to
+        1e-12). The solve-time statistics are then those of the batch's first run, solved
+        alone at every step as one car's controller would be, plus every QP solve.
     """
 
     plant: Plant
@@ -122,8 +127,11 @@ class MPCController:
     estimator: object | None = None
     use_disturbance: bool = True
     preview_delay_s: float | None = None
+    vectorised: bool = True
     solve_times_s: list[float] = field(default_factory=list, init=False, repr=False)
     failures: int = field(default=0, init=False)
+    #: steps of every run since the last reset (a batch of R runs: R per call)
+    run_steps: int = field(default=0, init=False)
     unconstrained_steps: int = field(default=0, init=False)
     #: largest force of any unconstrained plan (whole horizon) since the last reset, N: when
     #: every step was unconstrained, any force limit at or above it gives the same run
@@ -173,7 +181,7 @@ class MPCController:
         """All per-step solves so far as one :class:`~elevdesign.solver_stats.SolverStats`
         (success: no step failed; time: their sum)."""
         return SolverStats(solver=self.solver, status=f"{self.failures} of "
-                           f"{len(self.solve_times_s)} steps failed", success=self.failures == 0,
+                           f"{self.run_steps} steps failed", success=self.failures == 0,
                            iterations=None, solve_time_s=float(np.sum(self.solve_times_s)))
 
     def __post_init__(self) -> None:
@@ -353,9 +361,11 @@ class MPCController:
         self._wd_states: dict[int, np.ndarray] = {}
         self._applied: dict[int, np.ndarray] = {}
         self._rail_history: dict[int, tuple[np.ndarray, int]] = {}
+        self._batch: dict[str, Any] | None = None
         if self.estimator is not None:
             self.estimator.reset()
         self.solve_times_s = []
+        self.run_steps = 0
         self.failures = 0
         self.unconstrained_steps = 0
         self.max_unconstrained_force_N = 0.0
@@ -494,6 +504,11 @@ class MPCController:
             ``measurement_names``.
         """
         m = np.atleast_2d(measurement)
+        self.run_steps += m.shape[0]
+        if self.vectorised and m.shape[0] > 1 and self._sparse is None and \
+                not np.isfinite(self.force_rate_limit_N_s) and (
+                    self.estimator is None or hasattr(self.estimator, "next_estimate")):
+            return self._step_batch(m)
         out = np.zeros((m.shape[0], self._nu))
         wm = self._weighted
         for r in range(m.shape[0]):
@@ -526,6 +541,82 @@ class MPCController:
                 self._wd_states[r] = wm.filter_step(xw, x_plant, u)
         return out
 
+    def _step_batch(self, m: np.ndarray) -> np.ndarray:
+        """:meth:`step` for every run at once: the estimator, the unconstrained plans and the
+        Wd filters as products over the run axis; runs whose unconstrained plan breaks a
+        constraint, and the first run (timed: the one-car figure), through :meth:`solve`."""
+        n_runs, nu, N = m.shape[0], self._nu, self._N
+        wm = self._weighted
+        b = self._batch
+        if b is None:
+            b = self._batch = {"z": None, "applied": np.zeros((n_runs, nu)),
+                               "xw": np.zeros((n_runs, wm.n_states - wm.n_plant)),
+                               "plans": None, "ring": None, "count": 0}
+        if b["applied"].shape[0] != n_runs:
+            raise ModelError(f"MPC step: {n_runs} runs after {b['applied'].shape[0]}; "
+                             "reset() between batches")
+        rails = None
+        if self.estimator is None:
+            x_plant = m
+        else:
+            z = self.estimator.next_estimate(b["z"], m, b["applied"])
+            b["z"] = z
+            x_plant, w = z[:, :self.estimator.n_plant], z[:, self.estimator.n_plant:]
+            if self.use_disturbance:
+                rails = w if self._preview_map is None else self._preview_batch(b, w)
+        x0 = np.hstack([x_plant, b["xw"]])
+        v = x0 @ self._free_x.T
+        if rails is not None:
+            v = v + (rails @ self._free_held.T if rails.ndim == 2
+                     else rails.reshape(n_runs, -1) @ self._free_w.T)
+        nz = N * nu
+        free = (np.abs(v[:, :nz]).max(axis=1) <= 1.0) & \
+            (np.abs(v[:, nz:]).max(axis=1) <= self.stroke_limit_m)
+        plans = v[:, :nz].reshape(n_runs, N, nu) * self._scale.reshape(N, nu)
+        rest = free.copy()
+        rest[0] = False                    # the first run is solved alone below (timed)
+        self.unconstrained_steps += int(rest.sum())
+        if rest.any():
+            self.max_unconstrained_force_N = max(self.max_unconstrained_force_N,
+                                                 float(np.abs(plans[rest]).max()))
+        prev = b["plans"]
+        for r in np.flatnonzero(~rest):
+            t0 = time.perf_counter()
+            try:
+                plan, ok = self.solve(x0[r], None, None if rails is None else rails[r],
+                                      b["applied"][r])
+            except RuntimeError:
+                plan, ok = None, False
+            self.solve_times_s.append(time.perf_counter() - t0)
+            if not ok or plan is None or not np.all(np.isfinite(plan)):
+                self.failures += 1
+                plan = np.vstack([prev[r, 1:], np.zeros((1, nu))]) if prev is not None \
+                    else np.zeros((N, nu))
+            plans[r] = plan
+        b["plans"] = plans
+        out = np.clip(plans[:, 0], -self.actuator.force_limit_N, self.actuator.force_limit_N)
+        b["applied"] = out
+        if wm.channels:             # the controller's own Wd filters, fed their accelerations
+            n = wm.n_plant
+            b["xw"] = b["xw"] @ wm.A[n:, n:].T + x_plant @ wm.A[n:, :n].T + \
+                out @ wm.B[n:, self._force_columns].T
+        return out
+
+    def _preview_batch(self, b: dict[str, Any], w: np.ndarray) -> np.ndarray:
+        """The rails over the horizon of every run under preview, (n_runs, N, n_rails): what
+        :meth:`_state_of` gives one run, from one ring buffer of all runs' estimates."""
+        lag, backs, take, src = self._preview_lags
+        if b["ring"] is None:
+            b["ring"] = np.zeros((w.shape[0], lag + 1, w.shape[1]))
+        ring, now = b["ring"], b["count"]
+        ring[:, now % (lag + 1)] = w
+        b["count"] = now + 1
+        seq = np.repeat(w[:, None, :], self._N, axis=1)
+        base = ring[:, max(now - lag, 0) % (lag + 1)][:, src]
+        rows = np.maximum(now - backs, 0) % (lag + 1)
+        seq[:, 1:, take] = w[:, None, take] + ring[:, rows][:, :, src] - base[:, None, :]
+        return seq
+
     def _state_of(self, run: int, measurement: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """(state, rail over the horizon) from the measurement: the measurement itself (full
         state, no rail knowledge), or the estimator's answer (held, or with preview)."""
@@ -553,9 +644,12 @@ class MPCController:
         return x, seq
 
     def timing(self) -> dict[str, float]:
-        """Per-step solve time statistics, s (median, p99, max), setup time and failures."""
+        """Per-step solve time statistics, s (median, p99, max, over the timed steps: every
+        step, or with the vectorised batch step the first run's and every QP's), setup time,
+        run-steps and failures."""
         t = np.asarray(self.solve_times_s)
-        stats = {"setup_s": self.setup_time_s, "steps": int(t.size), "failures": self.failures,
+        stats = {"setup_s": self.setup_time_s, "steps": self.run_steps,
+                 "timed_steps": int(t.size), "failures": self.failures,
                  "unconstrained_steps": self.unconstrained_steps,
                  "max_unconstrained_force_N": self.max_unconstrained_force_N}
         if t.size == 0:

@@ -35,7 +35,8 @@ class PassiveController:
 
 @dataclass
 class ForcePlayback:
-    """Replays a precomputed force trajectory (the same for every run), e.g. an optimum.
+    """Replays a precomputed force trajectory, e.g. an optimum: the same for every run, or
+    one per run.
 
     Attributes
     ----------
@@ -44,7 +45,9 @@ class ForcePlayback:
     sample_time_s : float
         Period each row is held for, s.
     forces_N : numpy.ndarray
-        (n_samples, n_forces), N; zero after the last row.
+        (n_samples, n_forces): every run the same; or (n_runs, n_samples, n_forces): run
+        ``r`` plays ``forces_N[r]`` (the batch must have that many runs); N, zero after the
+        last row.
     """
 
     force_names: tuple[str, ...]
@@ -69,7 +72,14 @@ class ForcePlayback:
             ``measurement_names``.
         """
         n_runs = np.atleast_2d(measurement).shape[0]
-        row = self.forces_N[self._k] if self._k < len(self.forces_N) else \
-            np.zeros(len(self.force_names))
+        forces = np.asarray(self.forces_N)
+        k = self._k
         self._k += 1
+        if forces.ndim == 3:
+            if forces.shape[0] != n_runs:
+                raise ValueError(f"ForcePlayback: {forces.shape[0]} trajectories for "
+                                 f"{n_runs} runs")
+            return forces[:, k].copy() if k < forces.shape[1] else \
+                np.zeros((n_runs, len(self.force_names)))
+        row = forces[k] if k < len(forces) else np.zeros(len(self.force_names))
         return np.tile(row, (n_runs, 1))

@@ -186,18 +186,23 @@ def render_comparison(cmp: Comparison) -> str:
                      f"{', '.join(rides)}): {_mean_ratio(cmp, 'mpc_kf_preview', 'mpc_kf', rides)}.")
     lines += ["", "Ratios below 1 mean the first controller is better.", ""]
     lines += ["## Per-step solve time of the MPC", "",
-              "| controller | steps | unconstrained steps | median [ms] | p99 [ms] | max [ms] | "
-              "setup [ms] | solver failures |", "|---|---|---|---|---|---|---|---|"]
+              "| controller | steps | unconstrained steps | timed steps | median [ms] | "
+              "p99 [ms] | max [ms] | setup [ms] | solver failures |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for key, t in cmp.timing.items():
         base = key.split(":")[0]
         label = cmp.labels.get(base, key) + (f" ({key.split(':')[1]})" if ":" in key else "")
         lines.append(f"| {label} | {t['steps']} | {t.get('unconstrained_steps', 0)} | "
+                     f"{t.get('timed_steps', t['steps'])} | "
                      f"{t['median_s'] * 1e3:.3f} | {t['p99_s'] * 1e3:.3f} | "
                      f"{t['max_s'] * 1e3:.3f} | {t['setup_s'] * 1e3:.1f} | {t['failures']} |")
     lines += ["", "Solve time is the QP step alone, measured around every call in the "
               "closed-loop runs: first the QP's unconstrained minimiser (one product with the "
               "pre-inverted Hessian), which *is* the optimum when it keeps every constraint "
-              "(the 'unconstrained steps'); otherwise the QP solver through CasADi. Setup "
+              "(the 'unconstrained steps'); otherwise the QP solver (DAQP by default). The "
+              "runs of a batch step together where their plans are unconstrained; the times "
+              "are those of the batch's first run, solved alone at every step as one car's "
+              "controller would be, and of every QP solve ('timed steps'). Setup "
               "(matrices, Riccati, solver construction) is separate. A failed step falls back "
               "to the previous plan's next move (or zero) and is counted.", ""]
     for title, table in (("Clairvoyant bounds (displacement cost)", cmp.bounds),

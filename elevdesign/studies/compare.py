@@ -42,6 +42,7 @@ from ..control.factory import (
     skyhook_controller,
     with_sensors,
 )
+from ..control.open_loop import ForcePlayback
 from ..control.sensed import EstimatedController
 from ..model.actuator import motor_force_names
 from ..model.plant import Plant, build_plant
@@ -598,30 +599,32 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     # the bounds, replayed through the closed-loop simulator (their costs must be the QPs')
     say("replaying the clairvoyant forces")
     mismatch = 0.0
-    # a relaxed bound's forces may pass the limit: replayed without it, so that the replay
-    # checks the bound's own cost
+    # a relaxed bound's forces may pass the limit: every bound is replayed without it (the
+    # others' forces are within it, so the limit would change nothing), so that the replay
+    # checks the bound's own cost; the runs of one load and group (the short runs, each
+    # ride's realisations) in one batch
     unlimited = dataclasses.replace(act, force_limit_N=float("inf"))
+    groups = ([excitations] if short else []) + [realisations[r] for r in rides]
     for label, k, table in (("clairvoyant", 0, bounds), ("clairvoyant_comfort", 1,
                                                           comfort_bounds)):
         replay = {}
         for c, load in enumerate(loads):
-            for exc in every_run:
-                b = table[(exc.name, load)]
-                res = simulate_closed_loop(plants[c], exc, b.controller(),
-                                           actuator=unlimited if b.relaxed else act,
-                                           outputs=outputs)
-                replay[(exc.name, load)] = res
-                row = _row(label, res, 0, 0, load, costs, pair(exc.name, load),
-                           act.force_limit_N, costs[0].stroke_limit_m, None)
-                mismatch = max(mismatch, abs((row.cost, row.comfort_cost)[k] - b.cost)
-                               / max(b.cost, 1e-300))
-                if exc.name in short:
-                    rows.append(row)
+            for g, group in enumerate(groups):
+                played = [table[(exc.name, load)] for exc in group]
+                res = simulate_closed_loop(plants[c], group, _playback(played),
+                                           actuator=unlimited, outputs=outputs)
+                replay[(g, load)] = res
+                for s, (exc, b) in enumerate(zip(group, played, strict=True)):
+                    row = _row(label, res, 0, s, load, costs, pair(exc.name, load),
+                               act.force_limit_N, costs[0].stroke_limit_m, None)
+                    mismatch = max(mismatch, abs((row.cost, row.comfort_cost)[k] - b.cost)
+                                   / max(b.cost, 1e-300))
+                    if exc.name in short:
+                        rows.append(row)
         if short:
-            results[label] = stack_results([[replay[(n, load)] for n in short] for load in loads])
-        for ride in rides:
-            res = stack_results([[replay[(e.name, load)] for e in realisations[ride]]
-                                 for load in loads])
+            results[label] = stack_results([[replay[(0, load)]] for load in loads])
+        for g, ride in enumerate(rides, start=1 if short else 0):
+            res = stack_results([[replay[(g, load)]] for load in loads])
             ride_results[(label, ride)] = res
             rows += ride_rows(label, res, ride, None)
             ride_stats += ride_statistics(res, label, ride, loads, protocol.seeds(problem, ride),
@@ -638,6 +641,17 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     comparison.checks = acceptance_checks(comparison, problem)
     comparison.wall_time_s = time.perf_counter() - t_start
     return comparison
+
+
+def _playback(bounds: Sequence[ClairvoyantBound]) -> ForcePlayback:
+    """One controller replaying each bound's forces in its own run of a batch (shorter
+    trajectories padded with zero force, as a single playback ends)."""
+    steps = max(b.forces_N.shape[0] for b in bounds)
+    forces = np.zeros((len(bounds), steps, bounds[0].forces_N.shape[1]))
+    for r, b in enumerate(bounds):
+        forces[r, :b.forces_N.shape[0]] = b.forces_N
+    return ForcePlayback(force_names=bounds[0].force_names,
+                         sample_time_s=bounds[0].sample_time_s, forces_N=forces)
 
 
 def _gather(bounds: list, rides: list, say: Callable[[str], None]) -> tuple[list, list]:
