@@ -168,3 +168,26 @@ def test_mismatched_controller_is_refused():
         simulate_closed_loop(plant, exc, PassiveController(("force_y1_N",)))
     with pytest.raises(ModelError, match="whole"):
         simulate_closed_loop(plant, exc, PassiveController(("force_x1_N",), sample_time_s=1.5e-3))
+
+
+def test_force_playback_with_one_trajectory_per_run_equals_single_playbacks():
+    # The batched replay of compare: run r of one batch plays trajectory r; the batch equals
+    # replaying each trajectory alone (to round-off), and a trajectory count that is not the
+    # batch's run count is refused.
+    from elevdesign.control.open_loop import ForcePlayback
+
+    problem = short_problem(1.5)
+    act = ActuatorModel((("x", 1), ("y", 1)), force_limit_N=300.0, lag_s=0.002)
+    plant = build_plant(problem, 0.0, actuators=act.locations)
+    runs = [excitation_for(problem, n) for n in ("pulse_xy", "pulse_xy_shoe4")]
+    rng = np.random.default_rng(3)
+    forces = rng.uniform(-200.0, 200.0, (2, runs[0].time_s.size - 10, 2))
+    names = ("force_x1_N", "force_y1_N")
+    batch = simulate_closed_loop(plant, runs, ForcePlayback(names, 1e-3, forces), actuator=act)
+    for r, exc in enumerate(runs):
+        alone = simulate_closed_loop(plant, exc, ForcePlayback(names, 1e-3, forces[r]),
+                                     actuator=act)
+        np.testing.assert_allclose(batch.outputs[0, r], alone.outputs[0, 0], rtol=0,
+                                   atol=1e-12 * np.abs(alone.outputs).max())
+    with pytest.raises(ValueError, match="2 trajectories for 1 runs"):
+        simulate_closed_loop(plant, runs[0], ForcePlayback(names, 1e-3, forces), actuator=act)

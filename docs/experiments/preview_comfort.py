@@ -22,7 +22,20 @@ bottom shoes 0.46 s ahead): 3.68 / 4.10 at 0 kg (1.13 / 1.28x); with every rail 
 ahead: 3.33 / 3.35, the bound to within the force limit's clipping -- the check that the
 preview law and the clairvoyant bound agree. With the true state and every rail known up to
 now only (no preview): 5.2-5.3 / 5.1 at 0 kg -- no causal controller without preview reaches
-1.5x of this bound in x on this ride.
+1.5x of this bound in x on this ride. The same preview law designed at each load with the
+true bottom rails 0.46 s ahead: 3.68 / 4.10, 3.34 / 4.81, 3.05 / 3.79 (x 1.13 / 1.35 / 1.43x,
+y 1.28 / 1.06 / 1.17x): the preview is enough, the estimate is what is missing.
+
+The preview filter's tuning moves the result a lot and not monotonically (scheduled design;
+A95 x / y mg, the comfort cost, the peak stroke; the bound's cost is about 0.10-0.14):
+1600 kg: 2e-4 m -> 3.05 / 5.24; 5e-5 -> 1.92 / 2.33 (cost 0.48, stroke 2.4 mm);
+2e-5 -> 3.51 / 3.85 (0.21, 1.3 mm); 1e-5 -> 3.42 / 3.93 (0.18); 1e-3 -> 7.10 / 7.51;
+0 kg: 5e-5 -> 2.88 / 4.31 (0.37); 1e-4 -> 2.81 / 2.30 (1.08, 3.7 mm); 800 kg: 5e-5 ->
+2.31 / 4.90 (0.39); 1e-4 -> 2.24 / 2.70 (1.05, 3.6 mm). Where the A95 falls below the
+bound's, the comfort cost is 3-10x the bound's: the feedforward of a mis-estimated rail moves
+the car against the rail (more stroke, well within the 10 mm limit), which the comfort cost's
+stroke weight prices and the A95 does not. Not shown: that these loops are robust (the
+preview path feeds the estimate back through the car; no linear-form analysis done).
 """
 
 from __future__ import annotations

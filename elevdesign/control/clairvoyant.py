@@ -10,7 +10,10 @@ controller leaves on the table.
 
 The QP (states at every simulation step, forces per controller sample, one stroke slack per
 step) is solved with Clarabel directly (no modelling layer), with states scaled by the
-passive response's size and forces by the limit.
+passive response's size and forces by the limit. Where the unconstrained optimum (one
+backward Riccati sweep) breaks no limit it is the answer; where it breaks one only early in
+the run, the QP is solved over that window with the rest's exact cost to go as terminal cost,
+and is exact when the rest keeps every limit (:func:`_windowed_qp`).
 """
 
 from __future__ import annotations
@@ -64,7 +67,8 @@ class ClairvoyantBound:
     n_variables : int
         Size of the QP.
     method : str
-        ``"qp"`` (Clarabel), ``"riccati"`` (the exact unconstrained optimum, which broke
+        ``"qp"`` (Clarabel: the whole run's QP, or a window's proven to be its optimum),
+        ``"riccati"`` (the exact unconstrained optimum, which broke
         no constraint, so it is the QP's optimum too) or ``"relaxed"`` (the unconstrained
         optimum where a limit binds: still a lower bound on every controller's cost, looser;
         its forces may exceed the limit).
@@ -160,7 +164,9 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
         ``"auto"`` (default): with forces changing every simulation step, first the exact
         unconstrained optimum by a backward Riccati sweep (O(K n^3), seconds for a 30 s
         ride); if it keeps every force within the limit and every stroke within the soft
-        limit it is the QP's optimum too, else the QP is solved. ``"qp"``: always the QP.
+        limit it is the QP's optimum too; else the QP over the run's first steps with the
+        unconstrained rest's cost to go, when the rest keeps every limit (exact: the whole
+        QP's optimum; its status says so); else the whole run's QP. ``"qp"``: always the QP.
         ``"riccati"``: the sweep only (refused when a constraint would bind). ``"relaxed"``:
         the sweep whatever binds (a valid lower bound, looser when a limit binds; the cost of
         its trajectory limited to the motor is ``feasible_cost``).
@@ -253,7 +259,6 @@ def clairvoyant_bound(plant: Plant, actuator: ActuatorModel, excitation: Excitat
                             sample_time_s=float(sample_time_s), status=qp.status,
                             iterations=qp.iterations, solve_time_s=qp.solve_time_s,
                             n_variables=qp.n_variables, method="qp")
-
 
 
 def _windowed_qp(plant: Plant, excitation: Excitation, wm: WeightedModel,
