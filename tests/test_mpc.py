@@ -190,3 +190,27 @@ def test_vectorised_step_gives_the_forces_of_one_run_at_a_time(config):
     assert free_a < 3 * steps            # some steps of the batch needed the QP
     # the timed solves: every step of the first run, plus each QP of the others
     assert steps <= n_b < n_a == 3 * steps
+
+
+def test_solve_statistics_cover_every_load_of_a_ride_protocol():
+    # run_rides runs one batch per load, and the simulator resets the controller before each:
+    # the statistics must still cover every load (placement decides from them whether a run
+    # at a lower force limit would be the same run).
+    from elevdesign.control.factory import actuator_model, mpc_controller
+    from elevdesign.studies.ride_protocol import RideProtocol, run_rides
+
+    problem = short_problem(2.0)
+    act = actuator_model(problem)
+    model = build_plant(problem, 0.0, actuators=act.locations)
+    mpc = mpc_controller(problem, model, estimator="kalman", cost="comfort")
+    protocol = RideProtocol(duration_s=2.0, realisations=2)
+    result, _ = run_rides(problem, mpc, "ride_10", label="mpc", loads_kg=[0.0, 1600.0],
+                          protocol=protocol)
+    steps = result.time_s.size
+    t = mpc.timing()
+    assert t["steps"] == mpc.run_steps == 2 * 2 * steps
+    assert t["timed_steps"] >= 2 * steps              # each load's batch: its first run
+    mpc.reset()
+    assert mpc.timing()["steps"] == 2 * 2 * steps     # a reset starts runs, not statistics
+    mpc.reset_statistics()
+    assert mpc.timing()["steps"] == 0

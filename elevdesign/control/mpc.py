@@ -133,7 +133,7 @@ class MPCController:
     #: steps of every run since the last reset (a batch of R runs: R per call)
     run_steps: int = field(default=0, init=False)
     unconstrained_steps: int = field(default=0, init=False)
-    #: largest force of any unconstrained plan (whole horizon) since the last reset, N: when
+    #: largest force of any unconstrained plan (whole horizon) since reset_statistics, N: when
     #: every step was unconstrained, any force limit at or above it gives the same run
     max_unconstrained_force_N: float = field(default=0.0, init=False)
     setup_time_s: float = field(default=0.0, init=False)
@@ -342,6 +342,7 @@ class MPCController:
                                             / self.sample_time_s)), 0) for j in range(1, N)])
             take = self._preview_map >= 0
             self._preview_lags = (lag, backs, take, self._preview_map[take])
+        self.reset_statistics()
         self.reset()
         self.setup_time_s = time.perf_counter() - t_setup
 
@@ -356,7 +357,10 @@ class MPCController:
         return np.array(index)
 
     def reset(self) -> None:
-        """Forget warm starts, the previous plan, timing and failure counts."""
+        """Forget warm starts, the previous plans, the filters' states: a new batch of runs
+        starts. The solve statistics (:meth:`timing`) carry on over every run since the
+        controller was made or :meth:`reset_statistics` was called: a study that runs one
+        controller over several loads (one batch each) reports all of them."""
         self._plans: dict[int, np.ndarray] = {}
         self._wd_states: dict[int, np.ndarray] = {}
         self._applied: dict[int, np.ndarray] = {}
@@ -364,6 +368,10 @@ class MPCController:
         self._batch: dict[str, Any] | None = None
         if self.estimator is not None:
             self.estimator.reset()
+
+    def reset_statistics(self) -> None:
+        """Forget the solve times, step and failure counts and the largest unconstrained
+        force."""
         self.solve_times_s = []
         self.run_steps = 0
         self.failures = 0
@@ -645,8 +653,9 @@ class MPCController:
 
     def timing(self) -> dict[str, float]:
         """Per-step solve time statistics, s (median, p99, max, over the timed steps: every
-        step, or with the vectorised batch step the first run's and every QP's), setup time,
-        run-steps and failures."""
+        step, or with the vectorised batch step each batch's first run's and every QP's),
+        setup time, run-steps and failures, over every run since the controller was made (or
+        :meth:`reset_statistics`)."""
         t = np.asarray(self.solve_times_s)
         stats = {"setup_s": self.setup_time_s, "steps": self.run_steps,
                  "timed_steps": int(t.size), "failures": self.failures,
