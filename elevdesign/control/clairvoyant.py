@@ -501,42 +501,32 @@ def _unconstrained_optimum(A: np.ndarray, B: np.ndarray, Bw: np.ndarray, C: np.n
                   model=model)
 
 
-@dataclass(frozen=True)
 class _SweepModel:
-    """The data of one backward Riccati step of :func:`_unconstrained_optimum`."""
+    """The data of one backward Riccati step of :func:`_unconstrained_optimum`: the run's
+    rails ``w``, the weighted output rows and the force weight ``r``."""
 
-    A: np.ndarray
-    B: np.ndarray
-    Bw: np.ndarray
-    C: np.ndarray
-    Df: np.ndarray
-    Dw: np.ndarray
-    w: np.ndarray
-    r: float
-
-    def __post_init__(self) -> None:
-        nf = self.B.shape[1]
-        object.__setattr__(self, "_Q", self.C.T @ self.C)
-        object.__setattr__(self, "_S", self.C.T @ self.Df)
-        object.__setattr__(self, "_R", self.Df.T @ self.Df + self.r * np.eye(nf))
+    def __init__(self, A: np.ndarray, B: np.ndarray, Bw: np.ndarray, C: np.ndarray,
+                 Df: np.ndarray, Dw: np.ndarray, w: np.ndarray, r: float) -> None:
+        self.A, self.B, self.Bw, self.C, self.Df, self.Dw, self.w = A, B, Bw, C, Df, Dw, w
+        self.Q, self.S = C.T @ C, C.T @ Df
+        self.R = Df.T @ Df + r * np.eye(B.shape[1])
 
     def backward(self, P: np.ndarray, q: np.ndarray, k: int
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(P_k, q_k)`` and step ``k``'s law ``(K_k, v_k)`` from ``(P_{k+1}, q_{k+1})``."""
-        A, B, C, Df = self.A, self.B, self.C, self.Df
+        A, B, C, Df, S = self.A, self.B, self.C, self.Df, self.S
         n = A.shape[0]
         e = self.Dw @ self.w[k]                      # output offset of the step
         c = self.Bw @ self.w[k]                      # state offset of the step
-        S = self._S
         PA, PB = P @ A, P @ B
-        G = self._R + B.T @ PB
+        G = self.R + B.T @ PB
         H = S.T + PB.T @ A                           # (nf, n)
         h = Df.T @ e + PB.T @ c + B.T @ q            # (nf,)
         sol = np.linalg.solve(G, np.column_stack([H, h]))
         Kk, vk = sol[:, :n], sol[:, n]
         M = S + A.T @ PB                             # (n, nf)
         q = C.T @ e + A.T @ (P @ c + q) - M @ vk
-        P = self._Q + A.T @ PA - M @ Kk
+        P = self.Q + A.T @ PA - M @ Kk
         return 0.5 * (P + P.T), q, Kk, vk
 
 
