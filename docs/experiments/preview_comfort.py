@@ -36,6 +36,14 @@ bound's, the comfort cost is 3-10x the bound's: the feedforward of a mis-estimat
 the car against the rail (more stroke, well within the 10 mm limit), which the comfort cost's
 stroke weight prices and the A95 does not. Not shown: that these loops are robust (the
 preview path feeds the estimate back through the car; no linear-form analysis done).
+
+Scheduled design, preview filter 1e-4 m: ride_10 2.81 / 2.30, 2.24 / 2.70, 1.90 / 2.27 mg
+(every A95 below the bound's; comfort cost 1.05-1.24, 10x the bound's). ride_18 (0.26 s of
+preview; comfort MPC without preview 13.68 / 14.31, 9.46 / 12.51, 7.48 / 10.05 mg; its bound
+about 4.6 / 6.4, 3.75 / 10.9, 3.38 / 6.84): 2e-5 m -> 7.63 / 9.12, 4.99 / 7.88, 3.90 / 5.14
+(x 1.66 / 1.33 / 1.15x); 5e-5 -> 9.01 / 8.99, 4.93 / 6.90, 3.81 / 4.97; 2e-4 -> 19.03 /
+14.53, 12.05 / 11.76, 7.52 / 9.34 (worse than without preview). The best filter tuning
+depends on the ride: a preview filter is not yet a default anyone should ship.
 """
 
 from __future__ import annotations
