@@ -26,7 +26,7 @@ from .atomic_io import write_json_atomic
 from .errors import ElevdesignError
 
 __all__ = ["StagedOutput", "OutputDirError", "MANIFEST", "package_version", "file_sha256",
-           "write_manifest", "manifest_record", "utc_now", "check_output_dir"]
+           "manifest_record", "utc_now", "check_output_dir"]
 
 #: the manifest every output folder holds
 MANIFEST = "run.json"
@@ -132,37 +132,6 @@ def manifest_record(argv: Sequence[str], problem_path: str | os.PathLike[str] | 
             "overrides": list(overrides), "started_utc": started_utc,
             "finished_utc": utc_now(), "wall_time_s": round(wall_time_s, 3),
             "files": sorted(files)}
-
-
-def write_manifest(folder: str | os.PathLike[str], argv: Sequence[str],
-                   problem_path: str | os.PathLike[str] | None, overrides: Sequence[str],
-                   started_utc: str, wall_time_s: float, files: Sequence[str]) -> Path:
-    """Write the run manifest ``run.json`` into ``folder`` (atomically).
-
-    Parameters
-    ----------
-    folder : path-like
-        The output folder.
-    argv : sequence of str
-        The command line.
-    problem_path : path-like or None
-        The problem file (hashed).
-    overrides : sequence of str
-        The ``--set`` arguments.
-    started_utc : str
-        Start time, ISO 8601 UTC.
-    wall_time_s : float
-        Duration of the run, s.
-    files : sequence of str
-        Files written, relative to ``folder``.
-
-    Returns
-    -------
-    pathlib.Path
-        The manifest.
-    """
-    return write_json_atomic(Path(folder) / MANIFEST, manifest_record(
-        argv, problem_path, overrides, started_utc, wall_time_s, files))
 
 
 class StagedOutput:
