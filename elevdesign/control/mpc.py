@@ -364,7 +364,7 @@ class MPCController:
         self._plans: dict[int, np.ndarray] = {}
         self._wd_states: dict[int, np.ndarray] = {}
         self._applied: dict[int, np.ndarray] = {}
-        self._rail_history: dict[int, tuple[np.ndarray, int]] = {}
+        self._rail_history: dict[int, dict[str, Any]] = {}
         self._batch: dict[str, Any] | None = None
         if self.estimator is not None:
             self.estimator.reset()
@@ -530,16 +530,7 @@ class MPCController:
             if prev is not None and self._daqp is None and self._sparse is None:
                 shifted = np.vstack([prev[1:], prev[-1:]]) / self._scale.reshape(self._N, -1)
                 warm = np.concatenate([shifted.ravel(), np.zeros(self._nc)])
-            t0 = time.perf_counter()
-            try:
-                plan, ok = self.solve(x0, warm, rail, self._applied.get(r))
-            except RuntimeError:
-                plan, ok = None, False
-            self.solve_times_s.append(time.perf_counter() - t0)
-            if not ok or plan is None or not np.all(np.isfinite(plan)):
-                self.failures += 1
-                plan = np.vstack([prev[1:], np.zeros((1, self._nu))]) if prev is not None \
-                    else np.zeros((self._N, self._nu))
+            plan = self._timed_plan(x0, warm, rail, self._applied.get(r), prev)
             self._plans[r] = plan
             out[r] = np.clip(plan[0], -self.actuator.force_limit_N, self.actuator.force_limit_N)
             self._applied[r] = out[r].copy()
@@ -548,6 +539,22 @@ class MPCController:
                 u[self._force_columns] = out[r]
                 self._wd_states[r] = wm.filter_step(xw, x_plant, u)
         return out
+
+    def _timed_plan(self, x0: np.ndarray, warm: np.ndarray | None, rails: np.ndarray | None,
+                    applied: np.ndarray | None, prev: np.ndarray | None) -> np.ndarray:
+        """One run's plan through :meth:`solve`, timed; a failed solve is counted and falls
+        back to the previous plan's next moves (or zero)."""
+        t0 = time.perf_counter()
+        try:
+            plan, ok = self.solve(x0, warm, rails, applied)
+        except RuntimeError:
+            plan, ok = None, False
+        self.solve_times_s.append(time.perf_counter() - t0)
+        if not ok or plan is None or not np.all(np.isfinite(plan)):
+            self.failures += 1
+            plan = np.vstack([prev[1:], np.zeros((1, self._nu))]) if prev is not None \
+                else np.zeros((self._N, self._nu))
+        return plan
 
     def _step_batch(self, m: np.ndarray) -> np.ndarray:
         """:meth:`step` for every run at once: the estimator, the unconstrained plans and the
@@ -589,18 +596,8 @@ class MPCController:
                                                  float(np.abs(plans[rest]).max()))
         prev = b["plans"]
         for r in np.flatnonzero(~rest):
-            t0 = time.perf_counter()
-            try:
-                plan, ok = self.solve(x0[r], None, None if rails is None else rails[r],
-                                      b["applied"][r])
-            except RuntimeError:
-                plan, ok = None, False
-            self.solve_times_s.append(time.perf_counter() - t0)
-            if not ok or plan is None or not np.all(np.isfinite(plan)):
-                self.failures += 1
-                plan = np.vstack([prev[r, 1:], np.zeros((1, nu))]) if prev is not None \
-                    else np.zeros((N, nu))
-            plans[r] = plan
+            plans[r] = self._timed_plan(x0[r], None, None if rails is None else rails[r],
+                                        b["applied"][r], None if prev is None else prev[r])
         b["plans"] = plans
         out = np.clip(plans[:, 0], -self.actuator.force_limit_N, self.actuator.force_limit_N)
         b["applied"] = out
@@ -611,17 +608,22 @@ class MPCController:
         return out
 
     def _preview_batch(self, b: dict[str, Any], w: np.ndarray) -> np.ndarray:
-        """The rails over the horizon of every run under preview, (n_runs, N, n_rails): what
-        :meth:`_state_of` gives one run, from one ring buffer of all runs' estimates."""
+        """The rails over the horizon under preview, (n_runs, N, n_rails), for the runs whose
+        rail estimates now are ``w`` (n_runs, n_rails); ``b`` holds their ring buffer of the
+        last lag + 1 estimates and the samples seen (one run at a time: a batch of one)."""
         lag, backs, take, src = self._preview_lags
         if b["ring"] is None:
             b["ring"] = np.zeros((w.shape[0], lag + 1, w.shape[1]))
-        ring, now = b["ring"], b["count"]
+        ring, now = b["ring"], b["count"]          # now: samples seen before this one
         ring[:, now % (lag + 1)] = w
         b["count"] = now + 1
         seq = np.repeat(w[:, None, :], self._N, axis=1)
+        # what the top shoe met as the bottom's now, and at each later prediction step
+        # (beyond what the top shoes have met: the latest); an index before the first sample
+        # takes the first
         base = ring[:, max(now - lag, 0) % (lag + 1)][:, src]
         rows = np.maximum(now - backs, 0) % (lag + 1)
+        # the bottom shoe's own estimate now, plus the change the top shoe has met since
         seq[:, 1:, take] = w[:, None, take] + ring[:, rows][:, :, src] - base[:, None, :]
         return seq
 
@@ -636,20 +638,8 @@ class MPCController:
             return x, None
         if self._preview_map is None:
             return x, w
-        lag, backs, take, src = self._preview_lags
-        ring, count = self._rail_history.get(run, (np.zeros((lag + 1, w.size)), 0))
-        now = count                        # samples seen before this one
-        ring[now % (lag + 1)] = w
-        self._rail_history[run] = (ring, count + 1)
-        seq = np.tile(w, (self._N, 1))
-        # what the top shoe met as the bottom's now, and at each later prediction step
-        # (beyond what the top shoes have met: the latest); the ring holds the last lag + 1
-        # estimates, and an index before the first sample takes the first
-        base = ring[max(now - lag, 0) % (lag + 1)][src]
-        rows = np.maximum(now - backs, 0) % (lag + 1)
-        # the bottom shoe's own estimate now, plus the change the top shoe has met since
-        seq[1:, take] = w[take] + ring[rows][:, src] - base
-        return x, seq
+        history = self._rail_history.setdefault(run, {"ring": None, "count": 0})
+        return x, self._preview_batch(history, w[None])[0]
 
     def timing(self) -> dict[str, float]:
         """Per-step solve time statistics, s (median, p99, max, over the timed steps: every
