@@ -293,7 +293,7 @@ def _windowed_qp(plant: Plant, excitation: Excitation, wm: WeightedModel,
                        terminal)
         iterations += qp.iterations
         attempts.append(W)
-        tail_f, tail_x = _tail_from(sweep, A, Bf, c, W, qp.states[-1])
+        tail_f, tail_x = _law_from(sweep.gains, sweep.feed, A, Bf, c, W, qp.states[-1])
         tail_stroke = np.abs(tail_x @ Cd.T + w[W:] @ Ddw.T).max()
         if np.abs(tail_f).max() <= F and tail_stroke <= lim:
             forces = np.vstack([qp.forces, tail_f])
@@ -488,15 +488,7 @@ def _unconstrained_optimum(A: np.ndarray, B: np.ndarray, Bw: np.ndarray, C: np.n
         P, q, gains[k], feed[k] = model.backward(P, q, k)
         if k % _CHECKPOINT_STEPS == 0:
             value_at[k] = (P, q)
-    forces = np.empty((K, nf))
-    states = np.empty((K, n))
-    x = x0.copy()
-    c = w @ Bw.T                       # state offset of each step
-    for k in range(K):
-        states[k] = x
-        u = -gains[k] @ x - feed[k]
-        forces[k] = u
-        x = A @ x + B @ u + c[k]
+    forces, states = _law_from(gains, feed, A, B, w @ Bw.T, 0, x0)
     return _Sweep(forces=forces, states=states, gains=gains, feed=feed, value_at=value_at,
                   model=model)
 
@@ -540,16 +532,17 @@ def _cost_to_go(sweep: _Sweep, step: int) -> tuple[np.ndarray, np.ndarray]:
     return P, q
 
 
-def _tail_from(sweep: _Sweep, A: np.ndarray, B: np.ndarray, c: np.ndarray, start: int,
-               x_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The unconstrained optimum's law from state ``x_start`` at step ``start`` to the end:
-    (forces, states) of steps ``start .. K-1``."""
-    K = sweep.forces.shape[0]
+def _law_from(gains: np.ndarray, feed: np.ndarray, A: np.ndarray, B: np.ndarray,
+              c: np.ndarray, start: int, x_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The sweep's law ``u_k = -gains_k x_k - feed_k`` from state ``x_start`` at step
+    ``start`` to the end (``c``: the rails' state offset of each step): (forces, states) of
+    steps ``start .. K-1``."""
+    K = gains.shape[0]
     forces = np.empty((K - start, B.shape[1]))
     states = np.empty((K - start, A.shape[0]))
     x = x_start.copy()
     for i, k in enumerate(range(start, K)):
         states[i] = x
-        forces[i] = -sweep.gains[k] @ x - sweep.feed[k]
+        forces[i] = -gains[k] @ x - feed[k]
         x = A @ x + B @ forces[i] + c[k]
     return forces, states
