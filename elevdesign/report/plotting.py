@@ -294,23 +294,29 @@ def plot_cost_ratios(ratios: dict[str, dict[str, dict[float, float]]],
         Figure title.
     """
     n = len(ratios)
-    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 5), sharey=True, squeeze=False)
+    labels: list[str] = []                 # every controller of any panel, in order, one row
+    for by_ctrl in ratios.values():
+        labels += [c for c in by_ctrl if c not in labels]
+    fig, axes = plt.subplots(1, n, figsize=(3.2 * n + 3.5, 1.2 + 0.36 * len(labels)),
+                             sharey=True, squeeze=False)
     for ax, (scenario, by_ctrl) in zip(axes[0], ratios.items(), strict=True):
-        labels = list(by_ctrl)
         loads = sorted({load for v in by_ctrl.values() for load in v})
-        width = 0.8 / max(len(loads), 1)
+        height = 0.8 / max(len(loads), 1)
         for j, load in enumerate(loads):
-            vals = [by_ctrl[c].get(load, np.nan) for c in labels]
-            ax.bar(np.arange(len(labels)) + (j - (len(loads) - 1) / 2) * width, vals, width,
-                   label=f"{load:g} kg")
-        ax.axhline(1.0, color="k", lw=0.8)
-        ax.set_yscale("log")
-        ax.set_xticks(np.arange(len(labels)))
-        ax.set_xticklabels(labels, rotation=60, ha="right", fontsize=7)
+            vals = [by_ctrl.get(c, {}).get(load, np.nan) for c in labels]
+            ax.barh(np.arange(len(labels)) + (j - (len(loads) - 1) / 2) * height, vals, height,
+                    label=f"{load:g} kg")
+        ax.axvline(1.0, color="k", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_yticks(np.arange(len(labels)))
+        ax.set_yticklabels(labels, fontsize=7)
+        ax.set_ylim(len(labels) - 0.5, -0.5)
         ax.set_title(scenario, fontsize=9)
-        ax.grid(True, axis="y", which="both", alpha=0.3)
-    axes[0, 0].set_ylabel("cost / clairvoyant bound [-] (log; 1 = physically best)")
-    axes[0, 0].legend(fontsize=7, title="load")
+        ax.set_xlabel("cost / clairvoyant bound [-]\n(log; 1 = physically best)", fontsize=8)
+        ax.grid(True, axis="x", which="both", alpha=0.3)
+    handles, names = axes[0, 0].get_legend_handles_labels()   # below the panels, off the bars
+    fig.legend(handles, names, fontsize=7, title="load", loc="lower center",
+               ncol=max(len(names), 1), bbox_to_anchor=(0.5, -0.06))
     finish_figure(fig, path, title)
 
 
@@ -331,24 +337,28 @@ def plot_ride_a95(a95: dict[str, dict[str, dict[float, tuple[float, float, float
     protocol : str
         The protocol, for the axis label (e.g. ``"5 rail realisations x 30 s"``).
     """
-    fig, axes = plt.subplots(1, len(a95), figsize=(6.5 * len(a95), 5), sharey=True,
-                             squeeze=False)
+    n_ctrl = max((len(v) for v in a95.values()), default=1)
+    fig, axes = plt.subplots(1, len(a95), figsize=(5.0 * len(a95) + 3.5, 1.2 + 0.42 * n_ctrl),
+                             sharey=True, squeeze=False)
     for ax, (axis, by_ctrl) in zip(axes[0], a95.items(), strict=True):
         labels = list(by_ctrl)
         loads = sorted({load for v in by_ctrl.values() for load in v})
-        width = 0.8 / max(len(loads), 1)
-        for j, load in enumerate(loads):
-            x = np.arange(len(labels)) + (j - (len(loads) - 1) / 2) * width
+        height = 0.8 / max(len(loads), 1)
+        for j, load in enumerate(loads):     # controllers top to bottom in the given order
+            y = np.arange(len(labels)) + (j - (len(loads) - 1) / 2) * height
             vals = np.array([by_ctrl[c].get(load, (np.nan,) * 3) for c in labels])
-            bars = ax.bar(x, vals[:, 0], width, yerr=vals[:, 1], capsize=2,
-                          label=f"{load:g} kg")
-            ax.plot(x, vals[:, 2], "v", color=bars.patches[0].get_facecolor(), ms=4)
-        ax.set_xticks(np.arange(len(labels)))
-        ax.set_xticklabels(labels, rotation=60, ha="right", fontsize=7)
+            bars = ax.barh(y, vals[:, 0], height, xerr=vals[:, 1], capsize=2,
+                           label=f"{load:g} kg")
+            ax.plot(vals[:, 2], y, "<", color=bars.patches[0].get_facecolor(), ms=4)
+        ax.set_yticks(np.arange(len(labels)))
+        ax.set_yticklabels(labels, fontsize=7)
+        ax.set_ylim(len(labels) - 0.5, -0.5)
         ax.set_title(f"floor {axis}", fontsize=9)
-        ax.grid(True, axis="y", alpha=0.3)
-    axes[0, 0].set_ylabel("Wd-weighted A95 peak-to-peak [mg]")
-    axes[0, 0].legend(fontsize=7, title="load")
+        ax.set_xlabel("Wd-weighted A95 peak-to-peak [mg]")
+        ax.grid(True, axis="x", alpha=0.3)
+    handles, names = axes[0, 0].get_legend_handles_labels()   # below the panels, off the bars
+    fig.legend(handles, names, fontsize=7, title="load", loc="lower center",
+               ncol=max(len(names), 1), bbox_to_anchor=(0.5, -0.06))
     note = "bars: mean, error bars: +/-1 std, triangles: worst realisation"
     finish_figure(fig, path, f"{title}\n{note}" + (f" ({protocol})" if protocol else ""))
 
