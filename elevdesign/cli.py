@@ -29,6 +29,7 @@ from .problem.choices import (
     COMPARED_CONTROLLERS,
     LMI_SOLVERS,
     MONTECARLO_CONTROLLERS,
+    OPT_IN_CONTROLLERS,
 )
 from .problem.loader import load_problem
 from .problem.specs import OVERLOAD_FACTOR, Problem
@@ -112,7 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--controllers", default=None, metavar="LIST",
                      help="comma-separated subset of: " + ", ".join(
                          k for k in COMPARED_CONTROLLERS if not k.startswith("clairvoyant"))
-                     + " (default: all)")
+                     + " (default: all but " + ", ".join(OPT_IN_CONTROLLERS) + ")")
 
     pla = sub.add_parser("placement", help="actuator placement and count: comfort MPC and "
                                            "comfort bound by shoe set and force limit on the "

@@ -15,6 +15,7 @@ from elevdesign.control.mpc import MPCController, default_weights
 from elevdesign.errors import ProblemError
 from elevdesign.model.actuator import actuated_plant
 from elevdesign.model.discretize import discretize_zoh
+from elevdesign.problem.choices import OPT_IN_CONTROLLERS
 from elevdesign.problem.specs import MPCSpec
 from elevdesign.sim.closed_loop import simulate_closed_loop
 from elevdesign.sim.simulator import input_array
@@ -97,7 +98,7 @@ def test_no_controller_beats_the_clairvoyant_bound(short_comparison):
     cmp = short_comparison
     assert cmp.replay_mismatch < 1e-7
     ran = {r.controller for r in cmp.rows}
-    assert ran == set(CONTROLLERS)                       # preview ran on the ride
+    assert ran == set(CONTROLLERS) - set(OPT_IN_CONTROLLERS)   # preview ran on the ride
     for r in cmp.rows:
         runs = [f"{r.scenario}@{s}" for s in cmp.protocol.seeds(PAPER_PROBLEM, r.scenario)] \
             if r.scenario in cmp.rides else [r.scenario]
@@ -153,6 +154,15 @@ def test_comparison_reports_timing_force_and_files(short_comparison, tmp_path):
     rob = {r.controller: r for r in cmp.robustness}
     assert rob["lqr"].stable and rob["lqr"].cases == 21 * 5
     assert rob["mpc_kf_preview"].cases == 0 and rob["mpc_kf_preview"].note
+    # ... so its robustness is simulated at the corners (mpc_comfort_preview is opt-in)
+    corner = {c.controller: c for c in cmp.corner_robustness}
+    assert set(corner) == {"mpc_kf_preview"}
+    assert "mpc_comfort_preview" not in {r.controller for r in cmp.rows}
+    assert len(corner["mpc_kf_preview"].rides) == 5 and corner["mpc_kf_preview"].duration_s == 1
+    assert corner["mpc_kf_preview"].summary() in rob["mpc_kf_preview"].note
+    assert sum("corner (simulated: no linear form)" in c.statement for c in cmp.checks) == 1
+    assert "robustness by simulation" in text
+    assert data["corner_robustness"][0]["summary"] == corner["mpc_kf_preview"].summary()
     assert any("sampled loop is stable" in c.statement for c in cmp.checks)
     header = (tmp_path / "comparison.csv").read_text().splitlines()[0]
     assert "cost_ratio_to_bound" in header and "peak_force_N" in header

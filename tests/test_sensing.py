@@ -10,7 +10,7 @@ from elevdesign import build_plant, load_problem
 from elevdesign.control.factory import actuator_model, pd_controller, sensor_model, with_sensors
 from elevdesign.control.sensed import SENSED_SIGNALS, EstimatedController, reads_only_sensors
 from elevdesign.model.sensors import SensorModel
-from elevdesign.studies.compare import CONTROLLERS, _build_controller
+from elevdesign.studies.compare import CONTROLLERS, _build_controller, _preview_design
 
 from .conftest import PAPER, loop_map_error
 
@@ -50,7 +50,9 @@ def test_no_compared_controller_reads_an_unmeasured_signal(ideal):
     for key in CONTROLLERS:
         if key.startswith("clairvoyant") or key == "robust_lmi":
             continue
-        ctrl = _build_controller(problem, key, model, [model], 1, 0.46, lambda _m: None)
+        ctrl = _preview_design(problem, key, "ride_10", model, lambda _m: None)(model) \
+            if key == "mpc_comfort_preview" else \
+            _build_controller(problem, key, model, [model], 1, 0.46, lambda _m: None)
         assert reads_only_sensors(ctrl) or ideal, key
     pd = _build_controller(problem, "pd", model, [model], 1, None, lambda _m: None)
     assert isinstance(pd, EstimatedController) != ideal

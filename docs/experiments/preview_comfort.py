@@ -2,6 +2,11 @@
 
 Run: ``python docs/experiments/preview_comfort.py [RIDE] [--scheduled]`` (about 30 s per ride).
 
+2026-12-20: the comfort MPC with rail preview is now built (``mpc_comfort_preview``,
+:mod:`elevdesign.control.rail_preview`); ``preview_diagnosis.py`` takes it apart, and
+docs/ACTIVE_SHOE.md has what it rides and why it is not robust. This script's LQG + preview is
+kept as the independent second method (the same preview law by another route).
+
 The comfort bound of ``elevdesign compare`` is clairvoyant: it knows the whole rail. A causal
 controller cannot, but on a car the bottom shoes (2, 4) meet the rail the top shoes (1, 3) met
 ``(a + b) / v`` earlier (0.46 s at 10 m/s). This script measures, on the ride protocol

@@ -96,10 +96,14 @@ class DisturbanceKalmanFilter:
         q = np.r_[np.full(n, self.state_noise ** 2), np.full(nw, self.rail_step_m ** 2)]
         r = np.array([self.acceleration_noise_m_s2 ** 2 if signal(s).unit == "m_s2"
                       else self.displacement_noise_m ** 2 for s in self.sensors])
+        #: process and measurement noise covariances the gain assumes
+        self.process_covariance, self.measurement_covariance = np.diag(q), np.diag(r)
         P = solve_dare(self.A.T, self.C.T, np.diag(q), np.diag(r),
                        what="the Kalman filter's gain")
         S = self.C @ P @ self.C.T + np.diag(r)
         self.L = P @ self.C.T @ np.linalg.inv(S)          # filtered (current) estimate gain
+        #: steady-state covariance of the one-step prediction's error, and of the innovation
+        self.prediction_covariance, self.innovation_covariance = P, S
         self._step_maps = self.update_map()               # the step as three products
         err = (np.eye(self.A.shape[0]) - self.L @ self.C) @ self.A
         self.error_spectral_radius = float(np.abs(np.linalg.eigvals(err)).max())

@@ -13,7 +13,7 @@ from ..model.actuator import ActuatorModel, actuated_plant
 from ..model.plant import Plant
 from ..model.sensors import SensorModel
 from ..problem.choices import COST_PRESETS, MPC_ESTIMATORS
-from ..problem.specs import PDSpec, Problem
+from ..problem.specs import PDSpec, Problem, RideScenario
 from .comfort import COMFORT_OUTPUTS
 from .cost import STROKE_SIGNALS, ControlCost
 from .estimator import DisturbanceKalmanFilter
@@ -21,12 +21,13 @@ from .laws import PDCompensationController, SkyhookController, StateFeedbackCont
 from .lqg import LQDesign, ShapedLQGController, lq_design
 from .mpc import MPCController
 from .open_loop import PassiveController
+from .rail_preview import RailPreview, rail_walk
 from .sensed import EstimatedController, reads_only_sensors
 
 __all__ = ["actuator_model", "sensor_model", "pd_controller", "skyhook_controller",
            "passive_controller", "active_axes", "control_cost", "mpc_controller",
            "lqr_controller", "lqg_controller", "comfort_cost", "preset_cost", "with_sensors",
-           "sensing_label"]
+           "sensing_label", "rail_preview", "preview_comfort_mpc"]
 
 
 def active_axes(problem: Problem) -> tuple[str, ...]:
@@ -240,10 +241,48 @@ def preset_cost(problem: Problem, preset: str | None = None) -> ControlCost:
     return comfort_cost(problem) if preset == "comfort" else control_cost(problem)
 
 
+def rail_preview(problem: Problem, plant: Plant, scenario: str,
+                 actuator: ActuatorModel | None = None) -> RailPreview:
+    """The rail preview of a ride (:mod:`elevdesign.control.rail_preview`): its filter's rail
+    walk from the ride's PSD, joints and speed (:func:`rail_walk`), the delay ``(a + b) / v``,
+    the gains for the problem's sensor noise (gap-sensor noise and resolution combined), the
+    washout ``[control.mpc] preview_washout_hz``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    plant : Plant
+        The car at the load the controller is designed for (elevators weigh their load), with
+        the actuator's force inputs.
+    scenario : str
+        A ride scenario of the file.
+    actuator : ActuatorModel, optional
+        Default: the problem's ``[actuator]``.
+    """
+    sc = problem.scenarios.get(scenario)
+    if not isinstance(sc, RideScenario):
+        rides = [k for k, v in problem.scenarios.items() if isinstance(v, RideScenario)]
+        raise ModelError(f"rail preview of scenario {scenario!r}: only a ride has rails ahead "
+                         f"(the file's rides: {rides})")
+    dt = problem.actuator.sample_time_s
+    step, tau = rail_walk(sc, dt)
+    s = problem.sensors
+    gap = float(np.hypot(max(s.displacement_noise_m, 1e-7), s.displacement_resolution_m
+                         / np.sqrt(12)))
+    return RailPreview(plant, actuator or actuator_model(problem),
+                       delay_s=(problem.car.a_m + problem.car.b_m) / sc.speed_m_s,
+                       rail_step_m=step, rail_time_constant_s=tau, sample_time_s=dt,
+                       acceleration_noise_m_s2=max(s.acceleration_noise_m_s2, 1e-4),
+                       displacement_noise_m=gap,
+                       washout_hz=problem.control.mpc.preview_washout_hz)
+
+
 def mpc_controller(problem: Problem, plant: Plant, *, estimator: str | None = None,
                    disturbance_model: bool | None = None, preview_delay_s: float | None = None,
                    solver: str | None = None, cost: str | None = None,
-                   actuator: ActuatorModel | None = None) -> MPCController:
+                   actuator: ActuatorModel | None = None,
+                   preview: RailPreview | None = None) -> MPCController:
     """The problem's MPC on prediction model ``plant`` (built with the actuator's forces).
 
     Keyword arguments override ``[control.mpc]`` (``estimator``: ``"kalman"`` or
@@ -270,6 +309,8 @@ def mpc_controller(problem: Problem, plant: Plant, *, estimator: str | None = No
     actuator : ActuatorModel, optional
         Motors the MPC drives (default: the problem's ``[actuator]``; e.g. other shoes or
         another force limit for a placement study). ``plant`` has its force inputs.
+    preview : RailPreview, optional
+        The rails ahead from the top shoes (:func:`rail_preview`; needs the Kalman filter).
     """
     m = problem.control.mpc
     act = actuator_model(problem) if actuator is None else actuator
@@ -286,7 +327,31 @@ def mpc_controller(problem: Problem, plant: Plant, *, estimator: str | None = No
         plant, act, weights.output_weights, settings,
         sample_time_s=problem.actuator.sample_time_s, stroke_limit_m=weights.stroke_limit_m,
         estimator=kf,
-        use_disturbance=dist if kf is not None else False, preview_delay_s=preview_delay_s)
+        use_disturbance=dist if kf is not None else False, preview_delay_s=preview_delay_s,
+        rail_preview=preview)
+
+
+def preview_comfort_mpc(problem: Problem, plant: Plant, scenario: str,
+                        actuator: ActuatorModel | None = None) -> MPCController:
+    """The comfort MPC with rail preview on ride ``scenario``, designed for the car ``plant``
+    (the weighed load): the problem's Kalman filter for the feedback, :func:`rail_preview`
+    for the rails ahead.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    plant : Plant
+        The car at the load of the runs, with the actuator's force inputs.
+    scenario : str
+        A ride scenario of the file (its speed sets the preview delay, its rail the filter's
+        rail walk).
+    actuator : ActuatorModel, optional
+        Default: the problem's ``[actuator]``.
+    """
+    return mpc_controller(problem, plant, estimator="kalman", disturbance_model=True,
+                          cost="comfort", actuator=actuator,
+                          preview=rail_preview(problem, plant, scenario, actuator))
 
 
 def lqr_controller(problem: Problem, plant: Plant) -> StateFeedbackController:

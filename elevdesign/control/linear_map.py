@@ -170,7 +170,7 @@ def linear_controller(controller: object) -> LinearController:
         return _estimating(controller, d.gain[:, :n], None, d.gain[:, n:], controller.estimator,
                            wd)
     if isinstance(controller, MPCController):
-        if controller.preview_delay_s is not None:
+        if controller.preview_delay_s is not None or controller.rail_preview is not None:
             raise ModelError("the MPC with preview reads its rail-estimate history: no "
                              "finite linear form here")
         kx, kw, kxw = controller.first_move_gains()

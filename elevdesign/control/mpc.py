@@ -48,9 +48,10 @@ from ..problem.specs import MPCSpec
 from ..solver_stats import SolverStats
 from .comfort import weighted_model
 from .mpc_sparse import SparseMPCQP
+from .rail_preview import RailPreview
 from .riccati import solve_dare
 
-__all__ = ["MPCController", "lqr_gain"]
+__all__ = ["MPCController", "lqr_gain", "merged_timing"]
 
 
 def lqr_gain(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray
@@ -111,6 +112,15 @@ class MPCController:
         rail met this long ago (``(a + b) / v`` on a run at speed ``v``): their rail over the
         horizon is their own estimate now plus the change the top shoes' estimate went through
         over the matching stretch (preview). None: hold every estimate.
+    rail_preview : RailPreview, optional
+        With an estimator: the rail every shoe is expected to meet over the next ``L + 1``
+        samples, from a persistent-rail filter and a fixed-lag smoother of the top shoes' rail
+        (:mod:`elevdesign.control.rail_preview`; its own filter, the feedback keeps
+        ``estimator``). The horizon takes its first ``N`` rows; the rest, and the walk's decay
+        past its last row, enter as the exact linear term ``2 s_N' x_N`` of the infinite-horizon
+        cost to go (``s_N = sum_j (A - B K)'^(j+1) P B_w w(N + j)``), so that with no constraint
+        active the first move *is* the infinite-horizon LQ preview law (Tomizuka), whatever
+        the horizon (tested). Needs the prediction step equal to the sample time.
     vectorised : bool
         Step every run of a batch at once where the plan is unconstrained (default True; no
         force-rate limit, dense solver): the same forces as one run at a time (tested to
@@ -127,6 +137,7 @@ class MPCController:
     estimator: object | None = None
     use_disturbance: bool = True
     preview_delay_s: float | None = None
+    rail_preview: RailPreview | None = None
     vectorised: bool = True
     solve_times_s: list[float] = field(default_factory=list, init=False, repr=False)
     failures: int = field(default=0, init=False)
@@ -194,6 +205,10 @@ class MPCController:
         if self.preview_delay_s is not None and (self.estimator is None
                                                  or not self.use_disturbance):
             raise ModelError("preview needs the estimator with its disturbance model")
+        if self.rail_preview is not None and (self.estimator is None
+                                              or self.preview_delay_s is not None):
+            raise ModelError("rail_preview needs the estimator (for the feedback) and replaces "
+                             "preview_delay_s: give one of them")
         model = actuated_plant(self.plant, self.actuator)
         f_idx, r_idx = model.force_input_indices, model.rail_input_indices
         self.force_names = tuple(model.input_names[k] for k in f_idx)
@@ -335,6 +350,9 @@ class MPCController:
                                        self.actuator.force_limit_N, self.stroke_limit_m,
                                        float(self._g_slack[0]), self._SLACK_UNIT_M,
                                        wm.state_names)
+        self._preview_maps = None
+        if self.rail_preview is not None:
+            self._preview_maps = self._rail_preview_maps(A, B, Bw, K, P, Omega[N * n:], scale)
         self._preview_map = self._bottom_from_top() if self.preview_delay_s is not None else None
         if self._preview_map is not None:    # (lag, lag of each prediction step 1..N-1, ...)
             lag = int(round(self.preview_delay_s / self.sample_time_s))
@@ -345,6 +363,42 @@ class MPCController:
         self.reset_statistics()
         self.reset()
         self.setup_time_s = time.perf_counter() - t_setup
+
+    def _rail_preview_maps(self, A: np.ndarray, B: np.ndarray, Bw: np.ndarray, K: np.ndarray,
+                           P: np.ndarray, omega_N: np.ndarray, scale: np.ndarray
+                           ) -> dict[str, Any]:
+        """The rails ahead ``W`` ((L + 1) x n_rails, flattened) as the QP's linear term and
+        as the unconstrained plan and strokes: ``g_u += Mg W``, ``v += Mv W``; ``s_N = Ms W``."""
+        prev, N, nw = self.rail_preview, self.horizon, Bw.shape[1]
+        if abs(self._step - self.sample_time_s) > 1e-9 * self.sample_time_s:
+            raise ModelError("rail_preview needs the prediction step equal to the sample time "
+                             f"(prediction_step_s = 0); got {self._step!r} s")
+        if tuple(prev.rail_names) != self._rail_names:
+            raise ModelError(f"rail_preview's rails {prev.rail_names} are not the MPC's "
+                             f"{self._rail_names}")
+        span = prev.span
+        if span <= N:
+            raise ModelError(f"rail preview of {span} samples is not longer than the horizon "
+                             f"({N} steps): shorten the horizon or use the held rails")
+        acl_t = (A - B @ K).T
+        n = A.shape[0]
+        # s_N = sum_{m < span - N} (Acl')^(m+1) P Bw W[N + m]  +  tail on W[span - 1]
+        Ms = np.zeros((n, span * nw))
+        T = acl_t @ (P @ Bw)
+        for m in range(span - N):
+            Ms[:, (N + m) * nw:(N + m + 1) * nw] = T
+            T = acl_t @ T
+        a = prev.decay                     # past the last row the rails decay by a per sample
+        tail = np.linalg.matrix_power(acl_t, span - N) @ np.linalg.solve(
+            np.eye(n) - a * acl_t, a * acl_t @ (P @ Bw))
+        Ms[:, (span - 1) * nw:] += tail
+        Gs = 2 * scale[:, None] * omega_N.T                # g_u += Gs s_N (x_N's linear term)
+        Mg = Gs @ Ms
+        Mg[:, :N * nw] += self._Gw
+        kw = -self._hu_inverse @ Mg
+        Mv = np.vstack([kw, self._Au @ kw])
+        Mv[kw.shape[0]:, :N * nw] += self._Aw
+        return {"Mg": Mg, "Mv": Mv, "Ms": Ms, "span": span}
 
     def _bottom_from_top(self) -> np.ndarray:
         """Index of the top-shoe rail each rail input copies under preview (-1: none)."""
@@ -389,7 +443,8 @@ class MPCController:
             State of the prediction model now.
         rail_m : numpy.ndarray, optional
             Rail inputs over the horizon: (n_rails,) held, or (N, n_rails) per prediction step,
-            m (default 0).
+            m (default 0); with ``rail_preview``, also its rails ahead ((L + 1, n_rails): the
+            horizon's rows and the terminal term).
         last_force_N : numpy.ndarray, optional
             The force applied at the previous sample, N (for the rate limit; default 0).
         """
@@ -398,9 +453,13 @@ class MPCController:
         dx = self._Ax @ x0
         if rail_m is not None:
             rail_m = np.asarray(rail_m, float)
-            seq = self._hold @ rail_m if rail_m.ndim == 1 else rail_m.ravel()
-            gu = gu + self._Gw @ seq
-            dx = dx + self._Aw @ seq
+            if self._is_preview(rail_m):          # the rails ahead of a rail preview
+                gu = gu + self._preview_maps["Mg"] @ rail_m.ravel()
+                dx = dx + self._Aw @ rail_m[:N].ravel()
+            else:
+                seq = self._hold @ rail_m if rail_m.ndim == 1 else rail_m.ravel()
+                gu = gu + self._Gw @ seq
+                dx = dx + self._Aw @ seq
         lim, row = self.stroke_limit_m, self._STROKE_ROW_SCALE
         uba = [row * (lim - dx), row * (lim + dx)]
         if np.isfinite(self.force_rate_limit_N_s):
@@ -466,6 +525,9 @@ class MPCController:
             seq = None
             if rail_m is not None:
                 rail_m = np.asarray(rail_m, float)
+                if self._is_preview(rail_m):
+                    raise ModelError("rail_preview's terminal term is not in the sparse QP "
+                                     "(hpipm): use daqp")
                 seq = np.tile(rail_m, (self._N, 1)) if rail_m.ndim == 1 else rail_m
             return self._sparse.solve(x0, seq)
         # the unconstrained minimiser, when it keeps every constraint, is the QP's optimum
@@ -480,7 +542,8 @@ class MPCController:
             if rail_m is not None:
                 rail_m = np.asarray(rail_m, float)
                 v = v + (self._free_held @ rail_m if rail_m.ndim == 1
-                         else self._free_w @ rail_m.ravel())
+                         else self._preview_maps["Mv"] @ rail_m.ravel()
+                         if self._is_preview(rail_m) else self._free_w @ rail_m.ravel())
             nz = self._N * self._nu
             zu = v[:nz]
             free = np.abs(zu).max() <= 1.0 and np.abs(v[nz:]).max() <= self.stroke_limit_m
@@ -501,6 +564,15 @@ class MPCController:
         z = self._qp_fn(d["g"], d["uba"], self._zero_warm if warm is None else warm)
         ok = bool(self._qp_fn.stats().get("success", False))
         return self.forces_of(z), ok
+
+    def _is_preview(self, rail_m: np.ndarray) -> bool:
+        """Whether ``rail_m`` is a rail preview's rails ahead (more rows than the horizon)."""
+        if rail_m.ndim == 2 and rail_m.shape[0] > self._N:
+            if self._preview_maps is None or rail_m.shape[0] != self._preview_maps["span"]:
+                raise ModelError(f"rails over {rail_m.shape[0]} steps for a horizon of "
+                                 f"{self._N} (only a rail_preview's span is allowed)")
+            return True
+        return False
 
     def step(self, measurement: np.ndarray) -> np.ndarray:
         """First move of the plan for each run (n_runs, n_forces), N.
@@ -577,13 +649,19 @@ class MPCController:
             z = self.estimator.next_estimate(b["z"], m, b["applied"])
             b["z"] = z
             x_plant, w = z[:, :self.estimator.n_plant], z[:, self.estimator.n_plant:]
-            if self.use_disturbance:
+            if self.rail_preview is not None:
+                if "preview" not in b:
+                    b["preview"] = self.rail_preview.start()
+                rails = self.rail_preview.rails_ahead(b["preview"], m, b["applied"])
+            elif self.use_disturbance:
                 rails = w if self._preview_map is None else self._preview_batch(b, w)
         x0 = np.hstack([x_plant, b["xw"]])
         v = x0 @ self._free_x.T
         if rails is not None:
             v = v + (rails @ self._free_held.T if rails.ndim == 2
-                     else rails.reshape(n_runs, -1) @ self._free_w.T)
+                     else rails.reshape(n_runs, -1) @ (self._preview_maps["Mv"].T
+                                                       if self.rail_preview is not None
+                                                       else self._free_w.T))
         nz = N * nu
         free = (np.abs(v[:, :nz]).max(axis=1) <= 1.0) & \
             (np.abs(v[:, nz:]).max(axis=1) <= self.stroke_limit_m)
@@ -634,6 +712,9 @@ class MPCController:
             return measurement, None
         f_prev = self._applied.get(run, np.zeros(self._nu))
         x, w = self.estimator.update(run, measurement, f_prev)
+        if self.rail_preview is not None:
+            state = self._rail_history.setdefault(run, self.rail_preview.start())
+            return x, self.rail_preview.rails_ahead(state, measurement[None], f_prev[None])[0]
         if not self.use_disturbance:
             return x, None
         if self._preview_map is None:
@@ -656,6 +737,32 @@ class MPCController:
                             "max_s": float("nan")}
         return stats | {"median_s": float(np.median(t)), "p99_s": float(np.percentile(t, 99)),
                         "max_s": float(t.max())}
+
+
+def merged_timing(controllers: Sequence[MPCController]) -> dict[str, float]:
+    """One :meth:`MPCController.timing` of several controllers run in turn (one per load,
+    each designed for its load): counts summed, the largest unconstrained force, the median,
+    p99 and max of every timed step pooled, the mean setup time.
+
+    Parameters
+    ----------
+    controllers : sequence of MPCController
+        The controllers, after their runs.
+    """
+    if not controllers:
+        raise ModelError("merged_timing: no controller")
+    pooled = MPCController.timing(controllers[0])
+    times = np.concatenate([np.asarray(c.solve_times_s, float) for c in controllers])
+    rows = [c.timing() for c in controllers]
+    pooled.update(setup_s=float(np.mean([r["setup_s"] for r in rows])),
+                  max_unconstrained_force_N=float(max(r["max_unconstrained_force_N"]
+                                                      for r in rows)),
+                  **{k: int(sum(r[k] for r in rows)) for k in
+                     ("steps", "timed_steps", "failures", "unconstrained_steps")})
+    if times.size:
+        pooled.update(median_s=float(np.median(times)), p99_s=float(np.percentile(times, 99)),
+                      max_s=float(times.max()))
+    return pooled
 
 
 def default_weights(outputs: Sequence[str] = ("acc_floor_x_m_s2", "acc_floor_y_m_s2", "x_m",

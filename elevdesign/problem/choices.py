@@ -7,7 +7,8 @@ allowed values from here, so a new solver or controller is added once.
 from __future__ import annotations
 
 __all__ = ["COST_PRESETS", "QP_SOLVERS", "MPC_ESTIMATORS", "LMI_SOLVERS", "CERTIFIED_CONTROLLERS",
-           "CERTIFIED_OUTPUTS", "COMPARED_CONTROLLERS", "PLACEMENTS", "AXIS_CHOICES", "ROLLER_MODELS",
+           "CERTIFIED_OUTPUTS", "COMPARED_CONTROLLERS", "OPT_IN_CONTROLLERS", "PLACEMENTS",
+           "AXIS_CHOICES", "ROLLER_MODELS",
            "QUASI_STATIC_COMMANDS"]
 
 #: QP solvers of the MPC (each tested against a reference solution): DAQP through its own
@@ -44,9 +45,14 @@ COMPARED_CONTROLLERS: dict[str, str] = {
     "mpc_kf_preview": "MPC + Kalman filter + rail estimate + preview",
     "lqg_comfort": "comfort LQG (Wd-weighted, Kalman filter), saturated",
     "mpc_comfort": "comfort MPC (Wd-weighted, Kalman filter + rail estimate)",
+    "mpc_comfort_preview": "comfort MPC + rail preview (top shoes' smoothed rail; weighed load)",
     "clairvoyant": "clairvoyant bound",
     "clairvoyant_comfort": "comfort bound (clairvoyant, comfort cost)",
 }
+#: compared only when asked for (``--controllers``): the comfort MPC with rail preview, whose
+#: rides and simulated corner rides would take ``compare`` past its 5-minute budget, and whose
+#: robustness rests on its washout (docs/ACTIVE_SHOE.md, "Rail preview")
+OPT_IN_CONTROLLERS: tuple[str, ...] = ("mpc_comfort_preview",)
 #: actuator placements of ``elevdesign placement``: name -> active shoes (1, 3 top; 2, 4
 #: bottom; 1, 2 left; 3, 4 right)
 PLACEMENTS: dict[str, tuple[int, ...]] = {

@@ -79,17 +79,21 @@ def _detail_table(cmp: Comparison, scenario: str) -> list[str]:
     return lines
 
 
-def _mean_ratio(cmp: Comparison, a: str, b: str, scenarios: list[str]) -> str:
+def _mean_ratio(cmp: Comparison, a: str, b: str, scenarios: list[str],
+                field: str = "cost") -> str:
+    """Range and mean of ``a``'s ``field`` over ``b``'s on the runs both have."""
     vals = []
     for s in scenarios:
         for load in cmp.loads_kg:
             try:
-                vals.append(cmp.row(a, s, load).cost / cmp.row(b, s, load).cost)
+                vals.append(getattr(cmp.row(a, s, load), field)
+                            / getattr(cmp.row(b, s, load), field))
             except KeyError:
                 continue
     if not vals:
         return "not run"
-    return (f"cost ratio {min(vals):.3f}-{max(vals):.3f} "
+    what = "cost ratio" if field == "cost" else f"{field} ratio"
+    return (f"{what} {min(vals):.3f}-{max(vals):.3f} "
             f"({100 * (sum(vals) / len(vals) - 1):+.1f} % on average over {len(vals)} runs)")
 
 
@@ -170,6 +174,24 @@ def render_comparison(cmp: Comparison) -> str:
                          f"{r.min_damping_ratio:.4f} | {r.min_damping_hz:.2f} | "
                          f"{r.min_damping_at} |")
         lines += ["", "A damping ratio of -1 is a real unstable mode.", ""]
+    for c in cmp.corner_robustness:
+        lines += [f"### {cmp.labels.get(c.controller, c.controller)}: robustness by "
+                  "simulation", "",
+                  f"No finite linear form here, so the controller, designed for the nominal "
+                  f"car, rides the car with every ke and ce {100 * c.tolerance:+g} % / "
+                  f"{-100 * c.tolerance:+g} % (one {c.duration_s:g} s realisation of "
+                  f"{c.scenario}, seed {c.seed}, per load and corner); the passive car at the "
+                  f"same corner on the same rail is the reference "
+                  f"(`elevdesign.studies.corner_rides`). {c.summary()}.", "",
+                  "| load [kg] | corner | A95 x [mg] | A95 y [mg] | passive A95 x [mg] | "
+                  "passive A95 y [mg] | ratio to passive | peak stroke [mm] | "
+                  "peak force [N] |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        lines += [f"| {r.load_kg:g} | {r.corner} | {r.a95_x_mg:.2f} | {r.a95_y_mg:.2f} | "
+                  f"{r.passive_a95_x_mg:.2f} | {r.passive_a95_y_mg:.2f} | "
+                  f"{r.ratio_to_passive:.2f}{' **worse**' if r.ratio_to_passive > 1 else ''} | "
+                  f"{1e3 * r.peak_stroke_m:.2f} | {r.peak_force_N:.0f} |" for r in c.rides]
+        lines.append("")
     full = [s for s in cmp.scenarios]
     rides = [s for s in cmp.rides if ("mpc_kf_preview", s) in cmp.ride_results]
     lines += ["## What estimation, the rail model and preview are worth", "",
@@ -184,6 +206,15 @@ def render_comparison(cmp: Comparison) -> str:
     if rides:
         lines.append(f"- Preview of the bottom shoes' rail from the top shoes (rides "
                      f"{', '.join(rides)}): {_mean_ratio(cmp, 'mpc_kf_preview', 'mpc_kf', rides)}.")
+    comfort_rides = [s for s in cmp.rides if ("mpc_comfort_preview", s) in cmp.ride_results]
+    if comfort_rides:
+        where = ", ".join(comfort_rides)
+        lines.append(f"- Rail preview for the comfort MPC (rides {where}; the comfort cost, and "
+                     "the mean A95 x and y): "
+                     + "; ".join(_mean_ratio(cmp, "mpc_comfort_preview", "mpc_comfort",
+                                             comfort_rides, f) for f in
+                                 ("comfort_cost", "a95_pp_floor_acc_x_mg",
+                                  "a95_pp_floor_acc_y_mg")) + ".")
     lines += ["", "Ratios below 1 mean the first controller is better.", ""]
     lines += ["## Per-step solve time of the MPC", "",
               "| controller | steps | unconstrained steps | timed steps | median [ms] | "
@@ -289,7 +320,7 @@ def write_comparison(cmp: Comparison, out_dir: str | os.PathLike[str]) -> list[P
         if s in cmp.rides:
             plot_floor_acceleration(
                 _traces(cmp, s, load, ("passive", "pd", "mpc_comfort", "lqg_comfort",
-                                       "clairvoyant_comfort")),
+                                       "mpc_comfort_preview", "clairvoyant_comfort")),
                 out / f"floor_acc_{s}.png", title=f"{s} at {load:g} kg (first realisation)")
             paths.append(out / f"floor_acc_{s}.png")
     write_text_atomic(out / "REPORT.md", render_comparison(cmp))

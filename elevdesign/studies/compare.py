@@ -37,23 +37,26 @@ from ..control.factory import (
     mpc_controller,
     passive_controller,
     pd_controller,
+    preview_comfort_mpc,
     sensing_label,
     sensor_model,
     skyhook_controller,
     with_sensors,
 )
+from ..control.mpc import merged_timing
 from ..control.open_loop import ForcePlayback
 from ..control.sensed import EstimatedController
 from ..model.actuator import motor_force_names
 from ..model.plant import Plant, build_plant
 from ..model.signals import at_shoe, signal
-from ..problem.choices import COMPARED_CONTROLLERS
+from ..problem.choices import COMPARED_CONTROLLERS, OPT_IN_CONTROLLERS
 from ..problem.loader import check_compare
 from ..problem.specs import Problem, RideScenario
 from ..process_pool import worker_pool
 from ..sim.closed_loop import simulate_closed_loop
 from ..sim.excitation import excitation_for
 from ..sim.results import SimulationResult, stack_results
+from .corner_rides import CornerRobustness, corner_ride_robustness
 from .ride_protocol import RideProtocol, RideStatistics, ride_statistics, run_rides
 from .robustness import LoopRobustness, loop_robustness
 
@@ -64,6 +67,8 @@ __all__ = ["CONTROLLERS", "ComparisonRow", "ComparisonCheck", "Comparison", "run
 CONTROLLERS = COMPARED_CONTROLLERS
 #: the MPC the acceptance statements are about (the problem's default configuration)
 MAIN_MPC = "mpc_kf"
+#: controllers that read the rail ahead of the bottom shoes: rides only
+PREVIEW_CONTROLLERS = ("mpc_kf_preview", "mpc_comfort_preview")
 
 
 @dataclass(frozen=True)
@@ -140,6 +145,7 @@ class Comparison:
     protocol: RideProtocol
     ride_statistics: list[RideStatistics]
     robustness: list[LoopRobustness]
+    corner_robustness: list[CornerRobustness]
     timing: dict[str, dict[str, float]]
     checks: list[ComparisonCheck]
     wall_time_s: float
@@ -204,6 +210,7 @@ class Comparison:
             "ride_statistics": [st.to_dict() for st in self.ride_statistics],
             "robustness": [{k: _finite_or_none(v) for k, v in dataclasses.asdict(r).items()}
                            | {"stable": r.stable} for r in self.robustness],
+            "corner_robustness": [c.to_dict() for c in self.corner_robustness],
             "timing": self.timing,
             "checks": [dataclasses.asdict(c) for c in self.checks],
             "replay_mismatch": self.replay_mismatch,
@@ -418,6 +425,17 @@ def _build_controller(problem: Problem, key: str, model: Plant, plants: list[Pla
     return with_sensors(problem, builders[key](), model)
 
 
+def _preview_design(problem: Problem, key: str, ride: str, model: Plant,
+                    say: Callable[[str], None]) -> Callable[[Plant], Any]:
+    """The preview controller ``key`` for a car, as :func:`_ride_job` builds it: the comfort
+    MPC with rail preview designed at the car's (weighed) load, the displacement MPC with the
+    held-rail preview at the nominal load ``model``."""
+    if key == "mpc_comfort_preview":
+        return lambda plant: preview_comfort_mpc(problem, plant, ride)
+    delay = (problem.car.a_m + problem.car.b_m) / problem.scenarios[ride].speed_m_s
+    return lambda _plant: _build_controller(problem, key, model, [model], 1, delay, say)
+
+
 def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float] | None]:
     """One controller over the ride protocol (every load x realisation): in a worker.
     ``args``: problem, controller key, ride, protocol, loads, and the robust LMI gain already
@@ -427,6 +445,7 @@ def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float]
     plants = [build_plant(problem, load, actuators=act.locations) for load in loads]
     model = build_plant(problem, problem.load.nominal_kg, actuators=act.locations)
     delay = (problem.car.a_m + problem.car.b_m) / problem.scenarios[ride].speed_m_s
+    made: list[Any] = []
     if key == "robust_lmi":      # one gain per run: mapped for each load's runs in turn
         law = robust_law or _robust_lmi_law(problem, act, lambda _m: None)
 
@@ -434,6 +453,11 @@ def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float]
             return with_sensors(problem, _robust_lmi(problem, act, [plant],
                                                      protocol.realisations, lambda _m: None,
                                                      law), model)
+    elif key == "mpc_comfort_preview":   # designed at each (weighed) load, the ride's preview
+
+        def controller(plant: Plant) -> Any:
+            made.append(preview_comfort_mpc(problem, plant, ride))
+            return made[-1]
     else:
         controller = _build_controller(problem, key, model, plants, protocol.realisations,
                                        delay if key == "mpc_kf_preview" else None,
@@ -441,7 +465,8 @@ def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float]
     result, _ = run_rides(problem, controller, ride, label=key, loads_kg=loads,
                           protocol=protocol, plants=plants, outputs=_outputs(act.force_names),
                           actuator=act)
-    timing = controller.timing() if hasattr(controller, "timing") else None
+    timing = controller.timing() if hasattr(controller, "timing") else \
+        merged_timing(made) if made else None
     return key, ride, result, timing
 
 
@@ -462,7 +487,8 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     problem : Problem
         The problem; ``[compare]`` says what is compared, ``[control.mpc]`` the costs.
     controllers : sequence of str, optional
-        Keys of :data:`CONTROLLERS` to run (default: all). Both bounds are always solved.
+        Keys of :data:`CONTROLLERS` to run (default: all but the opt-in ones,
+        :data:`~elevdesign.problem.choices.OPT_IN_CONTROLLERS`). Both bounds are always solved.
     progress : callable, optional
         Called with a short message as each stage starts.
     workers : int, optional
@@ -479,7 +505,8 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     check_compare(problem)
     workers = max(1, min(4, os.cpu_count() or 1)) if workers is None else max(1, workers)
     say = progress or (lambda _msg: None)
-    keys = [k for k in CONTROLLERS if not k.startswith("clairvoyant")] if controllers is None \
+    keys = [k for k in CONTROLLERS if not k.startswith("clairvoyant")
+            and k not in OPT_IN_CONTROLLERS] if controllers is None \
         else [k for k in controllers if not k.startswith("clairvoyant")]
     unknown = [k for k in keys if k not in CONTROLLERS]
     if unknown:
@@ -524,7 +551,7 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
             ride_async = [pool.apply_async(_ride_job, (a,)) for a in ride_args]
         # the short runs here, while the workers solve and ride
         for key in keys if short else ():
-            if key == "mpc_kf_preview":
+            if key in PREVIEW_CONTROLLERS:
                 continue                  # preview only means something on a run along rails
             say(f"{CONTROLLERS[key]}: {len(plants) * len(excitations)} short runs")
             ctrl = _build_controller(problem, key, model, plants, len(excitations), None, say,
@@ -535,6 +562,12 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
             stats = ctrl.timing() if hasattr(ctrl, "timing") else None
             if stats is not None:
                 timing[key] = stats
+        # the preview controllers have no finite linear form: their robustness by simulation
+        tol = problem.compare.robustness_tolerance
+        corners = [corner_ride_robustness(
+            problem, key, _preview_design(problem, key, rides[0], model, say), rides[0], loads,
+            tolerance=tol, duration_s=min(10.0, protocol.duration_s), progress=say)
+            for key in keys if key in PREVIEW_CONTROLLERS and rides and tol > 0]
         if pool is not None:
             solved, rode = _gather(bound_async, ride_async, say)
         else:
@@ -546,12 +579,14 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     say(f"robustness: every controller's sampled loop at {problem.compare.robustness_loads} "
         f"loads x ke/ce +/-{100 * problem.compare.robustness_tolerance:g} % corners")
     for key in keys:
-        if key not in built and key not in ("robust_lmi", "mpc_kf_preview"):
+        if key not in built and key not in ("robust_lmi",) + PREVIEW_CONTROLLERS:
             built[key] = _build_controller(problem, key, model, plants, 1, None, say)
     built["robust_lmi"] = "a gain per car of the comparison, in body-fixed coordinates " \
                           "(elevdesign certify --controller robust certifies it)"
-    built["mpc_kf_preview"] = "preview reads the rail estimate's history (no finite " \
-                              "linear form here)"
+    simulated = {c.controller: c for c in corners}
+    for key in PREVIEW_CONTROLLERS:
+        built[key] = "preview reads the rail estimate's history (no finite linear form " \
+                     "here)" + (f"; {simulated[key].summary()}" if key in simulated else "")
     robustness = loop_robustness(problem, {k: built[k] for k in keys},
                                  loads=problem.compare.robustness_loads,
                                  tolerance=problem.compare.robustness_tolerance)
@@ -634,7 +669,8 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
         loads_kg=loads, scenarios=names, duration_s=problem.compare.duration_s,
         force_limit_N=act.force_limit_N, cost=costs[0], rows=rows, bounds=bounds,
         comfort_cost=costs[1], comfort_bounds=comfort_bounds, protocol=protocol,
-        ride_statistics=ride_stats, robustness=robustness, timing=timing, checks=[],
+        ride_statistics=ride_stats, robustness=robustness, corner_robustness=corners,
+        timing=timing, checks=[],
         wall_time_s=0.0,
         replay_mismatch=mismatch, results=results, ride_results=ride_results,
         sensing=sensing_label(problem), labels=_labels(problem, keys, built))
@@ -753,6 +789,12 @@ def acceptance_checks(cmp: Comparison, problem: Problem) -> list[ComparisonCheck
             passed=not bad,
             detail=("; ".join(bad) if bad else "all stable")
                    + (f"; not analysed: {', '.join(skipped)}" if skipped else "")))
+    for c in cmp.corner_robustness:
+        checks.append(ComparisonCheck(
+            statement=f"{cmp.labels.get(c.controller, c.controller)}: no worse than passive "
+                      f"(A95 x and y) and within the stroke limit at every load x ke/ce "
+                      f"+/-{100 * c.tolerance:g} % corner (simulated: no linear form)",
+            passed=c.passed, detail=c.summary()))
     return checks
 
 
@@ -780,7 +822,7 @@ def _comfort_checks(cmp: Comparison) -> list[ComparisonCheck]:
                 statement=f"{where}: comfort MPC's mean A95 within 1.5x of the comfort "
                           "bound's (x and y)",
                 passed=bool(max(to_bound.values()) <= 1.5),
-                detail=f"x {to_bound['x']:.2f}x, y {to_bound['y']:.2f}x (bound "
+                detail=f"x {to_bound['x']:.3f}x, y {to_bound['y']:.3f}x (bound "
                        f"{bound.a95_pp_floor_acc_x_mg:.2f} / {bound.a95_pp_floor_acc_y_mg:.2f} mg)"))
             checks.append(ComparisonCheck(
                 statement=f"{where}: goal A95 -50 % against passive (x and y)",
@@ -789,4 +831,20 @@ def _comfort_checks(cmp: Comparison) -> list[ComparisonCheck]:
                        f"the comfort bound (same motor) "
                        f"x {100 * (bound.a95_pp_floor_acc_x_mg / passive.a95_pp_floor_acc_x_mg - 1):+.1f} %, "
                        f"y {100 * (bound.a95_pp_floor_acc_y_mg / passive.a95_pp_floor_acc_y_mg - 1):+.1f} %"))
+    if "mpc_comfort_preview" in have:     # the preview's reach, stated beside the robust MPC's
+        for ride in (r for r in cmp.rides if ("mpc_comfort_preview", r) in cmp.ride_results):
+            for load in cmp.loads_kg:
+                prev = cmp.row("mpc_comfort_preview", ride, load)
+                bound = cmp.row("clairvoyant_comfort", ride, load)
+                to_bound = {ax: getattr(prev, f"a95_pp_floor_acc_{ax}_mg")
+                            / getattr(bound, f"a95_pp_floor_acc_{ax}_mg") for ax in "xy"}
+                checks.append(ComparisonCheck(
+                    statement=f"{ride} at {load:g} kg ({prev.realisations} x "
+                              f"{prev.run_length_s:g} s): comfort MPC with rail preview "
+                              "within 1.5x of the comfort bound's mean A95 (x and y; see its "
+                              "robustness check)",
+                    passed=bool(max(to_bound.values()) <= 1.5),
+                    detail=f"x {to_bound['x']:.3f}x, y {to_bound['y']:.3f}x (A95 "
+                           f"{prev.a95_pp_floor_acc_x_mg:.2f} / "
+                           f"{prev.a95_pp_floor_acc_y_mg:.2f} mg)"))
     return checks

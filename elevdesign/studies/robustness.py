@@ -23,7 +23,8 @@ from ..model.car_model import AXES, SHOES, per_shoe_parameter
 from ..model.plant import build_plants, car_parameters
 from ..problem.specs import Problem
 
-__all__ = ["LoopRobustness", "loop_robustness", "TOLERANCE_CORNERS"]
+__all__ = ["LoopRobustness", "loop_robustness", "TOLERANCE_CORNERS", "corner_label",
+           "corner_parameters"]
 
 #: (ke factor sign, ce factor sign) of the nominal shoe and the four corners
 TOLERANCE_CORNERS = ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))
@@ -71,11 +72,45 @@ class LoopRobustness:
         return self.cases > 0 and self.stable_cases == self.cases
 
 
-def _corner_label(ke: int, ce: int, tolerance: float) -> str:
+def corner_label(ke: int, ce: int, tolerance: float) -> str:
+    """``"nominal shoes"`` or e.g. ``"ke +25 %, ce -25 %"`` for a corner of
+    :data:`TOLERANCE_CORNERS`.
+
+    Parameters
+    ----------
+    ke, ce : int
+        Signs of the corner (-1, 0, 1).
+    tolerance : float
+        Relative tolerance.
+    """
     if ke == ce == 0:
         return "nominal shoes"
     pct = 100 * tolerance
     return f"ke {ke * pct:+.0f} %, ce {ce * pct:+.0f} %"
+
+
+def corner_parameters(problem: Problem, load_kg: float, ke: int, ce: int, tolerance: float
+                      ) -> dict[str, float]:
+    """The car's parameters at ``load_kg`` with every shoe's ``ke`` scaled by
+    ``1 + ke * tolerance`` and ``ce`` by ``1 + ce * tolerance`` (every shoe and axis).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study.
+    load_kg : float
+        Load, kg.
+    ke, ce : int
+        Signs of the corner (-1, 0, 1).
+    tolerance : float
+        Relative tolerance (0 <= t < 1).
+    """
+    p = dict(car_parameters(problem, float(load_kg)))
+    for i in SHOES:
+        for ax in AXES:
+            p[per_shoe_parameter("ke_N_m", i, ax)] *= 1 + ke * tolerance
+            p[per_shoe_parameter("ce_N_s_m", i, ax)] *= 1 + ce * tolerance
+    return p
 
 
 def loop_robustness(problem: Problem, controllers: Mapping[str, object], *, loads: int = 21,
@@ -106,15 +141,9 @@ def loop_robustness(problem: Problem, controllers: Mapping[str, object], *, load
     grid = np.linspace(problem.load.min_kg, problem.load.rated_kg, loads)
     sets, labels = [], []
     for load in grid:
-        base = car_parameters(problem, float(load))
         for ke, ce in TOLERANCE_CORNERS:
-            p = dict(base)
-            for i in SHOES:
-                for ax in AXES:
-                    p[per_shoe_parameter("ke_N_m", i, ax)] *= 1 + ke * tolerance
-                    p[per_shoe_parameter("ce_N_s_m", i, ax)] *= 1 + ce * tolerance
-            sets.append(p)
-            labels.append(f"{load:.0f} kg, {_corner_label(ke, ce, tolerance)}")
+            sets.append(corner_parameters(problem, float(load), ke, ce, tolerance))
+            labels.append(f"{load:.0f} kg, {corner_label(ke, ce, tolerance)}")
     plants = build_plants(sets, act.locations, load_kg=[float(v) for v in np.repeat(
         grid, len(TOLERANCE_CORNERS))])
     delay_s = sensor_model(problem).delay_s
