@@ -229,7 +229,8 @@ def test_compare_runs_the_comfort_preview_mpc_when_asked_and_states_its_robustne
 def test_the_washout_makes_the_preview_mpc_ride_the_tolerance_corners():
     # Without the washout the preview filter's spring-rate error, fed forward, grows into a
     # low-frequency force at the limit within seconds (docs/ACTIVE_SHOE.md, "Rail preview");
-    # with the default 1 Hz washout every ke/ce +/-25 % corner rides no worse than passive
+    # with the default 1 Hz washout every ke/ce +/-25 % corner of ride_10 rides no worse than
+    # passive (not of ride_6: the washout is no cure at every speed; docs/ACTIVE_SHOE.md)
     from elevdesign.control.factory import preview_comfort_mpc
     from elevdesign.problem.loader import load_problem
     from elevdesign.studies.corner_rides import corner_ride_robustness

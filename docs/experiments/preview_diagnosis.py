@@ -16,11 +16,13 @@ the MPC with knowledge no car has, one piece at a time:
 
 It prints the A95 (mean over the realisations, mg), the peak stroke and force, and the
 preview's rail error (RMS at rows 0, L/2, L-1, L, and the error / rail amplitude ratio of the
-row-0 estimate per rail at 0.3-16 Hz, Welch). Measured 2026-12-20 on ride_10 (x / y mg):
+row-0 estimate per rail at 0.3-16 Hz, Welch; the error is of the unwashed rails). Measured
+2026-12-20 on ride_10 without the washout (``control.mpc.preview_washout_hz=0``; x / y mg):
 0 kg est 4.86 / 4.32, truebottom 4.78 / 4.25, truetop 4.79 / 4.51, true 4.10 / 3.86;
 800 kg est 4.17 / 4.94, truebottom 4.15 / 4.94, truetop 3.78 / 4.91; bottom-rail error 3-4 %
 of the rail at 1-8 Hz, the top rails' filtered error 6 % at 1 Hz rising to 50 % at 8 Hz;
 ``--preview-state`` est 3.78 / 4.06 at 0 kg, 3.42 / 4.12 at 1600 kg (docs/ACTIVE_SHOE.md).
+With the default 1 Hz washout, est: 3.69 / 3.69 at 0 kg.
 """
 
 from __future__ import annotations
