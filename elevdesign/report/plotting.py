@@ -315,8 +315,8 @@ def plot_cost_ratios(ratios: dict[str, dict[str, dict[float, float]]],
         ax.set_xlabel("cost / clairvoyant bound [-]\n(log; 1 = physically best)", fontsize=8)
         ax.grid(True, axis="x", which="both", alpha=0.3)
     handles, names = axes[0, 0].get_legend_handles_labels()   # below the panels, off the bars
-    fig.legend(handles, names, fontsize=7, title="load", loc="lower center",
-               ncol=max(len(names), 1), bbox_to_anchor=(0.5, -0.06))
+    fig.legend(handles, names, fontsize=7, title="load", loc="upper center",
+               ncol=max(len(names), 1), bbox_to_anchor=(0.5, 0.0))
     finish_figure(fig, path, title)
 
 
@@ -357,8 +357,8 @@ def plot_ride_a95(a95: dict[str, dict[str, dict[float, tuple[float, float, float
         ax.set_xlabel("Wd-weighted A95 peak-to-peak [mg]")
         ax.grid(True, axis="x", alpha=0.3)
     handles, names = axes[0, 0].get_legend_handles_labels()   # below the panels, off the bars
-    fig.legend(handles, names, fontsize=7, title="load", loc="lower center",
-               ncol=max(len(names), 1), bbox_to_anchor=(0.5, -0.06))
+    fig.legend(handles, names, fontsize=7, title="load", loc="upper center",
+               ncol=max(len(names), 1), bbox_to_anchor=(0.5, 0.0))
     note = "bars: mean, error bars: +/-1 std, triangles: worst realisation"
     finish_figure(fig, path, f"{title}\n{note}" + (f" ({protocol})" if protocol else ""))
 
