@@ -229,20 +229,22 @@ def test_compare_runs_the_comfort_preview_mpc_when_asked_and_states_its_robustne
 def test_the_washout_makes_the_preview_mpc_ride_the_tolerance_corners():
     # Without the washout the preview filter's spring-rate error, fed forward, grows into a
     # low-frequency force at the limit within seconds (docs/ACTIVE_SHOE.md, "Rail preview");
-    # with the default 1 Hz washout every ke/ce +/-25 % corner of ride_10 rides no worse than
-    # passive (not of ride_6: the washout is no cure at every speed; docs/ACTIVE_SHOE.md)
+    # with the default washout (2 Hz) every ke/ce +/-25 % corner rides no worse than passive
+    # (1 Hz does on ride_10, not on ride_6: docs/ACTIVE_SHOE.md)
     from elevdesign.control.factory import preview_comfort_mpc
     from elevdesign.problem.loader import load_problem
     from elevdesign.studies.corner_rides import corner_ride_robustness
 
     verdicts = {}
-    for washout in (0.0, 1.0):
-        problem = load_problem(PAPER, [f"control.mpc.preview_washout_hz={washout}"])
+    for washout in (0.0, None):
+        problem = load_problem(PAPER, [] if washout is None else
+                               [f"control.mpc.preview_washout_hz={washout}"])
         rec = corner_ride_robustness(
             problem, "mpc_comfort_preview",
             lambda plant, problem=problem: preview_comfort_mpc(problem, plant, "ride_10"),
             "ride_10", [0.0], tolerance=0.25, duration_s=6.0)
         verdicts[washout] = rec
     assert not verdicts[0.0].passed and verdicts[0.0].worst.ratio_to_passive > 2
-    assert verdicts[1.0].passed and verdicts[1.0].worst.ratio_to_passive < 0.9
-    assert max(r.peak_stroke_m for r in verdicts[1.0].rides) < 2e-3
+    assert problem.control.mpc.preview_washout_hz == 2.0
+    assert verdicts[None].passed and verdicts[None].worst.ratio_to_passive < 0.9
+    assert max(r.peak_stroke_m for r in verdicts[None].rides) < 2e-3

@@ -50,9 +50,9 @@ COMPARED_CONTROLLERS: dict[str, str] = {
     "clairvoyant_comfort": "comfort bound (clairvoyant, comfort cost)",
 }
 #: compared only when asked for (``--controllers``): the comfort MPC with rail preview, whose
-#: rides and simulated corner rides would take ``compare`` past its 5-minute budget, and which
-#: rides the ke/ce +/-25 % corners no worse than passive at 10 m/s but not at 6 m/s: a research
-#: controller (docs/ACTIVE_SHOE.md, "Rail preview")
+#: rides and simulated corner rides would take ``compare`` past its 5-minute budget, and whose
+#: robustness to the spring/damper tolerance rests on a washout tuned by simulation (2 Hz; 1 Hz
+#: fails at 6 m/s): a research controller (docs/ACTIVE_SHOE.md, "Rail preview")
 OPT_IN_CONTROLLERS: tuple[str, ...] = ("mpc_comfort_preview",)
 #: actuator placements of ``elevdesign placement``: name -> active shoes (1, 3 top; 2, 4
 #: bottom; 1, 2 left; 3, 4 right)

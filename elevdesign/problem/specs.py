@@ -475,14 +475,15 @@ class MPCSpec:
                                   "keeps every filter-based controller stable with ke/ce "
                                   "+/-25 % off the model; 1 s and 2e-4 m estimate rail "
                                   "offsets well but go unstable with a 1 % spring error)")
-    preview_washout_hz: float = spec("Hz", low=0, high=100, default=1.0,
+    preview_washout_hz: float = spec("Hz", low=0, high=100, default=2.0,
                                      doc="comfort MPC with rail preview (compare's opt-in "
                                          "mpc_comfort_preview): corner of the washout of its "
-                                         "rails ahead, about the car's lowest suspension "
-                                         "modes (below them the car follows the rail anyway, "
-                                         "and the preview filter mistakes a spring-rate error "
-                                         "for rail there); 0: none, which is not robust to "
-                                         "ke/ce +/-25 % (docs/ACTIVE_SHOE.md, 'Rail preview')")
+                                         "rails ahead (the preview filter mistakes a "
+                                         "spring-rate error for rail at low frequency; the "
+                                         "car follows the rail there anyway); 2 Hz rides "
+                                         "the ke/ce +/-25 % corners of the bundled 6, 10 and "
+                                         "18 m/s rides, 1 Hz fails at 6 m/s, 0 (none) at "
+                                         "every speed (docs/ACTIVE_SHOE.md, 'Rail preview')")
 
 
 @dataclass(frozen=True)
