@@ -541,9 +541,7 @@ class MPCController:
             v = self._free_x @ x0
             if rail_m is not None:
                 rail_m = np.asarray(rail_m, float)
-                v = v + (self._free_held @ rail_m if rail_m.ndim == 1
-                         else self._preview_maps["Mv"] @ rail_m.ravel()
-                         if self._is_preview(rail_m) else self._free_w @ rail_m.ravel())
+                v = v + self._free_rail_map(rail_m) @ rail_m.ravel()
             nz = self._N * self._nu
             zu = v[:nz]
             free = np.abs(zu).max() <= 1.0 and np.abs(v[nz:]).max() <= self.stroke_limit_m
@@ -564,6 +562,13 @@ class MPCController:
         z = self._qp_fn(d["g"], d["uba"], self._zero_warm if warm is None else warm)
         ok = bool(self._qp_fn.stats().get("success", False))
         return self.forces_of(z), ok
+
+    def _free_rail_map(self, rail_m: np.ndarray) -> np.ndarray:
+        """What one run's rails (flattened) add to the unconstrained plan and strokes: held
+        (n_rails,), per prediction step (N, n_rails), or a rail preview's rails ahead."""
+        if rail_m.ndim == 1:
+            return self._free_held
+        return self._preview_maps["Mv"] if self._is_preview(rail_m) else self._free_w
 
     def _is_preview(self, rail_m: np.ndarray) -> bool:
         """Whether ``rail_m`` is a rail preview's rails ahead (more rows than the horizon)."""
@@ -658,10 +663,7 @@ class MPCController:
         x0 = np.hstack([x_plant, b["xw"]])
         v = x0 @ self._free_x.T
         if rails is not None:
-            v = v + (rails @ self._free_held.T if rails.ndim == 2
-                     else rails.reshape(n_runs, -1) @ (self._preview_maps["Mv"].T
-                                                       if self.rail_preview is not None
-                                                       else self._free_w.T))
+            v = v + rails.reshape(n_runs, -1) @ self._free_rail_map(rails[0]).T
         nz = N * nu
         free = (np.abs(v[:, :nz]).max(axis=1) <= 1.0) & \
             (np.abs(v[:, nz:]).max(axis=1) <= self.stroke_limit_m)

@@ -427,9 +427,9 @@ def _build_controller(problem: Problem, key: str, model: Plant, plants: list[Pla
 
 def _preview_design(problem: Problem, key: str, ride: str, model: Plant,
                     say: Callable[[str], None]) -> Callable[[Plant], Any]:
-    """The preview controller ``key`` for a car, as :func:`_ride_job` builds it: the comfort
-    MPC with rail preview designed at the car's (weighed) load, the displacement MPC with the
-    held-rail preview at the nominal load ``model``."""
+    """The preview controller ``key`` for a car (the ride runs and the corner rides build it
+    here): the comfort MPC with rail preview designed at the car's (weighed) load, the
+    displacement MPC with the held-rail preview at the nominal load ``model``."""
     if key == "mpc_comfort_preview":
         return lambda plant: preview_comfort_mpc(problem, plant, ride)
     delay = (problem.car.a_m + problem.car.b_m) / problem.scenarios[ride].speed_m_s
@@ -444,7 +444,6 @@ def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float]
     act = actuator_model(problem)
     plants = [build_plant(problem, load, actuators=act.locations) for load in loads]
     model = build_plant(problem, problem.load.nominal_kg, actuators=act.locations)
-    delay = (problem.car.a_m + problem.car.b_m) / problem.scenarios[ride].speed_m_s
     made: list[Any] = []
     if key == "robust_lmi":      # one gain per run: mapped for each load's runs in turn
         law = robust_law or _robust_lmi_law(problem, act, lambda _m: None)
@@ -454,14 +453,16 @@ def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float]
                                                      protocol.realisations, lambda _m: None,
                                                      law), model)
     elif key == "mpc_comfort_preview":   # designed at each (weighed) load, the ride's preview
+        design = _preview_design(problem, key, ride, model, lambda _m: None)
 
         def controller(plant: Plant) -> Any:
-            made.append(preview_comfort_mpc(problem, plant, ride))
+            made.append(design(plant))
             return made[-1]
+    elif key in PREVIEW_CONTROLLERS:
+        controller = _preview_design(problem, key, ride, model, lambda _m: None)(model)
     else:
         controller = _build_controller(problem, key, model, plants, protocol.realisations,
-                                       delay if key == "mpc_kf_preview" else None,
-                                       lambda _m: None)
+                                       None, lambda _m: None)
     result, _ = run_rides(problem, controller, ride, label=key, loads_kg=loads,
                           protocol=protocol, plants=plants, outputs=_outputs(act.force_names),
                           actuator=act)
@@ -798,6 +799,12 @@ def acceptance_checks(cmp: Comparison, problem: Problem) -> list[ComparisonCheck
     return checks
 
 
+def _a95_ratio(row: ComparisonRow, reference: ComparisonRow) -> dict[str, float]:
+    """Mean A95 of ``row`` over ``reference``'s, per floor axis (``"x"``, ``"y"``)."""
+    return {ax: getattr(row, f"a95_pp_floor_acc_{ax}_mg")
+            / getattr(reference, f"a95_pp_floor_acc_{ax}_mg") for ax in "xy"}
+
+
 def _comfort_checks(cmp: Comparison) -> list[ComparisonCheck]:
     """The ride-comfort statements on every ride: the comfort MPC never worse than passive,
     within 1.5x of the comfort bound's A95, and the -50 % goal against passive."""
@@ -809,10 +816,8 @@ def _comfort_checks(cmp: Comparison) -> list[ComparisonCheck]:
         for load in cmp.loads_kg:
             mpc, passive = cmp.row("mpc_comfort", ride, load), cmp.row("passive", ride, load)
             bound = cmp.row("clairvoyant_comfort", ride, load)
-            cut = {ax: 1 - getattr(mpc, f"a95_pp_floor_acc_{ax}_mg")
-                   / getattr(passive, f"a95_pp_floor_acc_{ax}_mg") for ax in "xy"}
-            to_bound = {ax: getattr(mpc, f"a95_pp_floor_acc_{ax}_mg")
-                        / getattr(bound, f"a95_pp_floor_acc_{ax}_mg") for ax in "xy"}
+            cut = {ax: 1 - ratio for ax, ratio in _a95_ratio(mpc, passive).items()}
+            to_bound = _a95_ratio(mpc, bound)
             where = f"{ride} at {load:g} kg ({mpc.realisations} x {mpc.run_length_s:g} s)"
             checks.append(ComparisonCheck(
                 statement=f"{where}: comfort MPC's mean A95 no worse than passive (x and y)",
@@ -836,8 +841,7 @@ def _comfort_checks(cmp: Comparison) -> list[ComparisonCheck]:
             for load in cmp.loads_kg:
                 prev = cmp.row("mpc_comfort_preview", ride, load)
                 bound = cmp.row("clairvoyant_comfort", ride, load)
-                to_bound = {ax: getattr(prev, f"a95_pp_floor_acc_{ax}_mg")
-                            / getattr(bound, f"a95_pp_floor_acc_{ax}_mg") for ax in "xy"}
+                to_bound = _a95_ratio(prev, bound)
                 checks.append(ComparisonCheck(
                     statement=f"{ride} at {load:g} kg ({prev.realisations} x "
                               f"{prev.run_length_s:g} s): comfort MPC with rail preview "

@@ -115,8 +115,8 @@ def corner_ride_robustness(problem: Problem, controller: str,
     controller : str
         The controller's name in the record.
     design : callable
-        The controller for a car (with the actuator's force inputs): called with the nominal
-        car at each load, a new controller per corner.
+        The controller for a car (with the actuator's force inputs): called once per load
+        with the nominal car; that controller rides the load's corners as one batch.
     scenario : str
         A ride scenario of the file.
     loads_kg : sequence of float
