@@ -3,8 +3,9 @@
 Run: ``python benchmarks/bench_certify.py``
 
 Analysis: stability, H-infinity and H2 certificates of the paper's PD + compensation over the
-whole load envelope (28 states, parameter-dependent Lyapunov matrix), displacement and
-acceleration channels; synthesis: the robust state feedback (P-K iteration) from the PD.
+whole load envelope (28 states, parameter-dependent Lyapunov matrix), displacement,
+acceleration and comfort (Wd-weighted, 40 states with the filter) channels; synthesis: the
+robust state feedback (P-K iteration) from the PD.
 For each: wall time, outcome and bound per solver, and the time ratio SCS / Clarabel.
 Sampled loop (the default of ``elevdesign certify``): the same PD with the sensors' delay,
 clock-dependent Lyapunov matrix, each SDP (x and y family) timed, Clarabel and SCS; and the
@@ -40,7 +41,7 @@ def main() -> None:
           f"deviation {desc.enclosure_error:.1e}")
     pd = controller_for(problem, "pd", desc)
     loads = np.linspace(desc.load_min_kg, desc.load_max_kg, 21)
-    for output in ("displacement", "acceleration"):
+    for output in ("displacement", "acceleration", "comfort"):
         sys = affine_system(desc, pd.closed_loop_A(desc), output)
         t1 = time.perf_counter()
         truth = true_norms(problem, pd, desc, output, loads, act)[0].max()

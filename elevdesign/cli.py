@@ -132,7 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
                      choices=CERTIFIED_CONTROLLERS,
                      help="linear controller to certify (robust: synthesise the robust gain)")
     cer.add_argument("--output", default="displacement", choices=CERTIFIED_OUTPUTS,
-                     help="performance channel from the rails (default displacement)")
+                     help="performance channel from the rails (default displacement; "
+                          "comfort: the Wd-weighted floor acceleration, the A95 signals)")
     cer.add_argument("--solver", default="clarabel", choices=LMI_SOLVERS)
     cer.add_argument("--lyapunov", default="affine", choices=("affine", "common"),
                      help="Lyapunov matrix affine in the load (default) or common")
@@ -143,8 +144,8 @@ def build_parser() -> argparse.ArgumentParser:
     cer.add_argument("--loop", default=None, choices=("sampled", "continuous"),
                      help="sampled: the loop as simulated (hold, lag, the sensors' delay; "
                           "displacement channel; the default for it); continuous: the "
-                          "continuous-time idealisation (both channels; the default for "
-                          "acceleration)")
+                          "continuous-time idealisation (every channel; the default for "
+                          "acceleration and comfort)")
     cer.add_argument("--clock-pieces", type=int, default=1, metavar="N",
                      help="sampled loop: pieces of the clock-dependent Lyapunov matrix per "
                           "sample (default 1; more can only tighten, and take longer)")

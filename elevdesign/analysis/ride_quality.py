@@ -20,12 +20,14 @@ from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 import numpy as np
+import scipy.linalg
 from scipy import signal as sps
 
 from ..errors import ModelError
 from ..units import MG_M_S2
 
-__all__ = ["WD_PARAMETERS", "wd_gain", "wd_zpk", "wd_filter_sections", "wd_filter", "peak_to_peak_values",
+__all__ = ["WD_PARAMETERS", "wd_gain", "wd_zpk", "wd_state_space", "wd_filter_sections",
+           "wd_filter", "peak_to_peak_values",
            "nearest_rank_percentile", "RideQuality", "ride_quality"]
 
 #: ISO 2631-1 Wd parameters: f1, f2, f3, f4 (Hz), Q4, and the Butterworth Q of Hh, Hl
@@ -61,6 +63,39 @@ def wd_zpk() -> tuple[np.ndarray, np.ndarray, float]:
     den = np.polymul(np.polymul([1, w1 / p["q1"], w1 ** 2], [1, w2 / p["q2"], w2 ** 2]),
                      [1 / w4 ** 2, 1 / (p["q4"] * w4), 1])
     return sps.tf2zpk(num, den)
+
+
+def wd_state_space() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Continuous Wd as a state space ``(A, B, C)`` (6 states, strictly proper: ``D = 0``):
+    the three factors of ISO 2631-1 (band-limiting high- and low-pass, the a-v transition) in
+    series, each a second-order section in companion form, then diagonally balanced
+    (``scipy.linalg.matrix_balance``) so that no entry dwarfs the others (the 100 Hz
+    low-pass and the 0.4 Hz high-pass differ by 6e4 in frequency squared), and the input
+    and output maps evened out.
+    """
+    p = WD_PARAMETERS
+    w1, w2, w3, w4 = (2 * np.pi * p[k] for k in ("f1_hz", "f2_hz", "f3_hz", "f4_hz"))
+    sections = (([1.0, 0.0, 0.0], [1.0, w1 / p["q1"], w1 ** 2]),            # Hh
+                ([w2 ** 2], [1.0, w2 / p["q2"], w2 ** 2]),                   # Hl
+                ([w4 ** 2 / w3, w4 ** 2], [1.0, w4 / p["q4"], w4 ** 2]))     # Ht
+    A = np.zeros((0, 0))
+    B = np.zeros((0, 1))
+    C = np.zeros((1, 0))
+    D = np.ones((1, 1))
+    for num, den in sections:              # series: the new section is fed by the old output
+        a, b, c, d = sps.tf2ss(num, den)
+        n0 = A.shape[0]
+        A = np.block([[A, np.zeros((n0, 2))], [b @ C, a]])
+        B = np.vstack([B, b @ D])
+        C = np.hstack([d @ C, c])
+        D = d @ D
+    if np.any(D):  # pragma: no cover - the low-pass makes Wd strictly proper
+        raise ModelError("Wd realisation has a direct feed-through")
+    _, (scale, _perm) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    A = A * scale[None, :] / scale[:, None]
+    B, C = B / scale[:, None], C * scale[None, :]
+    even = np.sqrt(np.abs(C).max() / np.abs(B).max())    # input and output rows alike
+    return A, B * even, C / even
 
 
 def wd_filter_sections(dt_s: float) -> np.ndarray:

@@ -37,7 +37,7 @@ from .robust_loop import (
     tolerance_closed_loops,
     true_norms,
 )
-from .sampled import DEFAULT_PIECES, sampled_certificates
+from .sampled import DEFAULT_PIECES, SATURATED_RAIL_FEEDTHROUGH, sampled_certificates
 from .sampled_loop import delay_samples_of, sampled_system, sampled_true_norms, saturated_gains
 
 __all__ = ["CertifyReport", "run_certify", "LOOPS"]
@@ -86,6 +86,7 @@ class CertifyReport:
     clock_pieces: int | None = None
     saturated_truth: dict[str, Any] | None = None
     regional_truth: dict[str, Any] | None = None
+    roller_damping: dict[str, float] | None = None
 
     @property
     def truth_method(self) -> str:
@@ -206,7 +207,7 @@ class CertifyReport:
             "loop": self.loop, "loop_meaning": LOOPS[self.loop],
             "sample_time_s": self.sample_time_s, "delay_samples": self.delay_samples,
             "clock_pieces": self.clock_pieces, "saturated_truth": self.saturated_truth,
-            "regional_truth": self.regional_truth,
+            "regional_truth": self.regional_truth, "roller_damping": self.roller_damping,
             "ke_tolerance": self.ke_tolerance, "ce_tolerance": self.ce_tolerance,
             "envelope_kg": [self.load_min_kg, self.load_max_kg],
             "enclosure": {"kind": "exact two-vertex segment in body-fixed coordinates",
@@ -309,7 +310,7 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         raise ModelError(f"output {output!r} with loop 'sampled': the sampled certificate has "
                          "the displacement channel only (the floor acceleration at the "
                          "samples depends on the load through M(s)^-1); use loop "
-                         "'continuous' for the acceleration channel")
+                         "'continuous' for the acceleration and comfort channels")
     act = actuator_model(problem)
     desc = load_descriptor(problem, act)
     synthesis: dict[str, Any] = {}
@@ -336,6 +337,8 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     if loop == "sampled":
         sd = sampled_system(problem, desc, law, act, T, delay, output, ke_tolerance,
                             ce_tolerance)
+        if saturated and sd.has_rail_feedthrough:
+            raise ModelError(SATURATED_RAIL_FEEDTHROUGH)
         kinds = ("stability", "hinf", "h2") + (("saturated",) if saturated else ())
         certs = sampled_certificates(sd, tuple(reversed(kinds)), solver,
                                      pieces=clock_pieces, workers=workers, progress=progress)
@@ -346,7 +349,8 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     else:
         corners = tolerance_closed_loops(problem, law, act, ke_tolerance, ce_tolerance) \
             if (ke_tolerance or ce_tolerance) else []
-        sys = affine_system(desc, law.closed_loop_A(desc), output, tuple(corners))
+        sys = affine_system(desc, law.closed_loop_A(desc), output, tuple(corners),
+                            law.closed_loop_B(desc))
         certs = {"stability": stability_certificate(sys, lyapunov, solver),
                  "hinf": hinf_certificate(sys, lyapunov, solver),
                  "h2": h2_certificate(sys, lyapunov, solver)}
@@ -386,7 +390,16 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         sample_time_s=T if loop == "sampled" else None,
         delay_samples=delay if loop == "sampled" else 0,
         clock_pieces=clock_pieces if loop == "sampled" else None, saturated_truth=sat_truth,
-        regional_truth=reg_truth)
+        regional_truth=reg_truth, roller_damping=_roller_damping(desc, law))
+
+
+def _roller_damping(desc: Any, law: LinearController) -> dict[str, float] | None:
+    """What tyre damping (cr > 0) puts in the loop: the rate shift ``H`` and the law's rail
+    feed-through ``L`` (None without roller damping)."""
+    if not desc.has_rail_rate:
+        return None
+    return {"rail_rate_shift_max_1_s": float(np.abs(desc.rail_rate_shift).max()),
+            "law_rail_feedthrough_max_N_per_m": float(np.abs(law.rail_feedthrough(desc)).max())}
 
 
 def _saturated(problem: Problem, law: LinearController, desc: Any, loads: np.ndarray,

@@ -43,6 +43,7 @@ from __future__ import annotations
 import itertools
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -494,6 +495,8 @@ def _certify(sys: AffineSystem, kind: str, lyapunov: str, solver: str, margin: f
                            f"{status}, but the a-posteriori check failed (largest eigenvalue "
                            f"{worst:.3g})", elapsed, margin, worst, lmi_cond, cond,
                            what_to_try=_TRY.get(solver, ""), details=info)
+    if mu is not None:
+        info["solver_bound"] = float(np.sqrt(max(float(mu.value), 0.0)))
     return Certificate(kind, "certified", bound, solver, status, elapsed, margin, worst,
                        lmi_cond, cond, details=info,
                        matrices={"P0": Pv[0], "P1": Pv[1], "G": Gv,
@@ -660,6 +663,10 @@ def _combined(kind: str, parts: list[Certificate]) -> Certificate:
 
 #: output regularisations tried when an H2 solve ends inaccurate (scaled units)
 H2_REGULARISATION = (0.1, 0.3)
+#: the same for H-infinity, tried only when the plain solve (and its margin retries) failed
+#: or proved a bound far above the solver's own (a degenerate solve): smaller weights, as
+#: every H-infinity bound of ``[z; eps x]`` is at least ``z``'s and the weight adds to it
+HINF_REGULARISATION = (0.01, 0.03)
 
 
 def _regularised(sys: AffineSystem, eps: float) -> AffineSystem:
@@ -672,19 +679,64 @@ def _regularised(sys: AffineSystem, eps: float) -> AffineSystem:
                         sys.A1)
 
 
+#: strictness margins retried (times the requested one) when a solve ends in a numerical
+#: failure: a larger margin keeps the solver away from the boundary of the feasible set
+#: (continuous and sampled certificates alike)
+MARGIN_RETRIES = (10.0, 100.0)
+
+
+def _with_margin_retries(solve: Callable[[float], Certificate], margin: float) -> Certificate:
+    """``solve(margin)``, retried at each of :data:`MARGIN_RETRIES` times the margin while it
+    ends in an inaccurate or unconfirmed solve, or certifies a bound more than
+    :data:`LOOSE_CHECK` times the solver's own (the returned matrices, checked by
+    eigenvalues, prove only a much larger level: a degenerate solve); the smallest checked
+    bound wins (``details.margin_retry``; the times add up). A solver that crashed (status
+    ``solver error: ...``) is not retried: the margin is not what failed."""
+    cert = solve(margin)
+    for factor in MARGIN_RETRIES:
+        if cert.certified and not _loose(cert):
+            break
+        if not cert.certified and (cert.outcome != "solver_failure"
+                                   or cert.status.startswith("solver error")):
+            break
+        retry = solve(margin * factor)
+        retry.details = dict(retry.details, margin_retry=factor, first_status=cert.status)
+        retry.solve_time_s += cert.solve_time_s
+        if cert.certified and not (retry.certified and retry.bound < cert.bound):
+            cert.solve_time_s = retry.solve_time_s
+            continue                   # the loose certificate still stands; try the next
+        if retry.certified:
+            retry.status = f"{retry.status} (margin x{factor:g} after: {cert.status[:60]}" + (
+                f", whose checked bound was {cert.bound:.4g}" if cert.certified else "") + ")"
+        cert = retry
+    return cert
+
+
+#: a checked bound this many times the solver's own marks a degenerate solve (retried)
+LOOSE_CHECK = 1.05
+
+
+def _loose(cert: Certificate) -> bool:
+    own = cert.details.get("solver_bound")
+    return bool(own and cert.bound is not None and cert.bound > LOOSE_CHECK * own)
+
+
 def _one_block(sys: AffineSystem, kind: str, lyapunov: str, solver: str, margin: float
                ) -> Certificate:
-    cert = _certify(sys, kind, lyapunov, solver, margin)
-    if kind != "h2" or cert.outcome != "solver_failure":
+    cert = _with_margin_retries(lambda m: _certify(sys, kind, lyapunov, solver, m), margin)
+    regularisation = {"h2": H2_REGULARISATION, "hinf": HINF_REGULARISATION}.get(kind, ())
+    if not regularisation or (cert.certified and not _loose(cert)) or \
+            (not cert.certified and cert.outcome != "solver_failure"):
         return cert
-    for eps in H2_REGULARISATION:
+    for eps in regularisation:
         retry = _certify(_regularised(sys, eps), kind, lyapunov, solver, margin)
-        if retry.certified:
+        if retry.certified and not (cert.certified and retry.bound >= cert.bound):
             retry.status = f"{retry.status} (output regularised by {eps:g} x state)"
             retry.details = dict(retry.details, output_regularisation=eps,
                                  plain_status=cert.status)
             retry.solve_time_s += cert.solve_time_s
             return retry
+        cert.solve_time_s += retry.solve_time_s
     return cert
 
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from ..analysis.ride_quality import wd_state_space
 from ..control.factory import actuator_model, lqr_controller, pd_controller, skyhook_controller
 from ..control.laws import StateFeedbackController
 from ..errors import ModelError
@@ -29,6 +30,7 @@ from ..problem.specs import Problem
 from .lmi import AffineSystem
 
 __all__ = ["LinearController", "controller_for", "affine_system", "true_norms",
+           "closed_loop_state_space", "peak_gain",
            "simulator_controller", "tolerance_corners",
            "tolerance_closed_loops"]
 
@@ -36,6 +38,12 @@ __all__ = ["LinearController", "controller_for", "affine_system", "true_norms",
 _NQ = 13
 _RAIL_MM = 1e-3
 _FORCE_SCALE_N = 100.0
+#: why a ce tolerance with roller damping is refused on the continuous loop
+_TOLERANCE_MOVES_RAIL_INPUT = (
+    "a ce tolerance with roller damping (cr > 0) is not certified on the continuous loop: the "
+    "rails then drive the car through the shoe dampers too (B_w - C H), so the rails' input "
+    "moves with ce and the continuous certificate holds one input matrix; use the sampled "
+    "loop (--loop sampled, the default for the displacement channel), or set cr = 0")
 
 
 @dataclass(frozen=True)
@@ -75,6 +83,32 @@ class LinearController:
         if self.gain is None:
             return np.zeros((desc.B_u.shape[1], desc.n_states))
         return -self.gain @ desc.signal_rows(list(self.signals))
+
+    def rail_feedthrough(self, desc: LoadDescriptor) -> np.ndarray:
+        """``L`` (N per m of rail, (n_u, 8)) of ``u = -K x + L w``: the rails the law reads
+        directly -- nonzero only with roller damping (``cr > 0``), when it feeds back a
+        stroke rate (the roller's rate is ``v_r + H w``, see
+        :mod:`~elevdesign.model.descriptor`).
+
+        Parameters
+        ----------
+        desc : LoadDescriptor
+            The car in body-fixed coordinates, affine in the load.
+        """
+        if self.gain is None or self.state_gain is not None:
+            return np.zeros((desc.B_u.shape[1], desc.B_w.shape[1]))
+        return self.gain @ desc.signal_feedthrough_rows(list(self.signals))
+
+    def closed_loop_B(self, desc: LoadDescriptor) -> np.ndarray:
+        """Closed-loop rail input ``B_w + B_u L`` of the descriptor (``B_w`` without a rail
+        feed-through in the law).
+
+        Parameters
+        ----------
+        desc : LoadDescriptor
+            The car in body-fixed coordinates, affine in the load.
+        """
+        return desc.B_w + desc.B_u @ self.rail_feedthrough(desc)
 
 
 def controller_for(problem: Problem, kind: str, desc: LoadDescriptor) -> LinearController:
@@ -137,7 +171,8 @@ def _scales(desc: LoadDescriptor) -> tuple[np.ndarray, np.ndarray]:
 
 
 def affine_system(desc: LoadDescriptor, A_cl: np.ndarray, output: str,
-                  A_vertices: tuple[np.ndarray, ...] = ()) -> AffineSystem:
+                  A_vertices: tuple[np.ndarray, ...] = (),
+                  B_cl: np.ndarray | None = None) -> AffineSystem:
     """The scaled certificate system of a closed loop for an output channel (``A_vertices``:
     further closed-loop ``A`` of the same descriptor, e.g. ke/ce tolerance corners).
 
@@ -152,6 +187,9 @@ def affine_system(desc: LoadDescriptor, A_cl: np.ndarray, output: str,
         Performance channel (see :data:`~elevdesign.problem.choices.CERTIFIED_OUTPUTS`).
     A_vertices : tuple of numpy.ndarray
         Further closed-loop ``A`` at the empty end.
+    B_cl : numpy.ndarray, optional
+        Closed-loop rail input (:meth:`LinearController.closed_loop_B`; default
+        ``desc.B_w``, a law that reads no rail), the same at every vertex.
 
     Returns
     -------
@@ -167,14 +205,49 @@ def affine_system(desc: LoadDescriptor, A_cl: np.ndarray, output: str,
     A = Rd @ A_cl @ Sd
     extra = tuple(Rd @ Av @ Sd for Av in A_vertices)
     A1 = Rd @ desc.A1 @ Sd if np.any(desc.A1) else None
-    B = Rd @ desc.B_w * _RAIL_MM
+    B = Rd @ (desc.B_w if B_cl is None else B_cl) * _RAIL_MM
     if output == "displacement":
         names = [f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4)]
         C = 1e3 * desc.signal_rows(names) @ Sd
         return AffineSystem(E0, E1, A, B, C, A_vertices=extra, A1=A1)
     rows = np.arange(_NQ, 2 * _NQ)
     Sacc = desc.floor_acceleration @ np.diag(S[rows])
-    return AffineSystem(E0, E1, A, B, np.zeros((2, desc.n_states)), Sacc, rows, extra, A1)
+    if output == "acceleration":
+        return AffineSystem(E0, E1, A, B, np.zeros((2, desc.n_states)), Sacc, rows, extra, A1)
+    return _comfort_system(E0, E1, A, B, Sacc, rows, extra, A1)
+
+
+def _comfort_system(E0: np.ndarray, E1: np.ndarray, A: np.ndarray, B: np.ndarray,
+                    Sacc: np.ndarray, rows: np.ndarray, extra: tuple[np.ndarray, ...],
+                    A1: np.ndarray | None) -> AffineSystem:
+    """The scaled loop with the continuous Wd filter of each floor acceleration appended.
+    The filter is driven by ``a = Sacc v'``, a rate of the car's state; written as a
+    descriptor row ``xf' - Bf Sacc v' = Af xf`` it needs no ``E^-1``, so the augmented
+
+        [E(s), 0; -Bf Sacc J_v, I] [x; xf]' = [A(s), 0; 0, Af] [x; xf] + [B; 0] w
+
+    is still affine in the load, and the output ``z = Cf xf`` has no feed-through (Wd is
+    strictly proper): the plain (Finsler-free) certificates apply."""
+    Af1, Bf1, Cf1 = wd_state_space()
+    n = A.shape[0]
+    Af = np.kron(np.eye(2), Af1)
+    Bf = np.kron(np.eye(2), Bf1)
+    Cf = np.kron(np.eye(2), Cf1)
+    nf = Af.shape[0]
+    couple = np.zeros((nf, n))
+    couple[:, rows] = -Bf @ Sacc
+
+    def aug(M: np.ndarray, lower: np.ndarray, corner: np.ndarray) -> np.ndarray:
+        return np.block([[M, np.zeros((n, nf))], [lower, corner]])
+    zero_f = np.zeros((nf, n))
+    E0a = aug(E0, couple, np.eye(nf))
+    E1a = aug(E1, zero_f, np.zeros((nf, nf)))
+    Aa = aug(A, zero_f, Af)
+    verts = tuple(aug(Av, zero_f, Af) for Av in extra)
+    A1a = None if A1 is None else aug(A1, zero_f, np.zeros((nf, nf)))
+    Ba = np.vstack([B, np.zeros((nf, B.shape[1]))])
+    Ca = np.hstack([np.zeros((2, n)), Cf])
+    return AffineSystem(E0a, E1a, Aa, Ba, Ca, A_vertices=verts, A1=A1a)
 
 
 def tolerance_corners(ke_tolerance: float, ce_tolerance: float) -> list[tuple[float, float]]:
@@ -193,10 +266,120 @@ def tolerance_closed_loops(problem: Problem, law: LinearController, actuator: Ac
     if not (0 <= ke_tolerance < 1 and 0 <= ce_tolerance < 1):
         raise ModelError(f"tolerances must be in [0, 1): ke {ke_tolerance!r}, ce {ce_tolerance!r}")
     out = []
+    nominal_B = None
     for kf, cf in tolerance_corners(ke_tolerance, ce_tolerance):
         corner = load_descriptor(problem, actuator, ke_factor=kf, ce_factor=cf)
+        B = law.closed_loop_B(corner)
+        if nominal_B is None:
+            nominal_B = B
+        elif np.abs(B - nominal_B).max() > 1e-12 * np.abs(nominal_B).max():
+            raise ModelError(_TOLERANCE_MOVES_RAIL_INPUT)
         out.append(law.closed_loop_A(corner))
     return out
+
+
+
+def _through_wd(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The system ``(A, B, C, D)`` (two acceleration outputs) in series with the continuous
+    Wd filter of each output (:func:`~elevdesign.analysis.ride_quality.wd_state_space`)."""
+    Af1, Bf1, Cf1 = wd_state_space()
+    Af, Bf, Cf = (np.kron(np.eye(C.shape[0]), M) for M in (Af1, Bf1, Cf1))
+    n, nf = A.shape[0], Af.shape[0]
+    As = np.block([[A, np.zeros((n, nf))], [Bf @ C, Af]])
+    Bs = np.vstack([B, Bf @ D])
+    Cs = np.hstack([np.zeros((Cf.shape[0], n)), Cf])
+    return As, Bs, Cs, np.zeros((Cf.shape[0], B.shape[1]))
+
+
+def closed_loop_state_space(problem: Problem, controller: LinearController,
+                            desc: LoadDescriptor, output: str, load_kg: float,
+                            actuator: ActuatorModel, ke_factor: float = 1.0,
+                            ce_factor: float = 1.0
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The closed loop from the centre-of-mass plant at one load, ``(A, B, C, D)`` from the
+    rails (mm) to ``output`` (mm, or m/s^2; comfort: through the continuous Wd filter): the
+    truth's system, built independently of the descriptor.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study.
+    controller : LinearController
+        The linear law closing the loop.
+    desc : LoadDescriptor
+        The car in body-fixed coordinates (maps a state gain to the plant's coordinates).
+    output : str
+        Performance channel (see :data:`~elevdesign.problem.choices.CERTIFIED_OUTPUTS`).
+    load_kg : float
+        Passenger load, kg.
+    actuator : ActuatorModel
+        Motors (their lag) of the loop.
+    ke_factor, ce_factor : float
+        Every shoe spring / damper multiplied by this.
+    """
+    if output not in CERTIFIED_OUTPUTS:
+        raise ModelError(f"output {output!r}: choose one of {', '.join(CERTIFIED_OUTPUTS)}")
+    out_names = ([f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4)]
+                 if output == "displacement" else ["acc_floor_x_m_s2", "acc_floor_y_m_s2"])
+    scale = 1e3 if output == "displacement" else 1.0
+    params = shoe_scaled_parameters(problem, float(load_kg), ke_factor, ce_factor)
+    plant = build_plants([params], actuator.locations, load_kg=[float(load_kg)])[0]
+    model = actuated_plant(plant, actuator)
+    f, r = model.force_input_indices, model.rail_input_indices
+    Lw = np.zeros((f.size, r.size))
+    if controller.state_gain is not None:
+        Kx = -controller.state_gain @ desc.transform(plant, actuator)      # u = Kx x
+    elif controller.gain is not None:
+        Cm, Dm = model.signal_matrices(list(controller.signals))
+        if np.any(Dm[:, f]):
+            raise ModelError("a measured signal reads the force command directly")
+        Kx = controller.gain @ Cm
+        # the rails the law reads directly (stroke rates with roller damping), from the
+        # plant's own output map: independent of the descriptor's feed-through rows
+        Lw = controller.gain @ Dm[:, r]
+    else:
+        Kx = np.zeros((f.size, model.n_states))
+    A = model.A + model.B[:, f] @ Kx
+    Cz, Dz = model.signal_matrices(out_names)
+    C = scale * (Cz + Dz[:, f] @ Kx)
+    D = scale * (Dz[:, r] + Dz[:, f] @ Lw) * _RAIL_MM
+    Bw = (model.B[:, r] + model.B[:, f] @ Lw) * _RAIL_MM
+    if output == "comfort":           # each floor acceleration through the Wd filter
+        A, Bw, C, D = _through_wd(A, Bw, C, D)
+    return A, Bw, C, D
+
+
+def peak_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+              band_hz: tuple[float, float] = (1e-3, 1e3)) -> float:
+    """Largest singular value of ``C (j w - A)^-1 B + D`` over ``band_hz``: a log sweep of
+    600 frequencies, then a bounded scalar search (scipy) around the three highest: a lower
+    bound of the H-infinity norm of a stable system, sharp at its peak.
+
+    Parameters
+    ----------
+    A, B, C, D : numpy.ndarray
+        A stable continuous system.
+    band_hz : tuple of float
+        Frequencies searched, Hz.
+    """
+    from scipy.optimize import minimize_scalar
+
+    n = A.shape[0]
+
+    def gain(log_f: float) -> float:
+        w = 2j * np.pi * 10.0 ** log_f
+        G = C @ np.linalg.solve(w * np.eye(n) - A, B) + D
+        return float(np.linalg.svd(G, compute_uv=False)[0])
+    grid = np.linspace(np.log10(band_hz[0]), np.log10(band_hz[1]), 600)
+    vals = np.array([gain(x) for x in grid])
+    best = float(vals.max())
+    for k in np.argsort(vals)[-3:]:
+        lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+        res = minimize_scalar(lambda x: -gain(x), bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-10})
+        best = max(best, -float(res.fun))
+    return best
 
 
 def true_norms(problem: Problem, controller: LinearController, desc: LoadDescriptor,
@@ -227,30 +410,10 @@ def true_norms(problem: Problem, controller: LinearController, desc: LoadDescrip
         Every shoe damper multiplied by this.
     """
     act = actuator or actuator_model(problem)
-    out_names = ([f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4)]
-                 if output == "displacement" else ["acc_floor_x_m_s2", "acc_floor_y_m_s2"])
-    scale = 1e3 if output == "displacement" else 1.0
     hinf, h2 = [], []
     for load in loads_kg:
-        params = shoe_scaled_parameters(problem, float(load), ke_factor, ce_factor)
-        plant = build_plants([params], act.locations, load_kg=[float(load)])[0]
-        model = actuated_plant(plant, act)
-        f, r = model.force_input_indices, model.rail_input_indices
-        if controller.state_gain is not None:
-            Kx = -controller.state_gain @ desc.transform(plant, act)      # u = Kx x
-        elif controller.gain is not None:
-            Cm, Dm = model.signal_matrices(list(controller.signals))
-            if np.any(Dm):
-                raise ModelError("a measured signal has direct feedthrough")
-            Kx = controller.gain @ Cm
-        else:
-            Kx = np.zeros((f.size, model.n_states))
-        A = model.A + model.B[:, f] @ Kx
-        Cz, Dz = model.signal_matrices(out_names)
-        C = scale * (Cz + Dz[:, f] @ Kx)
-        D = scale * Dz[:, r]
-        Bw = model.B[:, r] * _RAIL_MM
-        D = D * _RAIL_MM
+        A, Bw, C, D = closed_loop_state_space(problem, controller, desc, output, float(load),
+                                              act, ke_factor, ce_factor)
         # python-control 0.10's scipy H-infinity routine needs as many outputs as inputs:
         # pad with zero rows or columns (norms unchanged)
         p_out, m_in = C.shape[0], Bw.shape[1]
@@ -265,6 +428,10 @@ def true_norms(problem: Problem, controller: LinearController, desc: LoadDescrip
             hinf.append(np.inf)
             h2.append(np.inf)
             continue
-        hinf.append(float(control.norm(sys, "inf", tol=1e-8, method="scipy")))
+        # python-control's value can sit a little below the peak on a stiff realisation
+        # (measured 5e-5 with the 100 Hz Wd poles): the larger of it and a refined
+        # frequency sweep, both lower bounds of the true norm
+        hinf.append(max(float(control.norm(sys, "inf", tol=1e-8, method="scipy")),
+                        peak_gain(A, Bw, C, D)))
         h2.append(float(control.norm(sys, 2, method="scipy")) if not np.any(D) else np.inf)
     return np.asarray(hinf), np.asarray(h2)

@@ -52,7 +52,8 @@ import cvxpy as cp
 import numpy as np
 from scipy.linalg import expm
 
-from .lmi import _TRY, Certificate, _combined, _solve, _sym, smallest_proven_level
+from ..errors import ModelError
+from .lmi import _TRY, Certificate, _combined, _solve, _sym, _with_margin_retries, smallest_proven_level
 
 __all__ = ["SampledSystem", "sampled_certificate", "sampled_certificates", "split_sampled", "KINDS",
            "DEFAULT_PIECES", "delayed_feedback"]
@@ -60,6 +61,12 @@ __all__ = ["SampledSystem", "sampled_certificate", "sampled_certificates", "spli
 #: the certificates: robust stability, H-infinity and H2 of the linear loop, and the L2 gain
 #: of the loop with the force command saturated (global sector condition of the dead zone)
 KINDS = ("stability", "hinf", "h2", "saturated")
+
+#: why the saturated certificates refuse a law with a rail feed-through
+SATURATED_RAIL_FEEDTHROUGH = (
+    "the saturated certificates of a law that reads the rail directly (a stroke rate fed back "
+    "with roller damping cr > 0) are not built: their sector conditions and the simulator "
+    "truth take the command as K x; certify the linear loop (no --saturated), or set cr = 0")
 
 #: clock pieces of the Lyapunov matrix over one sample interval
 DEFAULT_PIECES = 1
@@ -70,9 +77,11 @@ class SampledSystem:
     """The sampled loop (scaled, see :func:`elevdesign.certify.robust_loop.sampled_system`).
 
     ``E(s) x' = A(s) x + B_u u + B_w w`` between samples (``u``, ``w`` held), ``u_k =
-    K x_(k-d)``, ``z_k = C x_k``. Tolerances: ``A(s, k) = A + s A1 + sum_l k_l A_tol[l]``
-    with every ``k_l`` in [0, 1] (e.g. the ke factor from ``1 - t`` to ``1 + t``); the
-    Lyapunov matrix is affine in each ``k_l`` as well.
+    K x_(k-d) + L w_(k-d)`` (``L``: the rails the law reads directly, roller damping; None:
+    none), ``z_k = C x_k``. Tolerances: ``A(s, k) = A + s A1 + sum_l k_l A_tol[l]`` and,
+    where ``B_tol`` is given, ``B_w(k) = B_w + sum_l k_l B_tol[l]`` (with roller damping the
+    rails drive the car through the shoe dampers), every ``k_l`` in [0, 1] (e.g. the ke
+    factor from ``1 - t`` to ``1 + t``); the Lyapunov matrix is affine in each ``k_l`` too.
     """
 
     E0: np.ndarray
@@ -86,6 +95,13 @@ class SampledSystem:
     delay_samples: int = 0
     A1: np.ndarray | None = None
     A_tol: tuple[np.ndarray, ...] = ()
+    L: np.ndarray | None = None
+    B_tol: tuple[np.ndarray, ...] = ()
+
+    @property
+    def has_rail_feedthrough(self) -> bool:
+        """The command reads the new rail sample directly (``L`` nonzero)."""
+        return self.L is not None and bool(np.any(self.L))
 
     @property
     def n(self) -> int:
@@ -126,6 +142,19 @@ class SampledSystem:
             A = A + kl * Al
         return A
 
+    def B_w_at(self, k: Sequence[float] = ()) -> np.ndarray:
+        """``B_w`` at tolerance parameters ``k`` (``B_w + sum_l k_l B_tol[l]``).
+
+        Parameters
+        ----------
+        k : sequence of float
+            Tolerance parameters, each in [0, 1] (default: all 0).
+        """
+        B = self.B_w
+        for kl, Bl in zip(k, self.B_tol, strict=False):
+            B = B + kl * Bl
+        return B
+
     def loop_matrices(self, s: float, k: Sequence[float] = ()
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The discrete loop at ``s`` by matrix exponential: ``(Phi, Gamma, Cz)`` with state
@@ -141,7 +170,7 @@ class SampledSystem:
         """
         E = self.E(s)
         Ac = np.linalg.solve(E, self.A_at(s, k))
-        Bc = np.linalg.solve(E, np.hstack([self.B_u, self.B_w]))
+        Bc = np.linalg.solve(E, np.hstack([self.B_u, self.B_w_at(k)]))
         n, nu, nw = self.n, self.B_u.shape[1], self.B_w.shape[1]
         blk = np.zeros((n + nu + nw, n + nu + nw))
         blk[:n, :n], blk[:n, n:] = Ac, Bc
@@ -151,6 +180,11 @@ class SampledSystem:
         N = Phi.shape[0]
         Gamma = np.zeros((N, nw))
         Gamma[:n] = Bw
+        if self.has_rail_feedthrough:       # the newest command reads the rail sample
+            if self.delay_samples == 0:
+                Gamma[:n] += Bu @ self.L
+            else:
+                Gamma[N - nu:] = self.L
         Cz = np.zeros((self.C.shape[0], N))
         Cz[:, :n] = self.C
         return Phi, Gamma, Cz
@@ -197,6 +231,8 @@ class _Hybrid:
         self.w_new = self.nw if kind in ("hinf", "saturated") else 0
         # saturated: the dead zone psi = K x - sat(K x) of the new command, a jump variable
         self.npsi = self.nu if kind == "saturated" else 0
+        if self.npsi and sys.has_rail_feedthrough:
+            raise ModelError(SATURATED_RAIL_FEEDTHROUGH)
         self.nv = self.nchi + self.w_new + self.npsi     # jump variables: chi-, rail, psi
         self.ipsi = slice(self.nchi + self.w_new, self.nv)
         self.iu = slice(self.n, self.n + self.nu)
@@ -215,7 +251,7 @@ class _Hybrid:
         R[:self.n, :self.n] = self.sys.A_at(s, k)
         R[:self.n, self.iu] = self.sys.B_u
         if self.nw:
-            R[:self.n, self.iw] = self.sys.B_w
+            R[:self.n, self.iw] = self.sys.B_w_at(k)
         return R
 
     def before(self, s: float) -> np.ndarray:
@@ -241,8 +277,20 @@ class _Hybrid:
             L[newest, self.ipsi] = -np.eye(nu)
         if self.w_new:
             L[self.iw, self.nchi:self.nchi + self.w_new] = np.eye(self.nw)
+            if self.sys.has_rail_feedthrough:
+                L[newest, self.nchi:self.nchi + self.w_new] = self.sys.L
         # h2: no new rail sample after the impulse (w_h <- 0)
         return L
+
+    def impulse(self) -> np.ndarray:
+        """``chi_0 = B0 e`` (nchi, nw) just after a unit rail sample ``e`` from rest (H2):
+        the held rail and, where the law reads the rail, the newest command."""
+        B0 = np.zeros((self.nchi, self.nw))
+        B0[self.iw] = np.eye(self.nw)
+        if self.sys.has_rail_feedthrough:
+            newest = self.iu if self.d == 0 else slice(self.nchi - self.nu, self.nchi)
+            B0[newest] = self.sys.L
+        return B0
 
     def z_rows(self) -> np.ndarray:
         """``z = Z v`` at the jump (the output at the sample)."""
@@ -392,7 +440,8 @@ def _bound_of(h: _Hybrid, knots: list[Knot], kind: str,
         if worst >= 0:
             return None, worst, cond
         if kind == "h2":
-            trace = max(float(np.trace(_at(knots[0], s, k)[h.iw, h.iw]))
+            B0 = h.impulse()
+            trace = max(float(np.trace(B0.T @ _at(knots[0], s, k) @ B0))
                         for s, k in _box_corners(h.sys))
             return float(np.sqrt(trace)), worst, cond
         return 0.0, worst, cond
@@ -436,8 +485,9 @@ def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
         for s, k in _box_corners(sys):
             cons.append(_at(P, s, k) >> margin * np.eye(h.nchi))
     if kind == "h2":
+        B0 = h.impulse()
         for s, k in _box_corners(sys):
-            cons.append(cp.trace(_at(knots[0], s, k)[h.iw, h.iw]) <= nu)
+            cons.append(cp.trace(B0.T @ _at(knots[0], s, k) @ B0) <= nu)
     objective = mu if mu is not None else (nu if kind == "h2" else cp.Constant(0.0))
     prob = cp.Problem(cp.Minimize(objective), cons)
     status, elapsed, info = _solve(prob, solver)
@@ -463,6 +513,8 @@ def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
                            f"{status}, but the a-posteriori check failed (largest eigenvalue "
                            f"{worst:.3g})", elapsed, margin, worst, cond, data_cond,
                            what_to_try=_TRY.get(solver, ""), details=details)
+    if mu is not None:
+        details["solver_bound"] = float(np.sqrt(max(float(mu.value), 0.0)))
     return Certificate(kind, "certified", bound, solver, status, elapsed, margin, worst, cond,
                        data_cond, details=details)
 
@@ -490,6 +542,10 @@ def split_sampled(sys: SampledSystem) -> list[SampledSystem]:
     link[:n, n:n + nu] = sys.B_u != 0
     link[n:n + nu, :n] = sys.K != 0
     link[:n, n + nu:] = sys.B_w != 0
+    for B in sys.B_tol:
+        link[:n, n + nu:] |= B != 0
+    if sys.L is not None:
+        link[n:n + nu, n + nu:] = sys.L != 0
     for row in sys.C != 0:                         # an output joins the states it reads
         for a, b in itertools.pairwise(np.flatnonzero(row)):
             link[a, b] = True
@@ -510,7 +566,9 @@ def split_sampled(sys: SampledSystem) -> list[SampledSystem]:
             sys.E0[ix], sys.E1[ix], sys.A[ix], sys.B_u[np.ix_(st, us)],
             sys.B_w[np.ix_(st, ws)], sys.K[np.ix_(us, st)], sys.C[np.ix_(zs, st)],
             sys.sample_time_s, sys.delay_samples,
-            None if sys.A1 is None else sys.A1[ix], tuple(A[ix] for A in sys.A_tol)))
+            None if sys.A1 is None else sys.A1[ix], tuple(A[ix] for A in sys.A_tol),
+            None if sys.L is None else sys.L[np.ix_(us, ws)],
+            tuple(B[np.ix_(st, ws)] for B in sys.B_tol)))
     return out
 
 
@@ -551,29 +609,15 @@ def _jobs(sys: SampledSystem, kinds: Sequence[str], split: bool
     out = []
     for kind in kinds:
         for b in blocks:
-            out.append((kind, replace(b, B_w=np.zeros((b.n, 0)), C=np.zeros((0, b.n)))
+            out.append((kind, replace(b, B_w=np.zeros((b.n, 0)), C=np.zeros((0, b.n)),
+                                      L=None, B_tol=())
                         if kind == "stability" else b))
     return out
 
 
-#: strictness margins retried (times the requested one) when a solve ends in a numerical
-#: failure: a larger margin keeps the solver away from the boundary of the feasible set
-MARGIN_RETRIES = (10.0, 100.0)
-
-
 def _solve_job(args: tuple[str, SampledSystem, str, float, int]) -> Certificate:
     kind, block, solver, margin, pieces = args
-    cert = _one(block, kind, solver, margin, pieces)
-    for factor in MARGIN_RETRIES:
-        if cert.outcome != "solver_failure":
-            break
-        retry = _one(block, kind, solver, margin * factor, pieces)
-        retry.details = dict(retry.details, margin_retry=factor, first_status=cert.status)
-        retry.solve_time_s += cert.solve_time_s
-        if retry.certified:
-            retry.status = f"{retry.status} (margin x{factor:g} after: {cert.status[:60]})"
-        cert = retry
-    return cert
+    return _with_margin_retries(lambda m: _one(block, kind, solver, m, pieces), margin)
 
 
 def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability", "hinf", "h2"),

@@ -29,7 +29,7 @@ from .sampled import SampledSystem, delayed_feedback
 
 __all__ = ["sampled_system", "sampled_true_norms", "delay_samples_of", "discrete_hinf_norm",
            "saturated_gains", "SaturatedTruth", "discrete_loop", "worst_sinusoid",
-           "plant_and_gain", "loop_of", "worst_sinusoid_over_loads", "saturated_runs"]
+           "plant_and_gain", "loop_of", "rail_gain", "worst_sinusoid_over_loads", "saturated_runs"]
 
 _DISPLACEMENTS = tuple(f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4))
 
@@ -83,33 +83,40 @@ def sampled_system(problem: Problem, desc: LoadDescriptor, law: LinearController
                          "the load through M(s)^-1; use --loop continuous for it)")
     S, R = _scales(desc)
     Sd, Rd = np.diag(S), np.diag(R)
-    K = -law.state_feedback(desc)                      # u = K x (N per SI state unit)
+    K = -law.state_feedback(desc)                      # u = K x + L w (N per SI unit)
+    L = law.rail_feedthrough(desc)
     # A is affine in the ke and in the ce factor (no product terms): A at the box's low
-    # corner plus one slope per tolerance, each over a parameter k in [0, 1]
+    # corner plus one slope per tolerance, each over a parameter k in [0, 1]; with roller
+    # damping B_w too (the rails drive the car through the shoe dampers: B_w - C H)
     low = (1.0 - ke_tolerance, 1.0 - ce_tolerance)
-    A_low = load_descriptor(problem, actuator, ke_factor=low[0], ce_factor=low[1]).A \
-        if (ke_tolerance or ce_tolerance) else desc.A
-    slopes = []
-    if ke_tolerance:
-        slopes.append(load_descriptor(problem, actuator, ke_factor=1.0 + ke_tolerance,
-                                      ce_factor=low[1]).A - A_low)
-    if ce_tolerance:
-        slopes.append(load_descriptor(problem, actuator, ke_factor=low[0],
-                                      ce_factor=1.0 + ce_tolerance).A - A_low)
+    low_desc = load_descriptor(problem, actuator, ke_factor=low[0], ce_factor=low[1]) \
+        if (ke_tolerance or ce_tolerance) else desc
+    A_low, B_low = low_desc.A, low_desc.B_w
+    slopes, b_slopes = [], []
+    corners = ([(1.0 + ke_tolerance, low[1])] if ke_tolerance else []) + \
+        ([(low[0], 1.0 + ce_tolerance)] if ce_tolerance else [])
+    for kf, cf in corners:
+        end = load_descriptor(problem, actuator, ke_factor=kf, ce_factor=cf)
+        slopes.append(end.A - A_low)
+        b_slopes.append(end.B_w - B_low)    # zero without roller damping
     if ke_tolerance or ce_tolerance:        # the model's claim, checked at the far corner
         far = load_descriptor(problem, actuator, ke_factor=1.0 + ke_tolerance,
                               ce_factor=1.0 + ce_tolerance)
-        dev = np.abs(far.A - A_low - sum(slopes)).max() / np.abs(desc.A).max()
-        if dev > 1e-9 or np.any(far.B_w != desc.B_w) or np.any(far.E1 != desc.E1):
-            raise ModelError(f"the car is not affine in the ke/ce factors (deviation {dev:.2g}, "
-                             "or the rails' input depends on them): no tolerance certificate")
+        dev = max(np.abs(far.A - A_low - sum(slopes)).max() / np.abs(desc.A).max(),
+                  np.abs(far.B_w - B_low - sum(b_slopes)).max() / np.abs(desc.B_w).max())
+        if dev > 1e-9 or np.any(far.E1 != desc.E1):
+            raise ModelError(f"the car is not affine in the ke/ce factors (deviation "
+                             f"{dev:.2g}): no tolerance certificate")
+    moves = any(np.abs(B).max() > 1e-12 * np.abs(desc.B_w).max() for B in b_slopes)
     return SampledSystem(
         E0=Rd @ desc.E0 @ Sd, E1=Rd @ desc.E1 @ Sd, A=Rd @ A_low @ Sd,
-        B_u=Rd @ desc.B_u * _FORCE_SCALE_N, B_w=Rd @ desc.B_w * _RAIL_MM,
+        B_u=Rd @ desc.B_u * _FORCE_SCALE_N, B_w=Rd @ B_low * _RAIL_MM,
         K=K @ Sd / _FORCE_SCALE_N, C=1e3 * desc.signal_rows(list(_DISPLACEMENTS)) @ Sd,
         sample_time_s=float(sample_time_s), delay_samples=int(delay_samples),
         A1=Rd @ desc.A1 @ Sd if np.any(desc.A1) else None,
-        A_tol=tuple(Rd @ A @ Sd for A in slopes))
+        A_tol=tuple(Rd @ A @ Sd for A in slopes),
+        L=L * _RAIL_MM / _FORCE_SCALE_N if np.any(L) else None,
+        B_tol=tuple(Rd @ B * _RAIL_MM for B in b_slopes) if moves else ())
 
 
 def sampled_true_norms(problem: Problem, law: LinearController, desc: LoadDescriptor,
@@ -217,11 +224,29 @@ def discrete_loop(problem: Problem, law: LinearController, desc: LoadDescriptor,
         Every shoe spring / damper multiplied by this.
     """
     model, Kx = plant_and_gain(problem, law, desc, load_kg, actuator, ke_factor, ce_factor)
-    return loop_of(model, Kx, sample_time_s, delay_samples)
+    return loop_of(model, Kx, sample_time_s, delay_samples, rail_gain(law, model))
 
 
-def loop_of(model: Any, Kx: np.ndarray, sample_time_s: float, delay_samples: int
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def rail_gain(law: LinearController, model: Any) -> np.ndarray | None:
+    """The rails ``law`` reads directly (N per m, (n_f, 8)) from the plant's own output
+    map -- its stroke rates with roller damping -- or None (independent of the
+    descriptor's feed-through rows, which the certificate uses).
+
+    Parameters
+    ----------
+    law : LinearController
+        The linear law.
+    model : Plant
+        The actuated centre-of-mass plant.
+    """
+    if law.gain is None or law.state_gain is not None:
+        return None
+    Dm = model.signal_matrices(list(law.signals))[1][:, model.rail_input_indices]
+    return law.gain @ Dm if np.any(Dm) else None
+
+
+def loop_of(model: Any, Kx: np.ndarray, sample_time_s: float, delay_samples: int,
+            Lw: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`discrete_loop` of an actuated plant and a gain on its state (both from
     :func:`plant_and_gain`).
 
@@ -230,11 +255,13 @@ def loop_of(model: Any, Kx: np.ndarray, sample_time_s: float, delay_samples: int
     model : Plant
         The actuated centre-of-mass plant.
     Kx : numpy.ndarray
-        The gain, ``u = Kx x``.
+        The gain, ``u = Kx x + Lw w``.
     sample_time_s : float
         Controller period, s.
     delay_samples : int
         Measurement delay in samples.
+    Lw : numpy.ndarray, optional
+        The rails the law reads directly, N per m (:func:`rail_gain`; default none).
     """
     f, r = model.force_input_indices, model.rail_input_indices
     dt = discretize_zoh(model.A, model.B, model.C, model.D, sample_time_s)
@@ -247,6 +274,11 @@ def loop_of(model: Any, Kx: np.ndarray, sample_time_s: float, delay_samples: int
     N = A.shape[0]
     B = np.zeros((N, Bw.shape[1]))
     B[:n] = Bw
+    if Lw is not None:            # the newest command reads this sample's rail (mm -> N)
+        if delay_samples == 0:
+            B[:n] += Bf @ Lw * _RAIL_MM
+        else:
+            B[N - Bf.shape[1]:] = Lw * _RAIL_MM
     C = np.zeros((Cz.shape[0], N))
     C[:, :n] = 1e3 * Cz
     return A, B, C

@@ -20,8 +20,22 @@ many loads (the deviation is reported; above 1e-8 relative it refuses).
 
 State ``x = [q_f; v_f; f]``: body-point and roller displacements (m), their rates (m/s) and,
 with a current-loop lag, the motor forces (N); ``u`` are force commands (N), ``w`` rail
-displacements (m). Requires no roller damping (``cr = 0``: with it the rail's velocity
-enters the equations).
+displacements (m).
+
+Roller (tyre) damping ``cr > 0`` puts the rail's *velocity* into the equations (``M q'' + C
+q' + K q = B_w w + B_wd w' + ...``). As in the centre-of-mass plant
+(:mod:`~elevdesign.model.lagrange`) the rate state is then ``v = q' - H w`` with ``H = M^-1
+B_wd``: ``B_wd`` acts on the rollers only and their masses do not depend on the load, so
+``H`` is a constant (checked), and
+
+    q_f' = v_f + H w,   M_f(l) v_f' = -K q_f - C v_f + (B_w - C H) w + B_f f,
+
+still affine in the load, with ``B_w`` now also in the displacement rows. The roller's true
+rate is ``v_r + H w``: the stroke rates (``delta_rate_*``) read the rail directly
+(``LoadDescriptor.signal_feedthrough``), so a law that feeds them back has a rail
+feed-through, which the certificates carry. A step of the rail makes the roller's velocity
+jump by ``H`` times the step; ``v`` stays continuous, which is why it is the state (and why
+holding the rail over a sample, as the simulator does, is exact in it).
 """
 
 from __future__ import annotations
@@ -63,6 +77,11 @@ class LoadDescriptor:
     signals : dict of str to numpy.ndarray
         Row map (1, n) from ``x`` to each body-fixed signal: ``car_*``, ``delta_*``,
         ``vel_*``, ``delta_rate_*`` (and ``motor_force_*`` with a lag).
+    signal_feedthrough : dict of str to numpy.ndarray
+        Row map (1, 8) from the rails ``w`` to each signal (``signal = row x + feedthrough
+        w``): zero except the stroke rates with roller damping ``cr > 0``.
+    rail_rate_shift : numpy.ndarray
+        ``H`` (n_q, 8) of ``v = q' - H w`` (zero without roller damping).
     floor_acceleration : numpy.ndarray
         (2, n_q): ``acc_floor_{x,y} = S q_f''`` (m/s^2).
     enclosure_error : float
@@ -86,6 +105,13 @@ class LoadDescriptor:
     enclosure_error: float
     check_loads_kg: tuple[float, ...]
     point_rows: tuple[str, ...]
+    signal_feedthrough: dict[str, np.ndarray]
+    rail_rate_shift: np.ndarray
+
+    @property
+    def has_rail_rate(self) -> bool:
+        """Roller damping present: the rate state is shifted and stroke rates read the rail."""
+        return bool(np.any(self.rail_rate_shift))
 
     @property
     def n_states(self) -> int:
@@ -125,6 +151,17 @@ class LoadDescriptor:
             raise ModelError(f"signals {missing} are not body-fixed outputs of the descriptor; "
                              f"available: {', '.join(self.signals)}")
         return np.vstack([self.signals[n] for n in names])
+
+    def signal_feedthrough_rows(self, names: tuple[str, ...] | list[str]) -> np.ndarray:
+        """Stacked rail feed-through rows (n_signals, 8) of body-fixed signals.
+
+        Parameters
+        ----------
+        names : tuple[str, ...] or list[str]
+            Body-fixed signal names (see ``signals``).
+        """
+        self.signal_rows(names)                       # the same refusal for unknown names
+        return np.vstack([self.signal_feedthrough[n] for n in names])
 
     def transform(self, plant: Plant, actuator: ActuatorModel | None = None) -> np.ndarray:
         """``T`` with ``x_descriptor = T x_plant`` for a centre-of-mass plant (actuated with
@@ -202,8 +239,9 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
     Raises
     ------
     ModelError
-        Roller damping present, or the model is not affine in the load to
-        :data:`ENCLOSURE_TOLERANCE` (e.g. a load model that changes the car's geometry).
+        The model is not affine in the load to :data:`ENCLOSURE_TOLERANCE` (e.g. a load
+        model that changes the car's geometry), or roller damping ties the rail's velocity
+        to a coordinate whose mass depends on the load.
     """
     lo, hi = problem.load.min_kg, problem.load.rated_kg
     if not hi > lo:
@@ -211,15 +249,12 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
                          "load.rated_kg > load.min_kg")
     loads = problem.load.envelope(n_check)
     params = [shoe_scaled_parameters(problem, v, ke_factor, ce_factor) for v in loads]
-    if any(abs(ps[n]) > 0 for ps in params for n in PARAMETER_NAMES if n.startswith("cr_")):
-        raise ModelError("certificates need roller damping cr = 0 (with it the rail's "
-                         "velocity enters the model); set shoes.cr_x = shoes.cr_y = 0")
     locations = () if actuator is None else actuator.locations
     plants = build_plants(params, locations, load_kg=list(loads))
     model = build_car_model()
     fmap = model.matrices_function.map(n_check)
     pmat = ca.DM(np.array([[ps[n] for n in PARAMETER_NAMES] for ps in params]).T)
-    M_all, C_all, K_all, Bw_all, _, Bf_all = (np.asarray(ca.DM(m)) for m in fmap(pmat))
+    M_all, C_all, K_all, Bw_all, Bwd_all, Bf_all = (np.asarray(ca.DM(m)) for m in fmap(pmat))
     points = _point_selection(plants[0])
     f_cols = [FORCE_INPUTS.index(plants[0].input_names[k]) for k in plants[0].force_input_indices]
     fixed = []
@@ -228,31 +263,41 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
         Ti = np.linalg.inv(_point_transform(plant, points))
         M, C, K = M_all[:, sl], C_all[:, sl], K_all[:, sl]
         Bw = Bw_all[:, j * 8:(j + 1) * 8]
+        # roller damping: v = q' - H w with H = M^-1 B_wd (the plant's own shift)
+        H = np.linalg.solve(M, Bwd_all[:, j * 8:(j + 1) * 8])
         Bf = Bf_all[:, j * 8:(j + 1) * 8][:, f_cols] if f_cols else np.zeros((_NQ, 0))
         Ti2 = scipy.linalg.block_diag(Ti, Ti)
         names = [n for n in plant.output_names if signal(n).kind in ("car", "delta", "delta_rate", "vel")]
         Crows, Drows = plant.signal_matrices(names)
-        if np.any(Drows[:, :8]):
-            raise ModelError("a body-fixed signal depends directly on the rail")
         # floor acceleration = S_cg q'' with q'' = A_low x + B_low u (exactly, by construction)
         Cacc, _ = plant.signal_matrices(["acc_floor_x_m_s2", "acc_floor_y_m_s2"])
         A_low = plant.A[_NQ:]
         S_cg = np.linalg.lstsq(A_low.T, Cacc.T, rcond=None)[0].T
+        Tpt = np.linalg.inv(Ti)
         fixed.append({"M": Ti.T @ M @ Ti, "K": Ti.T @ K @ Ti, "C": Ti.T @ C @ Ti,
-                      "Bw": Ti.T @ Bw, "Bf": Ti.T @ Bf, "rows": Crows @ Ti2,
+                      "Bw": Ti.T @ (Bw - C @ H), "Bf": Ti.T @ Bf, "rows": Crows @ Ti2,
+                      "rows_w": Drows[:, :8].copy(), "H": Tpt @ H,
                       "acc": S_cg @ Ti, "acc_fit": float(np.abs(S_cg @ A_low - Cacc).max())})
     first, last = fixed[0], fixed[-1]
     err = 0.0
     for j, f in enumerate(fixed):
         s = (loads[j] - lo) / (hi - lo)
         ref = {key: first[key] + s * (last[key] - first[key]) for key in ("M", "K")}
-        for key in ("M", "K", "C", "Bw", "Bf", "rows", "acc"):
+        for key in ("M", "K", "C", "Bw", "Bf", "rows", "rows_w", "H", "acc"):
             target = ref.get(key, first[key])
             if target.size == 0:
+                continue
+            if not np.any(target) and not np.any(f[key]):
                 continue
             scale = max(np.abs(target).max(), 1e-300)
             err = max(err, float(np.abs(f[key] - target).max() / scale))
         err = max(err, f["acc_fit"] / max(np.abs(f["acc"]).max(), 1e-300))
+    H = first["H"]
+    h_scale = max(np.abs(H).max(), 1e-300)
+    if (np.abs(H[:5]).max() > 1e-12 * h_scale
+            or np.abs(first["acc"] @ H).max() > 1e-10 * h_scale * np.abs(first["acc"]).max()):
+        raise ModelError("roller damping ties the rail's velocity to the car body (not only to "
+                         "the rollers): the shifted rate state would depend on the load")
     if err > ENCLOSURE_TOLERANCE:
         raise ModelError(f"the car is not affine in the load in body-fixed coordinates "
                          f"(deviation {err:.2e} relative > {ENCLOSURE_TOLERANCE:g}); the load "
@@ -277,7 +322,7 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
     lag = 0.0 if actuator is None else actuator.lag_s
     n_motor = nf if (nf and lag > 0) else 0
     n = 2 * _NQ + n_motor
-    Z, I = np.zeros((_NQ, _NQ)), np.eye(_NQ)
+    I = np.eye(_NQ)
 
     def E_of(Mf: np.ndarray) -> np.ndarray:
         return scipy.linalg.block_diag(I, Mf, np.eye(n_motor))
@@ -290,7 +335,8 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
     dK = last["K"] - first["K"]           # the load's stiffness (gravity); round-off dust -> 0
     dK[np.abs(dK) < 1e-12 * np.abs(first["K"]).max()] = 0.0
     A1[_NQ:2 * _NQ, :_NQ] = -dK
-    B_w = np.vstack([Z[:, :8] * 0, first["Bw"], np.zeros((n_motor, 8))])
+    H[np.abs(H) < 1e-13 * max(np.abs(H).max(), 1e-300)] = 0.0
+    B_w = np.vstack([H, first["Bw"], np.zeros((n_motor, 8))])
     B_u = np.zeros((n, nf))
     if n_motor:
         A[_NQ:2 * _NQ, 2 * _NQ:] = first["Bf"]
@@ -298,30 +344,38 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
         B_u[2 * _NQ:] = np.eye(nf) / lag
     elif nf:
         B_u[_NQ:2 * _NQ] = first["Bf"]
-    signals = {}
+    signals, feedthrough = {}, {}
+    rows_w = first["rows_w"].copy()
+    rows_w[np.abs(rows_w) < 1e-13 * max(np.abs(rows_w).max(), 1e-300)] = 0.0
     for k, name in enumerate(names):
         row = np.zeros((1, n))
         row[0, :2 * _NQ] = first["rows"][k]
         signals[name] = row
+        feedthrough[name] = rows_w[k:k + 1].copy()
     force_names = tuple(plants[0].input_names[k] for k in plants[0].force_input_indices)
     for k, fname in enumerate(force_names if n_motor else ()):
         row = np.zeros((1, n))
         row[0, 2 * _NQ + k] = 1.0
         signals[motor_force_names((fname,))[0]] = row
+        feedthrough[motor_force_names((fname,))[0]] = np.zeros((1, 8))
     state_names = plants[0].state_names + motor_force_names(force_names[:n_motor])
     return LoadDescriptor(
         E0=E_of(first["M"]), E1=E_of(last["M"]) - E_of(first["M"]), A=A, A1=A1, B_w=B_w, B_u=B_u,
         state_names=state_names, force_names=force_names, load_min_kg=float(lo),
         load_max_kg=float(hi), signals=signals, floor_acceleration=first["acc"],
-        enclosure_error=err, check_loads_kg=tuple(float(v) for v in loads), point_rows=points)
+        enclosure_error=err, check_loads_kg=tuple(float(v) for v in loads), point_rows=points,
+        signal_feedthrough=feedthrough, rail_rate_shift=H)
 
 
 def check_against_plant(desc: LoadDescriptor, plant: Plant, actuator: ActuatorModel | None
                         ) -> float:
-    """Largest relative difference between the descriptor's state space at the plant's load
-    and the (actuated) centre-of-mass plant mapped into body-fixed coordinates."""
+    """Largest relative difference between the descriptor's state space (``A`` and the
+    rails' input ``B_w``) at the plant's load and the (actuated) centre-of-mass plant mapped
+    into body-fixed coordinates."""
     model = actuated_plant(plant, actuator) if actuator is not None else plant
     T = desc.transform(plant, actuator)
     A_ref = T @ model.A @ np.linalg.inv(T)
-    A, _, _ = desc.state_space(plant.load_kg)
-    return float(np.abs(A - A_ref).max() / np.abs(A_ref).max())
+    Bw_ref = T @ model.B[:, model.rail_input_indices]
+    A, Bw, _ = desc.state_space(plant.load_kg)
+    return float(max(np.abs(A - A_ref).max() / np.abs(A_ref).max(),
+                     np.abs(Bw - Bw_ref).max() / np.abs(Bw_ref).max()))

@@ -30,6 +30,8 @@ CERTIFIED_CONTROLLERS: tuple[str, ...] = ("passive", "pd", "skyhook", "lqr", "ro
 CERTIFIED_OUTPUTS: dict[str, str] = {
     "displacement": "car displacement at the four shoes, x and y (mm per mm of rail)",
     "acceleration": "floor acceleration x and y (m/s^2 per mm of rail)",
+    "comfort": "Wd-weighted (ISO 2631-1) floor acceleration x and y, the A95 signals "
+               "(m/s^2 per mm of rail)",
 }
 #: controllers of ``elevdesign compare``, with their labels
 COMPARED_CONTROLLERS: dict[str, str] = {

@@ -220,10 +220,12 @@ def render_certificate(r: CertifyReport) -> str:
               + (" -- between the vertices, which the certificate covers too." if
                  r.load_min_kg < worst_load < r.load_max_kg else "."), "",
               "## Enclosure of the load", "",
-              "In body-fixed coordinates the model is affine in the load (only the mass matrix "
-              "changes), so the envelope is exactly the segment between its two ends: "
+              "In body-fixed coordinates the model is affine in the load (the mass matrix and, "
+              "with gravity, the stiffness change), so the envelope is exactly the segment "
+              "between its two ends: "
               f"checked at {r.enclosure_loads} loads, largest relative deviation "
-              f"{r.enclosure_error:.1e}.", "", "![bound and truth against load](certificate.png)",
+              f"{r.enclosure_error:.1e}." + _roller_sentence(r), "",
+              "![bound and truth against load](certificate.png)",
              "", "## Solver", "",
               "| certificate | outcome | solver status | time [s] | a-posteriori largest "
               "eigenvalue | LMI condition number | data condition number |",
@@ -304,3 +306,16 @@ def write_certificate(report: CertifyReport, out_dir: str | os.PathLike[str]) ->
                            f"{report.loop} loop -- bound for every load vs the true norm at "
                            f"{len(report.truth_loads_kg)} loads")
     return paths
+
+
+def _roller_sentence(r: CertifyReport) -> str:
+    """The roller-damping line of the enclosure section (empty without it)."""
+    rd = r.roller_damping
+    if not rd:
+        return ""
+    feed = rd["law_rail_feedthrough_max_N_per_m"]
+    return (" Roller (tyre) damping is in the model: the rate state is shifted by the rail "
+            f"(v = q' - H w, H up to {rd['rail_rate_shift_max_1_s']:.4g} 1/s), and "
+            + (f"the law reads the rail directly through the stroke rate (up to {feed:.4g} "
+               "N/m), which the certificate and the truth carry." if feed > 0 else
+               "the law reads no rail directly."))

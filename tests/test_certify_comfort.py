@@ -1,0 +1,87 @@
+"""The comfort channel of the certificates (issue 13, item 4): Wd-weighted floor acceleration,
+the A95 signals, per mm of rail. The continuous Wd filter is appended to the load-affine
+descriptor as descriptor rows (no E^-1, no Finsler multiplier); checked against the ISO
+formula, against the centre-of-mass plant in series with the filter (python-control), and
+the certified bound against the truth at 21 loads."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from elevdesign.analysis.ride_quality import wd_gain, wd_state_space
+from elevdesign.certify.job import run_certify
+from elevdesign.certify.robust_loop import (
+    affine_system,
+    closed_loop_state_space,
+    controller_for,
+    peak_gain,
+    true_norms,
+)
+from elevdesign.control.factory import actuator_model
+from elevdesign.errors import ModelError
+from elevdesign.model.descriptor import load_descriptor
+
+
+def test_continuous_wd_state_space_is_the_iso_formula():
+    A, B, C = wd_state_space()
+    assert A.shape == (6, 6) and np.all(np.linalg.eigvals(A).real < 0)
+    f = np.geomspace(0.01, 1000.0, 400)
+    H = np.array([(C @ np.linalg.solve(2j * np.pi * fr * np.eye(6) - A, B))[0, 0] for fr in f])
+    assert np.abs(np.abs(H) - wd_gain(f)).max() <= 1e-12 * wd_gain(f).max()
+    assert max(np.abs(B).max(), np.abs(C).max()) < 100          # balanced: no huge entries
+
+
+def test_comfort_system_equals_the_plant_through_the_filter(paper):
+    # the certificate's augmented descriptor [E, 0; -Bf Sacc Jv, I] and the truth's series
+    # (centre-of-mass closed loop -> floor accelerations -> Wd) are independent constructions
+    # of the same loop: their frequency responses agree at loads between the vertices, and
+    # the truth's H-infinity value is at its peak (python-control alone sat 5e-5 below it)
+    act = actuator_model(paper)
+    desc = load_descriptor(paper, act)
+    law = controller_for(paper, "skyhook", desc)
+    sys = affine_system(desc, law.closed_loop_A(desc), "comfort", (), law.closed_loop_B(desc))
+
+    def response(A, B, C, D, f_hz):
+        return C @ np.linalg.solve(2j * np.pi * f_hz * np.eye(A.shape[0]) - A, B) + D
+    for load in (313.0, 1111.0):
+        mine = sys.state_space(desc.fraction(load))
+        ref = closed_loop_state_space(paper, law, desc, "comfort", load, act)
+        assert not np.any(mine[3]) and not np.any(ref[3])          # Wd: strictly proper
+        for f_hz in (0.05, 0.5, 0.99, 3.0, 30.0, 300.0):
+            a, b = response(*mine, f_hz), response(*ref, f_hz)
+            assert np.abs(a - b).max() <= 1e-10 * np.abs(b).max()
+    truth = true_norms(paper, law, desc, "comfort", np.array([313.0]), act)[0][0]
+    fine = np.geomspace(0.9, 1.1, 4001)
+    at = sys.state_space(desc.fraction(313.0))
+    sweep = max(np.linalg.svd(response(*at, f), compute_uv=False)[0] for f in fine)
+    assert sweep * (1 - 1e-9) <= truth <= sweep * (1 + 1e-6)
+    assert peak_gain(*closed_loop_state_space(paper, law, desc, "comfort", 313.0, act)) \
+        == pytest.approx(truth, rel=1e-9)
+
+
+def test_skyhook_comfort_certificate_bounds_the_truth_at_21_loads(paper):
+    report = run_certify(paper, "skyhook", output="comfort")
+    assert report.loop == "continuous"
+    cert = report.certificates["hinf"]
+    assert cert.certified
+    truth = np.asarray(report.true_hinf)
+    assert len(truth) >= 21 and np.all(np.isfinite(truth))
+    assert truth.max() * (1 - 1e-9) <= cert.bound <= 1.05 * truth.max()
+    # ||Wd G|| <= max|Wd| ||G|| load by load, G the raw floor acceleration: a filter with
+    # the wrong gain fails it (Wd peaks near 1 where the car's modes are, so the two are close)
+    act = actuator_model(paper)
+    desc = load_descriptor(paper, act)
+    loads = paper.load.envelope(5)
+    raw = true_norms(paper, controller_for(paper, "skyhook", desc), desc, "acceleration",
+                     loads, act)[0]
+    weighted = true_norms(paper, controller_for(paper, "skyhook", desc), desc, "comfort",
+                          loads, act)[0]
+    top = wd_gain(np.geomspace(0.01, 1000.0, 20001)).max()
+    assert np.all(weighted <= top * raw * (1 + 1e-6))
+    assert np.all(weighted >= 0.5 * raw)
+
+
+def test_comfort_channel_on_the_sampled_loop_is_refused(paper):
+    with pytest.raises(ModelError, match="displacement channel only"):
+        run_certify(paper, "pd", output="comfort", loop="sampled")
