@@ -143,9 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="relative tolerance of every shoe damper, e.g. 0.1 (default 0)")
     cer.add_argument("--loop", default=None, choices=("sampled", "continuous"),
                      help="sampled: the loop as simulated (hold, lag, the sensors' delay; "
-                          "displacement channel; the default for it); continuous: the "
-                          "continuous-time idealisation (every channel; the default for "
-                          "acceleration and comfort)")
+                          "displacement and comfort channels; the default for "
+                          "displacement); continuous: the continuous-time idealisation "
+                          "(every channel; the default for acceleration and comfort)")
     cer.add_argument("--clock-pieces", type=int, default=1, metavar="N",
                      help="sampled loop: pieces of the clock-dependent Lyapunov matrix per "
                           "sample (default 1; more can only tighten, and take longer)")

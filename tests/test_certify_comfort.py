@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from elevdesign import load_problem
 from elevdesign.analysis.ride_quality import wd_gain, wd_state_space
 from elevdesign.certify.job import run_certify
 from elevdesign.certify.robust_loop import (
@@ -18,9 +19,12 @@ from elevdesign.certify.robust_loop import (
     peak_gain,
     true_norms,
 )
+from elevdesign.certify.sampled_loop import discrete_loop, sampled_system
 from elevdesign.control.factory import actuator_model
 from elevdesign.errors import ModelError
 from elevdesign.model.descriptor import load_descriptor
+
+from .conftest import PAPER
 
 
 def test_continuous_wd_state_space_is_the_iso_formula():
@@ -82,6 +86,29 @@ def test_skyhook_comfort_certificate_bounds_the_truth_at_21_loads(paper):
     assert np.all(weighted >= 0.5 * raw)
 
 
-def test_comfort_channel_on_the_sampled_loop_is_refused(paper):
-    with pytest.raises(ModelError, match="displacement channel only"):
-        run_certify(paper, "pd", output="comfort", loop="sampled")
+@pytest.mark.parametrize("sets", [[], ["shoes.cr_x=2000", "shoes.cr_y=1500"]])
+def test_sampled_comfort_system_is_the_truths_discrete_loop(sets):
+    # the hybrid system with the Wd rows in its flow and the truth's loop (the plant and the
+    # continuous filter discretised together, ZOH of command and rails, one sample of delay)
+    # are independent constructions: the same transfer function, with and without the
+    # rail feed-through of roller damping
+    problem = load_problem(PAPER, sets)
+    act = actuator_model(problem)
+    desc = load_descriptor(problem, act)
+    law = controller_for(problem, "pd", desc)
+    sd = sampled_system(problem, desc, law, act, 1e-3, 1, output="comfort")
+    for load in (0.0, 555.0, 1600.0):
+        Phi, G, Cz = sd.loop_matrices(desc.fraction(load))
+        A, B, C = discrete_loop(problem, law, desc, load, act, 1e-3, 1, output="comfort")
+        for f_hz in (0.1, 1.0, 7.0, 60.0):
+            z = np.exp(2j * np.pi * f_hz * 1e-3)
+            mine = Cz @ np.linalg.solve(z * np.eye(Phi.shape[0]) - Phi, G)
+            ref = C @ np.linalg.solve(z * np.eye(A.shape[0]) - A, B)
+            assert np.abs(mine - ref).max() <= 1e-9 * np.abs(ref).max()
+
+
+def test_channels_a_loop_does_not_have_are_refused(paper):
+    with pytest.raises(ModelError, match="use loop 'continuous' for the acceleration"):
+        run_certify(paper, "pd", output="acceleration", loop="sampled")
+    with pytest.raises(ModelError, match="saturated certificates are for the displacement"):
+        run_certify(paper, "pd", output="comfort", loop="sampled", saturated=True)

@@ -38,7 +38,13 @@ from .robust_loop import (
     true_norms,
 )
 from .sampled import DEFAULT_PIECES, SATURATED_RAIL_FEEDTHROUGH, sampled_certificates
-from .sampled_loop import delay_samples_of, sampled_system, sampled_true_norms, saturated_gains
+from .sampled_loop import (
+    SAMPLED_OUTPUTS,
+    delay_samples_of,
+    sampled_system,
+    sampled_true_norms,
+    saturated_gains,
+)
 
 __all__ = ["CertifyReport", "run_certify", "LOOPS"]
 
@@ -297,6 +303,8 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     if output not in CERTIFIED_OUTPUTS:
         raise ModelError(f"output {output!r}: choose one of {', '.join(CERTIFIED_OUTPUTS)}")
     if loop is None:
+        # comfort: its sampled certificate exists but its SDPs are slow and end inaccurate
+        # on the bundled car (docs/CERTIFICATES.md), so the continuous loop is its default
         loop = "sampled" if output == "displacement" else "continuous"
     if loop not in LOOPS:
         raise ModelError(f"loop {loop!r}: choose one of {', '.join(LOOPS)}")
@@ -306,11 +314,14 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     if saturated and loop != "sampled":
         raise ModelError("the saturated certificate is built on the sampled loop: use loop "
                          "'sampled' (the default for the displacement channel)")
-    if loop == "sampled" and output != "displacement":
+    if loop == "sampled" and output not in SAMPLED_OUTPUTS:
         raise ModelError(f"output {output!r} with loop 'sampled': the sampled certificate has "
-                         "the displacement channel only (the floor acceleration at the "
-                         "samples depends on the load through M(s)^-1); use loop "
-                         "'continuous' for the acceleration and comfort channels")
+                         f"the {' and '.join(SAMPLED_OUTPUTS)} channels (the raw floor "
+                         "acceleration at the samples depends on the load through M(s)^-1); "
+                         "use loop 'continuous' for the acceleration channel")
+    if saturated and output != "displacement":
+        raise ModelError(f"the saturated certificates are for the displacement channel (their "
+                         f"simulator truth measures it), not {output!r}")
     act = actuator_model(problem)
     desc = load_descriptor(problem, act)
     synthesis: dict[str, Any] = {}
@@ -345,7 +356,8 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         certs = {k: certs[k] for k in kinds}
 
         def truth(kf: float, cf: float) -> tuple[np.ndarray, np.ndarray]:
-            return sampled_true_norms(problem, law, desc, loads, act, T, delay, kf, cf)
+            return sampled_true_norms(problem, law, desc, loads, act, T, delay, kf, cf,
+                                      output)
     else:
         corners = tolerance_closed_loops(problem, law, act, ke_tolerance, ce_tolerance) \
             if (ke_tolerance or ce_tolerance) else []

@@ -18,18 +18,21 @@ from typing import Any
 import control
 import numpy as np
 
+from ..analysis.ride_quality import wd_state_space
 from ..errors import ModelError
 from ..model.actuator import ActuatorModel, actuated_plant
 from ..model.descriptor import LoadDescriptor, load_descriptor, shoe_scaled_parameters
 from ..model.discretize import discretize_zoh
 from ..model.plant import build_plants
 from ..problem.specs import Problem
-from .robust_loop import _FORCE_SCALE_N, _RAIL_MM, LinearController, _scales
+from .robust_loop import _FORCE_SCALE_N, _NQ, _RAIL_MM, LinearController, _scales
 from .sampled import SampledSystem, delayed_feedback
 
 __all__ = ["sampled_system", "sampled_true_norms", "delay_samples_of", "discrete_hinf_norm",
+           "discrete_peak_gain",
            "saturated_gains", "SaturatedTruth", "discrete_loop", "worst_sinusoid",
-           "plant_and_gain", "loop_of", "rail_gain", "worst_sinusoid_over_loads", "saturated_runs"]
+           "plant_and_gain", "loop_of", "rail_gain", "with_wd_rows", "SAMPLED_OUTPUTS",
+           "worst_sinusoid_over_loads", "saturated_runs"]
 
 _DISPLACEMENTS = tuple(f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4))
 
@@ -73,14 +76,17 @@ def sampled_system(problem: Problem, desc: LoadDescriptor, law: LinearController
     delay_samples : int
         The controller reads the state this many samples old.
     output : str
-        ``"displacement"`` (the eight shoe-point car displacements, mm per mm of rail).
+        ``"displacement"`` (the eight shoe-point car displacements, mm per mm of rail) or
+        ``"comfort"`` (the Wd-weighted floor accelerations at the samples, m/s^2 per mm: the
+        continuous Wd filter appended as descriptor rows, see :func:`with_wd_rows`).
     ke_tolerance, ce_tolerance : float
         Relative tolerance of every shoe spring / damper (0: none).
     """
-    if output != "displacement":
-        raise ModelError(f"output {output!r}: the sampled certificate has the displacement "
-                         "channel only (the floor acceleration at the samples depends on "
-                         "the load through M(s)^-1; use --loop continuous for it)")
+    if output not in SAMPLED_OUTPUTS:
+        raise ModelError(f"output {output!r}: the sampled certificate has the "
+                         f"{' and '.join(SAMPLED_OUTPUTS)} channels (the raw floor "
+                         "acceleration at the samples depends on the load through M(s)^-1 "
+                         "and on the held command; use --loop continuous for it)")
     S, R = _scales(desc)
     Sd, Rd = np.diag(S), np.diag(R)
     K = -law.state_feedback(desc)                      # u = K x + L w (N per SI unit)
@@ -108,7 +114,7 @@ def sampled_system(problem: Problem, desc: LoadDescriptor, law: LinearController
             raise ModelError(f"the car is not affine in the ke/ce factors (deviation "
                              f"{dev:.2g}): no tolerance certificate")
     moves = any(np.abs(B).max() > 1e-12 * np.abs(desc.B_w).max() for B in b_slopes)
-    return SampledSystem(
+    sys = SampledSystem(
         E0=Rd @ desc.E0 @ Sd, E1=Rd @ desc.E1 @ Sd, A=Rd @ A_low @ Sd,
         B_u=Rd @ desc.B_u * _FORCE_SCALE_N, B_w=Rd @ B_low * _RAIL_MM,
         K=K @ Sd / _FORCE_SCALE_N, C=1e3 * desc.signal_rows(list(_DISPLACEMENTS)) @ Sd,
@@ -117,12 +123,59 @@ def sampled_system(problem: Problem, desc: LoadDescriptor, law: LinearController
         A_tol=tuple(Rd @ A @ Sd for A in slopes),
         L=L * _RAIL_MM / _FORCE_SCALE_N if np.any(L) else None,
         B_tol=tuple(Rd @ B * _RAIL_MM for B in b_slopes) if moves else ())
+    if output == "displacement":
+        return sys
+    rows = np.arange(_NQ, 2 * _NQ)
+    return with_wd_rows(sys, desc.floor_acceleration @ np.diag(S[rows]), rows)
+
+
+#: output channels of the sampled certificate
+SAMPLED_OUTPUTS = ("displacement", "comfort")
+
+
+def with_wd_rows(sys: SampledSystem, Sacc: np.ndarray, rows: np.ndarray) -> SampledSystem:
+    """The sampled loop with the continuous Wd filter of each floor acceleration ``a = Sacc
+    v'`` appended as descriptor rows ``xf' - Bf Sacc v' = Af xf`` (no ``E^-1``: ``E`` stays
+    affine in the load), the output ``z_k = Cf xf(t_k)``: the Wd-weighted acceleration at
+    the samples. The law does not read the filter (``K`` gets zero columns).
+
+    Parameters
+    ----------
+    sys : SampledSystem
+        The scaled loop (its ``C`` is replaced).
+    Sacc : numpy.ndarray
+        (2, len(rows)): floor accelerations from the scaled rates ``rows``.
+    rows : numpy.ndarray
+        The rate rows of the scaled state.
+    """
+    Af1, Bf1, Cf1 = wd_state_space()
+    Af, Bf, Cf = (np.kron(np.eye(Sacc.shape[0]), M) for M in (Af1, Bf1, Cf1))
+    n, nf = sys.n, Af.shape[0]
+    couple = np.zeros((nf, n))
+    couple[:, rows] = -Bf @ Sacc
+
+    def grow(M: np.ndarray, lower: np.ndarray | None = None, corner: np.ndarray | None = None
+             ) -> np.ndarray:
+        return np.block([[M, np.zeros((n, nf))],
+                         [np.zeros((nf, n)) if lower is None else lower,
+                          np.zeros((nf, nf)) if corner is None else corner]])
+
+    def rows_of(M: np.ndarray) -> np.ndarray:
+        return np.vstack([M, np.zeros((nf, M.shape[1]))])
+    return SampledSystem(
+        E0=grow(sys.E0, couple, np.eye(nf)), E1=grow(sys.E1), A=grow(sys.A, corner=Af),
+        B_u=rows_of(sys.B_u), B_w=rows_of(sys.B_w),
+        K=np.hstack([sys.K, np.zeros((sys.K.shape[0], nf))]),
+        C=np.hstack([np.zeros((Cf.shape[0], n)), Cf]), sample_time_s=sys.sample_time_s,
+        delay_samples=sys.delay_samples, A1=None if sys.A1 is None else grow(sys.A1),
+        A_tol=tuple(grow(A) for A in sys.A_tol), L=sys.L,
+        B_tol=tuple(rows_of(B) for B in sys.B_tol))
 
 
 def sampled_true_norms(problem: Problem, law: LinearController, desc: LoadDescriptor,
                        loads_kg: np.ndarray, actuator: ActuatorModel, sample_time_s: float,
-                       delay_samples: int, ke_factor: float = 1.0, ce_factor: float = 1.0
-                       ) -> tuple[np.ndarray, np.ndarray]:
+                       delay_samples: int, ke_factor: float = 1.0, ce_factor: float = 1.0,
+                       output: str = "displacement") -> tuple[np.ndarray, np.ndarray]:
     """H-infinity and H2 norms of the discrete loop at each load (rail mm to shoe-point
     car displacement mm), from the centre-of-mass plant (every shoe's ke/ce times the
     factors); ``inf`` where the loop is unstable.
@@ -145,11 +198,13 @@ def sampled_true_norms(problem: Problem, law: LinearController, desc: LoadDescri
         Measurement delay in samples.
     ke_factor, ce_factor : float
         Every shoe spring / damper multiplied by this.
+    output : str
+        One of :data:`SAMPLED_OUTPUTS`.
     """
     hinf, h2 = [], []
     for load in loads_kg:
         A, B, C = discrete_loop(problem, law, desc, float(load), actuator, sample_time_s,
-                                delay_samples, ke_factor, ce_factor)
+                                delay_samples, ke_factor, ce_factor, output)
         N = A.shape[0]
         if np.abs(np.linalg.eigvals(A)).max() >= 1.0:
             hinf.append(np.inf)
@@ -161,10 +216,47 @@ def sampled_true_norms(problem: Problem, law: LinearController, desc: LoadDescri
         elif p_out > m_in:
             B = np.hstack([B, np.zeros((N, p_out - m_in))])
         D = np.zeros((C.shape[0], B.shape[1]))
-        hinf.append(discrete_hinf_norm(A, B, C, D, sample_time_s))
+        # python-control's value can sit a little below the peak on a stiff realisation
+        # (the Wd filter's 100 Hz poles): the larger of it and a refined sweep
+        hinf.append(max(discrete_hinf_norm(A, B, C, D, sample_time_s),
+                        discrete_peak_gain(A, B, C, sample_time_s)))
         h2.append(float(control.norm(control.ss(A, B, C, D, sample_time_s), 2,
                                      method="scipy")))
     return np.asarray(hinf), np.asarray(h2)
+
+
+def discrete_peak_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, sample_time_s: float,
+                       low_hz: float = 1e-3) -> float:
+    """Largest singular value of ``C (z - A)^-1 B`` on the unit circle from ``low_hz`` to the
+    Nyquist frequency: a log sweep of 600 frequencies, then a bounded scalar search (scipy)
+    around the three highest -- a lower bound of the H-infinity norm, sharp at its peak.
+
+    Parameters
+    ----------
+    A, B, C : numpy.ndarray
+        A stable discrete system.
+    sample_time_s : float
+        Its sample time, s.
+    low_hz : float
+        Lowest frequency searched, Hz.
+    """
+    from scipy.optimize import minimize_scalar
+
+    n = A.shape[0]
+
+    def gain(log_f: float) -> float:
+        z = np.exp(2j * np.pi * 10.0 ** log_f * sample_time_s)
+        return float(np.linalg.svd(C @ np.linalg.solve(z * np.eye(n) - A, B),
+                                   compute_uv=False)[0])
+    grid = np.linspace(np.log10(low_hz), np.log10(0.5 / sample_time_s), 600)
+    vals = np.array([gain(x) for x in grid])
+    best = float(vals.max())
+    for k in np.argsort(vals)[-3:]:
+        lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+        res = minimize_scalar(lambda x: -gain(x), bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-10})
+        best = max(best, -float(res.fun))
+    return best
 
 
 def discrete_hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
@@ -198,11 +290,13 @@ def discrete_hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarra
 
 def discrete_loop(problem: Problem, law: LinearController, desc: LoadDescriptor, load_kg: float,
                   actuator: ActuatorModel, sample_time_s: float, delay_samples: int,
-                  ke_factor: float = 1.0, ce_factor: float = 1.0
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  ke_factor: float = 1.0, ce_factor: float = 1.0,
+                  output: str = "displacement") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The discrete loop the simulator runs at one load, from the centre-of-mass plant:
-    ``X+ = A X + B w``, ``z = C X`` (rails in mm, shoe-point car displacements in mm; state
-    ``[x; command buffer]``).
+    ``X+ = A X + B w``, ``z = C X`` (rails in mm, shoe-point car displacements in mm or, for
+    ``output="comfort"``, the Wd-weighted floor accelerations in m/s^2: the plant's
+    continuous floor accelerations through the continuous Wd filter, discretised with the
+    car; state ``[x; (filter;) command buffer]``).
 
     Parameters
     ----------
@@ -222,9 +316,11 @@ def discrete_loop(problem: Problem, law: LinearController, desc: LoadDescriptor,
         Measurement delay in samples.
     ke_factor, ce_factor : float
         Every shoe spring / damper multiplied by this.
+    output : str
+        One of :data:`SAMPLED_OUTPUTS`.
     """
     model, Kx = plant_and_gain(problem, law, desc, load_kg, actuator, ke_factor, ce_factor)
-    return loop_of(model, Kx, sample_time_s, delay_samples, rail_gain(law, model))
+    return loop_of(model, Kx, sample_time_s, delay_samples, rail_gain(law, model), output)
 
 
 def rail_gain(law: LinearController, model: Any) -> np.ndarray | None:
@@ -246,7 +342,8 @@ def rail_gain(law: LinearController, model: Any) -> np.ndarray | None:
 
 
 def loop_of(model: Any, Kx: np.ndarray, sample_time_s: float, delay_samples: int,
-            Lw: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            Lw: np.ndarray | None = None, output: str = "displacement"
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`discrete_loop` of an actuated plant and a gain on its state (both from
     :func:`plant_and_gain`).
 
@@ -262,13 +359,31 @@ def loop_of(model: Any, Kx: np.ndarray, sample_time_s: float, delay_samples: int
         Measurement delay in samples.
     Lw : numpy.ndarray, optional
         The rails the law reads directly, N per m (:func:`rail_gain`; default none).
+    output : str
+        One of :data:`SAMPLED_OUTPUTS`.
     """
     f, r = model.force_input_indices, model.rail_input_indices
-    dt = discretize_zoh(model.A, model.B, model.C, model.D, sample_time_s)
+    if output == "comfort":        # the continuous Wd filter of each floor acceleration
+        Ca, Da = model.signal_matrices(["acc_floor_x_m_s2", "acc_floor_y_m_s2"])
+        Af1, Bf1, Cf1 = wd_state_space()
+        Afl, Bfl, Cfl = (np.kron(np.eye(2), M) for M in (Af1, Bf1, Cf1))
+        nx, nf = model.A.shape[0], Afl.shape[0]
+        Ac = np.block([[model.A, np.zeros((nx, nf))], [Bfl @ Ca, Afl]])
+        Bc = np.vstack([model.B, Bfl @ Da])
+        Cz = np.hstack([np.zeros((2, nx)), Cfl])
+        Kx = np.hstack([Kx, np.zeros((Kx.shape[0], nf))])
+        scale = 1.0
+    elif output == "displacement":
+        Ac, Bc = model.A, model.B
+        Cz, Dz = model.signal_matrices(list(_DISPLACEMENTS))
+        if np.any(Dz):
+            raise ModelError("a displacement output has direct feedthrough")
+        scale = 1e3
+    else:
+        raise ModelError(f"output {output!r}: choose one of {', '.join(SAMPLED_OUTPUTS)}")
+    dt = discretize_zoh(Ac, Bc, np.zeros((0, Ac.shape[0])), np.zeros((0, Bc.shape[1])),
+                        sample_time_s)
     Ad, Bf, Bw = dt.Ad, dt.Bd[:, f], dt.Bd[:, r] * _RAIL_MM
-    Cz, Dz = model.signal_matrices(list(_DISPLACEMENTS))
-    if np.any(Dz):
-        raise ModelError("a displacement output has direct feedthrough")
     n = Ad.shape[0]
     A = delayed_feedback(Ad, Bf, Kx, delay_samples)
     N = A.shape[0]
@@ -280,7 +395,7 @@ def loop_of(model: Any, Kx: np.ndarray, sample_time_s: float, delay_samples: int
         else:
             B[N - Bf.shape[1]:] = Lw * _RAIL_MM
     C = np.zeros((Cz.shape[0], N))
-    C[:, :n] = 1e3 * Cz
+    C[:, :n] = scale * Cz
     return A, B, C
 
 
