@@ -13,6 +13,7 @@ the centre-of-mass plant with python-control).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import control
@@ -30,7 +31,7 @@ from ..problem.specs import Problem
 from .lmi import AffineSystem
 
 __all__ = ["LinearController", "controller_for", "affine_system", "true_norms",
-           "closed_loop_state_space", "peak_gain",
+           "closed_loop_state_space", "peak_gain", "refined_peak",
            "simulator_controller", "tolerance_corners",
            "tolerance_closed_loops"]
 
@@ -363,20 +364,34 @@ def peak_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
     band_hz : tuple of float
         Frequencies searched, Hz.
     """
-    from scipy.optimize import minimize_scalar
-
     n = A.shape[0]
 
     def gain(log_f: float) -> float:
         w = 2j * np.pi * 10.0 ** log_f
         G = C @ np.linalg.solve(w * np.eye(n) - A, B) + D
         return float(np.linalg.svd(G, compute_uv=False)[0])
-    grid = np.linspace(np.log10(band_hz[0]), np.log10(band_hz[1]), 600)
+    return refined_peak(gain, np.log10(band_hz[0]), np.log10(band_hz[1]))
+
+
+def refined_peak(gain: Callable[[float], float], lo: float, hi: float) -> float:
+    """The largest value of ``gain`` (a function of log10 frequency) on ``[lo, hi]``: a sweep
+    of 600 points, then a bounded scalar search (scipy) around the three highest.
+
+    Parameters
+    ----------
+    gain : callable
+        ``log10(f) -> largest singular value``.
+    lo, hi : float
+        The band, log10 Hz.
+    """
+    from scipy.optimize import minimize_scalar
+
+    grid = np.linspace(lo, hi, 600)
     vals = np.array([gain(x) for x in grid])
     best = float(vals.max())
     for k in np.argsort(vals)[-3:]:
-        lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-        res = minimize_scalar(lambda x: -gain(x), bounds=(lo, hi), method="bounded",
+        a, b = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+        res = minimize_scalar(lambda x: -gain(x), bounds=(a, b), method="bounded",
                               options={"xatol": 1e-10})
         best = max(best, -float(res.fun))
     return best

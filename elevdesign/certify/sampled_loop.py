@@ -25,7 +25,7 @@ from ..model.descriptor import LoadDescriptor, load_descriptor, shoe_scaled_para
 from ..model.discretize import discretize_zoh
 from ..model.plant import build_plants
 from ..problem.specs import Problem
-from .robust_loop import _FORCE_SCALE_N, _NQ, _RAIL_MM, LinearController, _scales
+from .robust_loop import _FORCE_SCALE_N, _NQ, _RAIL_MM, LinearController, _scales, refined_peak
 from .sampled import SampledSystem, delayed_feedback
 
 __all__ = ["sampled_system", "sampled_true_norms", "delay_samples_of", "discrete_hinf_norm",
@@ -240,23 +240,13 @@ def discrete_peak_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, sample_time_
     low_hz : float
         Lowest frequency searched, Hz.
     """
-    from scipy.optimize import minimize_scalar
-
     n = A.shape[0]
 
     def gain(log_f: float) -> float:
         z = np.exp(2j * np.pi * 10.0 ** log_f * sample_time_s)
         return float(np.linalg.svd(C @ np.linalg.solve(z * np.eye(n) - A, B),
                                    compute_uv=False)[0])
-    grid = np.linspace(np.log10(low_hz), np.log10(0.5 / sample_time_s), 600)
-    vals = np.array([gain(x) for x in grid])
-    best = float(vals.max())
-    for k in np.argsort(vals)[-3:]:
-        lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-        res = minimize_scalar(lambda x: -gain(x), bounds=(lo, hi), method="bounded",
-                              options={"xatol": 1e-10})
-        best = max(best, -float(res.fun))
-    return best
+    return refined_peak(gain, np.log10(low_hz), np.log10(0.5 / sample_time_s))
 
 
 def discrete_hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
