@@ -134,6 +134,12 @@ def build_parser() -> argparse.ArgumentParser:
     cer.add_argument("--output", default="displacement", choices=CERTIFIED_OUTPUTS,
                      help="performance channel from the rails (default displacement; "
                           "comfort: the Wd-weighted floor acceleration, the A95 signals)")
+    cer.add_argument("--certificates", default="stability,hinf,h2", metavar="KINDS",
+                     help="comma-separated certificates to solve among stability, hinf, h2 "
+                          "(hinf always; default all three). The others are reported as not "
+                          "requested and do not count in the exit status (e.g. leave out h2 "
+                          "on the acceleration and comfort channels, where it fails with "
+                          "gravity)")
     cer.add_argument("--solver", default="clarabel", choices=LMI_SOLVERS)
     cer.add_argument("--lyapunov", default="affine", choices=("affine", "common"),
                      help="Lyapunov matrix affine in the load (default) or common")
@@ -472,7 +478,9 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
                              loop=args.loop, clock_pieces=args.clock_pieces,
                              workers=args.workers, progress=_progress(args),
                              saturated=args.saturated,
-                             regional_level_factor=args.regional_level_factor)
+                             regional_level_factor=args.regional_level_factor,
+                             certificates=tuple(k.strip() for k in args.certificates.split(",")
+                                                if k.strip()))
         for key, c in report.certificates.items():
             bound = f", bound {c.bound:.5g}" if c.certified and c.kind not in (
                 "stability", "regional_stability") else ""

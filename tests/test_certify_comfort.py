@@ -6,6 +6,8 @@ the certified bound against the truth at 21 loads."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -20,6 +22,7 @@ from elevdesign.certify.robust_loop import (
     true_norms,
 )
 from elevdesign.certify.sampled_loop import discrete_loop, sampled_system
+from elevdesign.cli import main
 from elevdesign.control.factory import actuator_model
 from elevdesign.errors import ModelError
 from elevdesign.model.descriptor import load_descriptor
@@ -64,14 +67,24 @@ def test_comfort_system_equals_the_plant_through_the_filter(paper):
         == pytest.approx(truth, rel=1e-9)
 
 
-def test_skyhook_comfort_certificate_bounds_the_truth_at_21_loads(paper):
-    report = run_certify(paper, "skyhook", output="comfort")
-    assert report.loop == "continuous"
-    cert = report.certificates["hinf"]
-    assert cert.certified
-    truth = np.asarray(report.true_hinf)
+def test_skyhook_comfort_certificate_bounds_the_truth_at_21_loads(paper, tmp_path):
+    # H2 with gravity is a solver failure on this channel, so it is left out: the verdict
+    # (exit 0) is over the certificates asked for, the JSON says H2 was not requested
+    out = tmp_path / "c"
+    assert main(["certify", str(PAPER), "--controller", "skyhook", "--output", "comfort",
+                 "--certificates", "stability,hinf", "--out", str(out)]) == 0
+    data = json.loads((out / "certificate.json").read_text())
+    assert data["loop"] == "continuous"
+    assert data["certificates"]["h2"]["outcome"] == "not_requested"
+    assert data["certificates"]["hinf"]["outcome"] == "certified"
+    truth = np.asarray(data["truth_check"]["true_hinf"])
+    bound = data["certificates"]["hinf"]["bound"]
     assert len(truth) >= 21 and np.all(np.isfinite(truth))
-    assert truth.max() * (1 - 1e-9) <= cert.bound <= 1.05 * truth.max()
+    assert truth.max() * (1 - 1e-9) <= bound <= 1.05 * truth.max()
+    assert data["verdict"]["certified"] is True
+    assert "H2: NOT REQUESTED" in (out / "CERTIFICATE.md").read_text()
+    assert main(["certify", str(PAPER), "--controller", "pd", "--certificates", "h2",
+                 "--out", str(tmp_path / "bad")]) == 2
     # ||Wd G|| <= max|Wd| ||G|| load by load, G the raw floor acceleration: a filter with
     # the wrong gain fails it (Wd peaks near 1 where the car's modes are, so the two are close)
     act = actuator_model(paper)

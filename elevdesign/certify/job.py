@@ -13,7 +13,7 @@ certificate of the saturated loop, :mod:`elevdesign.certify.regional`).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -49,6 +49,8 @@ from .sampled_loop import (
 __all__ = ["CertifyReport", "run_certify", "LOOPS"]
 
 N_TRUTH = 21
+#: the linear certificates of every run (``certificates=`` may leave out all but hinf)
+LINEAR_KINDS = ("stability", "hinf", "h2")
 
 #: the regional certificate's L2 level, times the linear loop's certified bound
 REGIONAL_LEVEL_FACTOR = 1.2
@@ -193,6 +195,8 @@ class CertifyReport:
                 return False, f"{kind}: {why}"
             if kind == "saturated" and regional is not None and regional.certified:
                 continue            # the global sector failed; the regional one holds
+            if cert.outcome == "not_requested":
+                continue
             if not cert.certified:
                 return False, f"{kind}: {cert.outcome.replace('_', ' ')} ({cert.status})"
         return True, "every certificate holds and the truth check agrees"
@@ -250,7 +254,8 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
                 ce_tolerance: float = 0.0, loop: str | None = None,
                 clock_pieces: int = DEFAULT_PIECES, workers: int = 1, saturated: bool = False,
                 regional_level_factor: float = REGIONAL_LEVEL_FACTOR,
-                progress: Callable[[str], None] | None = None) -> CertifyReport:
+                progress: Callable[[str], None] | None = None,
+                certificates: Sequence[str] = LINEAR_KINDS) -> CertifyReport:
     """Certificates of one controller over the load envelope, with the truth check.
 
     Parameters
@@ -296,8 +301,18 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         The regional certificate's L2 level, times the linear loop's certified bound (> 1).
     progress : callable, optional
         Called with a short message as each SDP of the sampled certificate finishes.
+    certificates : sequence of str
+        Which of :data:`LINEAR_KINDS` to solve (``"hinf"`` always; the others may be left
+        out, e.g. H2 where it is known to fail): the rest are reported as not requested and
+        do not count in the verdict.
     """
     t0 = time.perf_counter()
+    wanted = tuple(k for k in LINEAR_KINDS if k in set(certificates))
+    unknown = sorted(set(certificates) - set(LINEAR_KINDS))
+    if unknown or "hinf" not in wanted:
+        raise ModelError(f"certificates {list(certificates)!r}: choose among "
+                         f"{', '.join(LINEAR_KINDS)}, with hinf always (the truth check and "
+                         "the saturated certificates build on it)")
     if controller not in CERTIFIED_CONTROLLERS:
         raise ModelError(f"controller {controller!r}: choose one of {', '.join(CERTIFIED_CONTROLLERS)}")
     if output not in CERTIFIED_OUTPUTS:
@@ -350,10 +365,11 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
                             ce_tolerance)
         if saturated and sd.has_rail_feedthrough:
             raise ModelError(SATURATED_RAIL_FEEDTHROUGH)
-        kinds = ("stability", "hinf", "h2") + (("saturated",) if saturated else ())
+        kinds = wanted + (("saturated",) if saturated else ())
         certs = sampled_certificates(sd, tuple(reversed(kinds)), solver,
                                      pieces=clock_pieces, workers=workers, progress=progress)
-        certs = {k: certs[k] for k in kinds}
+        certs = {k: certs[k] if k in certs else not_requested(k, solver)
+                 for k in LINEAR_KINDS + kinds[len(wanted):]}
 
         def truth(kf: float, cf: float) -> tuple[np.ndarray, np.ndarray]:
             return sampled_true_norms(problem, law, desc, loads, act, T, delay, kf, cf,
@@ -363,9 +379,10 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
             if (ke_tolerance or ce_tolerance) else []
         sys = affine_system(desc, law.closed_loop_A(desc), output, tuple(corners),
                             law.closed_loop_B(desc))
-        certs = {"stability": stability_certificate(sys, lyapunov, solver),
-                 "hinf": hinf_certificate(sys, lyapunov, solver),
-                 "h2": h2_certificate(sys, lyapunov, solver)}
+        solve = {"stability": stability_certificate, "hinf": hinf_certificate,
+                 "h2": h2_certificate}
+        certs = {k: solve[k](sys, lyapunov, solver) if k in wanted else
+                 not_requested(k, solver) for k in LINEAR_KINDS}
 
         def truth(kf: float, cf: float) -> tuple[np.ndarray, np.ndarray]:
             return true_norms(problem, law, desc, output, loads, act, kf, cf)
@@ -403,6 +420,20 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         delay_samples=delay if loop == "sampled" else 0,
         clock_pieces=clock_pieces if loop == "sampled" else None, saturated_truth=sat_truth,
         regional_truth=reg_truth, roller_damping=_roller_damping(desc, law))
+
+
+def not_requested(kind: str, solver: str) -> Certificate:
+    """A certificate the user left out (``certificates=``): not solved, not in the verdict.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`LINEAR_KINDS`.
+    solver : str
+        The run's SDP solver.
+    """
+    return Certificate(kind, "not_requested", None, solver,
+                       "left out (--certificates)", 0.0, 0.0)
 
 
 def _roller_damping(desc: Any, law: LinearController) -> dict[str, float] | None:

@@ -57,7 +57,7 @@ __all__ = ["AffineSystem", "Certificate", "hinf_certificate", "h2_certificate",
            "stability_certificate", "OUTCOMES", "gain_step", "central_certificate",
            "split_blocks", "smallest_proven_level"]
 
-OUTCOMES = ("certified", "not_certified", "solver_failure")
+OUTCOMES = ("certified", "not_certified", "solver_failure", "not_requested")
 
 
 @dataclass(frozen=True)

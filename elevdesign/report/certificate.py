@@ -29,6 +29,8 @@ def _outcome_line(name: str, c: Certificate, unit: str, contradicted: str = "") 
             what = (f"bound {c.bound:.5g} {unit} for {reach}" if c.kind == "regional" else
                     f"returns to rest after {reach}")
         return f"- **{name}: CERTIFIED** -- {what} ({c.solver}, {c.solve_time_s:.1f} s)"
+    if c.outcome == "not_requested":
+        return f"- **{name}: NOT REQUESTED** -- left out of this run (--certificates)"
     if c.outcome == "not_certified":
         return (f"- **{name}: NOT CERTIFIED** -- {c.status} (not a proof of instability unless "
                 f"it says unstable). {c.what_to_try}")
