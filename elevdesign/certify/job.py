@@ -99,13 +99,15 @@ class CertifyReport:
     @property
     def truth_method(self) -> str:
         """How the truth check computes the true norms."""
+        peak = ("; H-infinity: the larger of it and a refined frequency sweep (both lower "
+                "bounds of the true norm)")
         if self.loop == "sampled":
             return ("python-control norm(method='scipy') of the discrete loop built from the "
                     "centre-of-mass plant (exact ZOH of command and rails at "
                     f"{self.sample_time_s:g} s, motor lag, {self.delay_samples} sample(s) of "
-                    "delay) at each load")
+                    "delay) at each load" + peak)
         return ("python-control norm(method='scipy') of the centre-of-mass closed loop at "
-                "each load")
+                "each load" + peak)
 
     def truth(self, kind: str) -> dict[str, Any]:
         """Bound vs the worst true norm: ``{"bound", "worst_true", "at_load_kg", "holds",
