@@ -25,13 +25,14 @@ from ..control.laws import StateFeedbackController
 from ..errors import ModelError
 from ..model.actuator import ActuatorModel, actuated_plant
 from ..model.descriptor import LoadDescriptor, shoe_scaled_parameters
-from ..model.plant import build_plant, build_plants
+from ..model.plant import Plant, build_plant, build_plants
 from ..problem.choices import CERTIFIED_CONTROLLERS, CERTIFIED_OUTPUTS
 from ..problem.specs import Problem
 from .lmi import AffineSystem
 
 __all__ = ["LinearController", "controller_for", "affine_system", "true_norms",
-           "closed_loop_state_space", "peak_gain", "refined_peak",
+           "closed_loop_state_space", "peak_gain", "refined_peak", "rail_gain",
+           "wd_descriptor_rows", "bordered",
            "simulator_controller", "tolerance_corners",
            "tolerance_closed_loops"]
 
@@ -229,26 +230,59 @@ def _comfort_system(E0: np.ndarray, E1: np.ndarray, A: np.ndarray, B: np.ndarray
 
     is still affine in the load, and the output ``z = Cf xf`` has no feed-through (Wd is
     strictly proper): the plain (Finsler-free) certificates apply."""
-    Af1, Bf1, Cf1 = wd_state_space()
-    n = A.shape[0]
-    Af = np.kron(np.eye(2), Af1)
-    Bf = np.kron(np.eye(2), Bf1)
-    Cf = np.kron(np.eye(2), Cf1)
+    couple, Af, Cf = wd_descriptor_rows(Sacc, rows, A.shape[0])
     nf = Af.shape[0]
-    couple = np.zeros((nf, n))
-    couple[:, rows] = -Bf @ Sacc
+    return AffineSystem(bordered(E0, nf, couple, np.eye(nf)), bordered(E1, nf),
+                        bordered(A, nf, corner=Af), bordered(B, nf, columns=False),
+                        np.hstack([np.zeros((Cf.shape[0], A.shape[0])), Cf]),
+                        A_vertices=tuple(bordered(Av, nf, corner=Af) for Av in extra),
+                        A1=None if A1 is None else bordered(A1, nf))
 
-    def aug(M: np.ndarray, lower: np.ndarray, corner: np.ndarray) -> np.ndarray:
-        return np.block([[M, np.zeros((n, nf))], [lower, corner]])
-    zero_f = np.zeros((nf, n))
-    E0a = aug(E0, couple, np.eye(nf))
-    E1a = aug(E1, zero_f, np.zeros((nf, nf)))
-    Aa = aug(A, zero_f, Af)
-    verts = tuple(aug(Av, zero_f, Af) for Av in extra)
-    A1a = None if A1 is None else aug(A1, zero_f, np.zeros((nf, nf)))
-    Ba = np.vstack([B, np.zeros((nf, B.shape[1]))])
-    Ca = np.hstack([np.zeros((2, n)), Cf])
-    return AffineSystem(E0a, E1a, Aa, Ba, Ca, A_vertices=verts, A1=A1a)
+
+def wd_descriptor_rows(Sacc: np.ndarray, rows: np.ndarray, n: int
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The continuous Wd filter of each floor acceleration ``a = Sacc v'`` as descriptor
+    rows ``xf' - Bf Sacc v' = Af xf`` of an ``n``-state system whose rates ``v`` are the
+    states ``rows``: ``(coupling (nf, n) in E, Af, Cf)``, the output ``Cf xf``.
+
+    Parameters
+    ----------
+    Sacc : numpy.ndarray
+        (n_acc, len(rows)): floor accelerations from the rates.
+    rows : numpy.ndarray
+        The rate rows of the state.
+    n : int
+        States of the system the rows are appended to.
+    """
+    Af1, Bf1, Cf1 = wd_state_space()
+    Af, Bf, Cf = (np.kron(np.eye(Sacc.shape[0]), M) for M in (Af1, Bf1, Cf1))
+    couple = np.zeros((Af.shape[0], n))
+    couple[:, rows] = -Bf @ Sacc
+    return couple, Af, Cf
+
+
+def bordered(M: np.ndarray, nf: int, lower: np.ndarray | None = None,
+             corner: np.ndarray | None = None, columns: bool = True) -> np.ndarray:
+    """``M`` with ``nf`` rows appended (``lower`` under it, zero by default) and, unless
+    ``columns`` is false (an input matrix), ``nf`` columns (``corner`` at the new rows,
+    zero by default; zero above).
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        The matrix grown.
+    nf : int
+        Rows (and columns) added.
+    lower, corner : numpy.ndarray, optional
+        The new rows under ``M``, and their block in the new columns.
+    columns : bool
+        Add the columns too.
+    """
+    low = np.zeros((nf, M.shape[1])) if lower is None else lower
+    if not columns:
+        return np.vstack([M, low])
+    return np.block([[M, np.zeros((M.shape[0], nf))],
+                     [low, np.zeros((nf, nf)) if corner is None else corner]])
 
 
 def tolerance_corners(ke_tolerance: float, ce_tolerance: float) -> list[tuple[float, float]]:
@@ -293,6 +327,24 @@ def _through_wd(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray
     return As, Bs, Cs, np.zeros((Cf.shape[0], B.shape[1]))
 
 
+def rail_gain(law: LinearController, model: Plant) -> np.ndarray | None:
+    """The rails ``law`` reads directly (N per m, (n_f, 8)) from the plant's own output
+    map -- its stroke rates with roller damping -- or None (independent of the
+    descriptor's feed-through rows, which the certificate uses).
+
+    Parameters
+    ----------
+    law : LinearController
+        The linear law.
+    model : Plant
+        The actuated centre-of-mass plant.
+    """
+    if law.gain is None or law.state_gain is not None:
+        return None
+    Dm = model.signal_matrices(list(law.signals))[1][:, model.rail_input_indices]
+    return law.gain @ Dm if np.any(Dm) else None
+
+
 def closed_loop_state_space(problem: Problem, controller: LinearController,
                             desc: LoadDescriptor, output: str, load_kg: float,
                             actuator: ActuatorModel, ke_factor: float = 1.0,
@@ -328,7 +380,8 @@ def closed_loop_state_space(problem: Problem, controller: LinearController,
     plant = build_plants([params], actuator.locations, load_kg=[float(load_kg)])[0]
     model = actuated_plant(plant, actuator)
     f, r = model.force_input_indices, model.rail_input_indices
-    Lw = np.zeros((f.size, r.size))
+    Lw = rail_gain(controller, model)
+    Lw = np.zeros((f.size, r.size)) if Lw is None else Lw
     if controller.state_gain is not None:
         Kx = -controller.state_gain @ desc.transform(plant, actuator)      # u = Kx x
     elif controller.gain is not None:
@@ -336,9 +389,6 @@ def closed_loop_state_space(problem: Problem, controller: LinearController,
         if np.any(Dm[:, f]):
             raise ModelError("a measured signal reads the force command directly")
         Kx = controller.gain @ Cm
-        # the rails the law reads directly (stroke rates with roller damping), from the
-        # plant's own output map: independent of the descriptor's feed-through rows
-        Lw = controller.gain @ Dm[:, r]
     else:
         Kx = np.zeros((f.size, model.n_states))
     A = model.A + model.B[:, f] @ Kx

@@ -56,7 +56,7 @@ from ..errors import ModelError
 from .lmi import _TRY, Certificate, _combined, _solve, _sym, _with_margin_retries, smallest_proven_level
 
 __all__ = ["SampledSystem", "sampled_certificate", "sampled_certificates", "split_sampled", "KINDS",
-           "DEFAULT_PIECES", "delayed_feedback"]
+           "DEFAULT_PIECES", "delayed_feedback", "delayed_input"]
 
 #: the certificates: robust stability, H-infinity and H2 of the linear loop, and the L2 gain
 #: of the loop with the force command saturated (global sector condition of the dead zone)
@@ -177,14 +177,9 @@ class SampledSystem:
         ph = expm(blk * self.sample_time_s)
         Ad, Bu, Bw = ph[:n, :n], ph[:n, n:n + nu], ph[:n, n + nu:]
         Phi = delayed_feedback(Ad, Bu, self.K, self.delay_samples)
+        Gamma = delayed_input(Bw, Bu, self.L if self.has_rail_feedthrough else None,
+                              self.delay_samples)
         N = Phi.shape[0]
-        Gamma = np.zeros((N, nw))
-        Gamma[:n] = Bw
-        if self.has_rail_feedthrough:       # the newest command reads the rail sample
-            if self.delay_samples == 0:
-                Gamma[:n] += Bu @ self.L
-            else:
-                Gamma[N - nu:] = self.L
         Cz = np.zeros((self.C.shape[0], N))
         Cz[:, :n] = self.C
         return Phi, Gamma, Cz
@@ -218,6 +213,32 @@ def delayed_feedback(Ad: np.ndarray, Bu: np.ndarray, K: np.ndarray, delay_sample
     return Phi
 
 
+def delayed_input(Bw: np.ndarray, Bu: np.ndarray, L: np.ndarray | None,
+                  delay_samples: int) -> np.ndarray:
+    """The rail input of the loop :func:`delayed_feedback` builds, on ``[x; p_1 .. p_d]``:
+    ``Bw`` on ``x`` and, for a law that reads the rail (``u = K x + L w``), ``L`` into the
+    newest command (through ``Bu`` when it is applied at once, ``d = 0``).
+
+    Parameters
+    ----------
+    Bw, Bu : numpy.ndarray
+        The plant's rail and command inputs over one sample.
+    L : numpy.ndarray or None
+        The law's rail feed-through (None: none).
+    delay_samples : int
+        ``d``, samples.
+    """
+    n, nu, d = Bw.shape[0], Bu.shape[1], int(delay_samples)
+    Gamma = np.zeros((n + d * nu, Bw.shape[1]))
+    Gamma[:n] = Bw
+    if L is not None:
+        if d == 0:
+            Gamma[:n] += Bu @ L
+        else:
+            Gamma[n + (d - 1) * nu:] = L
+    return Gamma
+
+
 class _Hybrid:
     """Index bookkeeping and the (numeric) maps of the hybrid system for one ``kind``."""
 
@@ -238,6 +259,12 @@ class _Hybrid:
         self.iu = slice(self.n, self.n + self.nu)
         self.iw = slice(self.n + self.nu, self.n + self.nu + self.nw)
         self.ip = slice(self.n + self.nu + self.nw, self.nchi)
+
+    @property
+    def newest(self) -> slice:
+        """Where the newest command goes at a jump: the held command (no delay) or the last
+        entry of the buffer."""
+        return self.iu if self.d == 0 else slice(self.nchi - self.nu, self.nchi)
 
     def M(self, s: float) -> np.ndarray:
         """``zeta = M(s) chi``."""
@@ -266,7 +293,7 @@ class _Hybrid:
         L = np.zeros((self.nchi, self.nv))
         L[:n, :n] = self.sys.E(s)
         p0 = self.ip.start
-        newest = self.iu if d == 0 else slice(p0 + (d - 1) * nu, p0 + d * nu)
+        newest = self.newest
         if d:
             L[self.iu, p0:p0 + nu] = np.eye(nu)
             for i in range(d - 1):
@@ -288,8 +315,7 @@ class _Hybrid:
         B0 = np.zeros((self.nchi, self.nw))
         B0[self.iw] = np.eye(self.nw)
         if self.sys.has_rail_feedthrough:
-            newest = self.iu if self.d == 0 else slice(self.nchi - self.nu, self.nchi)
-            B0[newest] = self.sys.L
+            B0[self.newest] = self.sys.L
         return B0
 
     def z_rows(self) -> np.ndarray:

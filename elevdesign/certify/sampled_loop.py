@@ -18,20 +18,30 @@ from typing import Any
 import control
 import numpy as np
 
-from ..analysis.ride_quality import wd_state_space
 from ..errors import ModelError
 from ..model.actuator import ActuatorModel, actuated_plant
 from ..model.descriptor import LoadDescriptor, load_descriptor, shoe_scaled_parameters
 from ..model.discretize import discretize_zoh
 from ..model.plant import build_plants
 from ..problem.specs import Problem
-from .robust_loop import _FORCE_SCALE_N, _NQ, _RAIL_MM, LinearController, _scales, refined_peak
-from .sampled import SampledSystem, delayed_feedback
+from .robust_loop import (
+    _FORCE_SCALE_N,
+    _NQ,
+    _RAIL_MM,
+    LinearController,
+    _scales,
+    _through_wd,
+    bordered,
+    rail_gain,
+    refined_peak,
+    wd_descriptor_rows,
+)
+from .sampled import SampledSystem, delayed_feedback, delayed_input
 
 __all__ = ["sampled_system", "sampled_true_norms", "delay_samples_of", "discrete_hinf_norm",
            "discrete_peak_gain",
            "saturated_gains", "SaturatedTruth", "discrete_loop", "worst_sinusoid",
-           "plant_and_gain", "loop_of", "rail_gain", "with_wd_rows", "SAMPLED_OUTPUTS",
+           "plant_and_gain", "loop_of", "with_wd_rows", "SAMPLED_OUTPUTS",
            "worst_sinusoid_over_loads", "saturated_runs"]
 
 _DISPLACEMENTS = tuple(f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4))
@@ -148,28 +158,19 @@ def with_wd_rows(sys: SampledSystem, Sacc: np.ndarray, rows: np.ndarray) -> Samp
     rows : numpy.ndarray
         The rate rows of the scaled state.
     """
-    Af1, Bf1, Cf1 = wd_state_space()
-    Af, Bf, Cf = (np.kron(np.eye(Sacc.shape[0]), M) for M in (Af1, Bf1, Cf1))
-    n, nf = sys.n, Af.shape[0]
-    couple = np.zeros((nf, n))
-    couple[:, rows] = -Bf @ Sacc
+    couple, Af, Cf = wd_descriptor_rows(Sacc, rows, sys.n)
+    nf = Af.shape[0]
 
-    def grow(M: np.ndarray, lower: np.ndarray | None = None, corner: np.ndarray | None = None
-             ) -> np.ndarray:
-        return np.block([[M, np.zeros((n, nf))],
-                         [np.zeros((nf, n)) if lower is None else lower,
-                          np.zeros((nf, nf)) if corner is None else corner]])
-
-    def rows_of(M: np.ndarray) -> np.ndarray:
-        return np.vstack([M, np.zeros((nf, M.shape[1]))])
+    def inputs(M: np.ndarray) -> np.ndarray:
+        return bordered(M, nf, columns=False)
     return SampledSystem(
-        E0=grow(sys.E0, couple, np.eye(nf)), E1=grow(sys.E1), A=grow(sys.A, corner=Af),
-        B_u=rows_of(sys.B_u), B_w=rows_of(sys.B_w),
+        E0=bordered(sys.E0, nf, couple, np.eye(nf)), E1=bordered(sys.E1, nf),
+        A=bordered(sys.A, nf, corner=Af), B_u=inputs(sys.B_u), B_w=inputs(sys.B_w),
         K=np.hstack([sys.K, np.zeros((sys.K.shape[0], nf))]),
-        C=np.hstack([np.zeros((Cf.shape[0], n)), Cf]), sample_time_s=sys.sample_time_s,
-        delay_samples=sys.delay_samples, A1=None if sys.A1 is None else grow(sys.A1),
-        A_tol=tuple(grow(A) for A in sys.A_tol), L=sys.L,
-        B_tol=tuple(rows_of(B) for B in sys.B_tol))
+        C=np.hstack([np.zeros((Cf.shape[0], sys.n)), Cf]), sample_time_s=sys.sample_time_s,
+        delay_samples=sys.delay_samples, A1=None if sys.A1 is None else bordered(sys.A1, nf),
+        A_tol=tuple(bordered(A, nf) for A in sys.A_tol), L=sys.L,
+        B_tol=tuple(inputs(B) for B in sys.B_tol))
 
 
 def sampled_true_norms(problem: Problem, law: LinearController, desc: LoadDescriptor,
@@ -313,24 +314,6 @@ def discrete_loop(problem: Problem, law: LinearController, desc: LoadDescriptor,
     return loop_of(model, Kx, sample_time_s, delay_samples, rail_gain(law, model), output)
 
 
-def rail_gain(law: LinearController, model: Any) -> np.ndarray | None:
-    """The rails ``law`` reads directly (N per m, (n_f, 8)) from the plant's own output
-    map -- its stroke rates with roller damping -- or None (independent of the
-    descriptor's feed-through rows, which the certificate uses).
-
-    Parameters
-    ----------
-    law : LinearController
-        The linear law.
-    model : Plant
-        The actuated centre-of-mass plant.
-    """
-    if law.gain is None or law.state_gain is not None:
-        return None
-    Dm = model.signal_matrices(list(law.signals))[1][:, model.rail_input_indices]
-    return law.gain @ Dm if np.any(Dm) else None
-
-
 def loop_of(model: Any, Kx: np.ndarray, sample_time_s: float, delay_samples: int,
             Lw: np.ndarray | None = None, output: str = "displacement"
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -355,13 +338,8 @@ def loop_of(model: Any, Kx: np.ndarray, sample_time_s: float, delay_samples: int
     f, r = model.force_input_indices, model.rail_input_indices
     if output == "comfort":        # the continuous Wd filter of each floor acceleration
         Ca, Da = model.signal_matrices(["acc_floor_x_m_s2", "acc_floor_y_m_s2"])
-        Af1, Bf1, Cf1 = wd_state_space()
-        Afl, Bfl, Cfl = (np.kron(np.eye(2), M) for M in (Af1, Bf1, Cf1))
-        nx, nf = model.A.shape[0], Afl.shape[0]
-        Ac = np.block([[model.A, np.zeros((nx, nf))], [Bfl @ Ca, Afl]])
-        Bc = np.vstack([model.B, Bfl @ Da])
-        Cz = np.hstack([np.zeros((2, nx)), Cfl])
-        Kx = np.hstack([Kx, np.zeros((Kx.shape[0], nf))])
+        Ac, Bc, Cz, _ = _through_wd(model.A, model.B, Ca, Da)
+        Kx = np.hstack([Kx, np.zeros((Kx.shape[0], Ac.shape[0] - Kx.shape[1]))])
         scale = 1.0
     elif output == "displacement":
         Ac, Bc = model.A, model.B
@@ -377,13 +355,8 @@ def loop_of(model: Any, Kx: np.ndarray, sample_time_s: float, delay_samples: int
     n = Ad.shape[0]
     A = delayed_feedback(Ad, Bf, Kx, delay_samples)
     N = A.shape[0]
-    B = np.zeros((N, Bw.shape[1]))
-    B[:n] = Bw
-    if Lw is not None:            # the newest command reads this sample's rail (mm -> N)
-        if delay_samples == 0:
-            B[:n] += Bf @ Lw * _RAIL_MM
-        else:
-            B[N - Bf.shape[1]:] = Lw * _RAIL_MM
+    # the newest command reads this sample's rail (mm -> N)
+    B = delayed_input(Bw, Bf, None if Lw is None else Lw * _RAIL_MM, delay_samples)
     C = np.zeros((Cz.shape[0], N))
     C[:, :n] = scale * Cz
     return A, B, C

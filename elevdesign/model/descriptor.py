@@ -260,7 +260,8 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
     fixed = []
     for j, plant in enumerate(plants):
         sl = slice(j * _NQ, (j + 1) * _NQ)
-        Ti = np.linalg.inv(_point_transform(plant, points))
+        T = _point_transform(plant, points)
+        Ti = np.linalg.inv(T)
         M, C, K = M_all[:, sl], C_all[:, sl], K_all[:, sl]
         Bw = Bw_all[:, j * 8:(j + 1) * 8]
         # roller damping: v = q' - H w with H = M^-1 B_wd (the plant's own shift)
@@ -273,10 +274,9 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
         Cacc, _ = plant.signal_matrices(["acc_floor_x_m_s2", "acc_floor_y_m_s2"])
         A_low = plant.A[_NQ:]
         S_cg = np.linalg.lstsq(A_low.T, Cacc.T, rcond=None)[0].T
-        Tpt = np.linalg.inv(Ti)
         fixed.append({"M": Ti.T @ M @ Ti, "K": Ti.T @ K @ Ti, "C": Ti.T @ C @ Ti,
                       "Bw": Ti.T @ (Bw - C @ H), "Bf": Ti.T @ Bf, "rows": Crows @ Ti2,
-                      "rows_w": Drows[:, :8].copy(), "H": Tpt @ H,
+                      "rows_w": Drows[:, :8].copy(), "H": T @ H,
                       "acc": S_cg @ Ti, "acc_fit": float(np.abs(S_cg @ A_low - Cacc).max())})
     first, last = fixed[0], fixed[-1]
     err = 0.0
@@ -305,8 +305,7 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
     # round-off dust (e.g. 1e-17 of a y-coordinate in an x-signal) would hide that the x
     # and y families decouple; entries below 1e-13 of their row's largest are exact zeros,
     # and the fit is checked again after cleaning
-    acc_clean = first["acc"].copy()
-    acc_clean[np.abs(acc_clean) < 1e-13 * np.abs(acc_clean).max(axis=1, keepdims=True)] = 0.0
+    acc_clean = _without_dust(first["acc"], by_row=True)
     for plant in plants:
         Cacc = plant.signal_matrices(["acc_floor_x_m_s2", "acc_floor_y_m_s2"])[0]
         T = _point_transform(plant, points)
@@ -315,9 +314,8 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
     if err > ENCLOSURE_TOLERANCE:
         raise ModelError(f"floor acceleration is not a fixed combination of body-point "
                          f"accelerations (deviation {err:.2e})")
-    rows_clean = first["rows"].copy()
-    rows_clean[np.abs(rows_clean) < 1e-13 * np.abs(rows_clean).max(axis=1, keepdims=True)] = 0.0
-    first = dict(first, acc=acc_clean, rows=rows_clean)
+    first = dict(first, acc=acc_clean, rows=_without_dust(first["rows"], by_row=True),
+                 rows_w=_without_dust(first["rows_w"]), H=_without_dust(H))
     nf = first["Bf"].shape[1]
     lag = 0.0 if actuator is None else actuator.lag_s
     n_motor = nf if (nf and lag > 0) else 0
@@ -335,8 +333,7 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
     dK = last["K"] - first["K"]           # the load's stiffness (gravity); round-off dust -> 0
     dK[np.abs(dK) < 1e-12 * np.abs(first["K"]).max()] = 0.0
     A1[_NQ:2 * _NQ, :_NQ] = -dK
-    H[np.abs(H) < 1e-13 * max(np.abs(H).max(), 1e-300)] = 0.0
-    B_w = np.vstack([H, first["Bw"], np.zeros((n_motor, 8))])
+    B_w = np.vstack([first["H"], first["Bw"], np.zeros((n_motor, 8))])
     B_u = np.zeros((n, nf))
     if n_motor:
         A[_NQ:2 * _NQ, 2 * _NQ:] = first["Bf"]
@@ -345,8 +342,7 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
     elif nf:
         B_u[_NQ:2 * _NQ] = first["Bf"]
     signals, feedthrough = {}, {}
-    rows_w = first["rows_w"].copy()
-    rows_w[np.abs(rows_w) < 1e-13 * max(np.abs(rows_w).max(), 1e-300)] = 0.0
+    rows_w = first["rows_w"]
     for k, name in enumerate(names):
         row = np.zeros((1, n))
         row[0, :2 * _NQ] = first["rows"][k]
@@ -364,7 +360,17 @@ def load_descriptor(problem: Problem, actuator: ActuatorModel | None = None,
         state_names=state_names, force_names=force_names, load_min_kg=float(lo),
         load_max_kg=float(hi), signals=signals, floor_acceleration=first["acc"],
         enclosure_error=err, check_loads_kg=tuple(float(v) for v in loads), point_rows=points,
-        signal_feedthrough=feedthrough, rail_rate_shift=H)
+        signal_feedthrough=feedthrough, rail_rate_shift=first["H"])
+
+
+def _without_dust(M: np.ndarray, by_row: bool = False) -> np.ndarray:
+    """``M`` with round-off dust set to exact zeros: entries below 1e-13 of their row's
+    largest (``by_row``) or of the matrix's largest (so that decoupled families stay
+    decoupled)."""
+    out = M.copy()
+    top = np.abs(out).max(axis=1, keepdims=True) if by_row else np.abs(out).max(initial=0.0)
+    out[np.abs(out) < 1e-13 * np.maximum(top, 1e-300)] = 0.0
+    return out
 
 
 def check_against_plant(desc: LoadDescriptor, plant: Plant, actuator: ActuatorModel | None

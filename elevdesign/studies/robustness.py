@@ -19,8 +19,8 @@ import numpy as np
 from ..control.factory import actuator_model, sensor_model
 from ..control.linear_map import closed_loop_matrix, linear_controller, loop_modes
 from ..errors import ModelError
-from ..model.car_model import AXES, SHOES, per_shoe_parameter
-from ..model.plant import build_plants, car_parameters
+from ..model.descriptor import shoe_scaled_parameters
+from ..model.plant import build_plants
 from ..problem.specs import Problem
 
 __all__ = ["LoopRobustness", "loop_robustness", "TOLERANCE_CORNERS", "corner_label",
@@ -105,12 +105,8 @@ def corner_parameters(problem: Problem, load_kg: float, ke: int, ce: int, tolera
     tolerance : float
         Relative tolerance (0 <= t < 1).
     """
-    p = dict(car_parameters(problem, float(load_kg)))
-    for i in SHOES:
-        for ax in AXES:
-            p[per_shoe_parameter("ke_N_m", i, ax)] *= 1 + ke * tolerance
-            p[per_shoe_parameter("ce_N_s_m", i, ax)] *= 1 + ce * tolerance
-    return p
+    return shoe_scaled_parameters(problem, float(load_kg), 1 + ke * tolerance,
+                                  1 + ce * tolerance)
 
 
 def loop_robustness(problem: Problem, controllers: Mapping[str, object], *, loads: int = 21,
