@@ -110,6 +110,10 @@ def test_bundled_pd_with_sensor_delay_certified_at_21_loads(paper, tmp_path, cap
         assert data["certificates"][kind]["outcome"] == "certified"
         assert truth[kind]["holds"] is True
     assert truth["hinf"]["tightness"] < 1.05
+    # the reported details are the binding block's (the solver's own bound beside the bound)
+    hinf = data["certificates"]["hinf"]
+    assert hinf["details"]["block_bounds"][hinf["details"]["binding_block"]] == hinf["bound"]
+    assert hinf["details"]["solver_bound"] == pytest.approx(hinf["bound"], rel=1e-3)
     assert data["verdict"]["certified"] is True
     assert "Loop certified: sampled" in (tmp_path / "c" / "CERTIFICATE.md").read_text()
     # the truth's discrete loop is the one the simulator runs: its modes equal the loop map's
@@ -222,3 +226,58 @@ def test_bundled_saturated_skyhook_certificate_bounds_the_simulator(paper, tmp_p
     reg = data["certificates"]["regional"]
     assert reg["outcome"] == "certified" and reg["details"]["implied_by"] == "saturated"
     assert data["regional_truth"] is None
+
+
+def test_lean_attempt_proves_what_the_full_sdp_proves():
+    # The lean SDP (Pi positive at the first knot only, Clarabel's fast settings) is a
+    # relaxation of the full one: its bound is at most the full one's up to solver accuracy
+    # and still at least the truth; "certified" means its matrices passed the a-posteriori
+    # check, which tests Pi at every knot (two clock pieces: three knots, two not asked).
+    from elevdesign.certify.sampled import _attempt, _Hybrid
+    sys = _two_state((40.0, 60.0))
+    h = _Hybrid(sys, "hinf")
+    truth = max(discrete_hinf_norm(*sys.loop_matrices(float(s), (float(k),)),
+                                   np.zeros((1, 1)), 0.005)
+                for s in np.linspace(0.0, 1.0, 11) for k in np.linspace(0.0, 1.0, 11))
+    lean = _attempt(h, "clarabel", 1e-6, 2, {}, 1.0, lean=True)
+    full = _attempt(h, "clarabel", 1e-6, 2, {}, 1.0, lean=False)
+    assert lean.certified and full.certified
+    assert lean.details["lean"] and not full.details["lean"]
+    assert truth * (1 - 1e-9) <= lean.bound <= full.bound * (1 + 1e-3)
+    assert full.bound <= 1.06 * truth
+
+
+def test_a_failed_lean_attempt_falls_back_to_the_full_sdp(monkeypatch):
+    # any lean outcome but a certificate or an infeasibility proof: the full SDP decides, and
+    # the report says how the lean one ended
+    import elevdesign.certify.sampled as sampled
+    real = sampled._solve
+
+    def crash_when_fast(prob, solver, fast=False):
+        if fast:
+            return "solver error: made up", 0.25, {}
+        return real(prob, solver)
+    monkeypatch.setattr(sampled, "_solve", crash_when_fast)
+    cert = sampled_certificate(_first_order(1.0, 1.0, 1.5, 0.05), "hinf", pieces=2)
+    assert cert.certified and not cert.details["lean"]
+    assert cert.details["lean_attempt"] == "solver error: made up"
+    assert cert.solve_time_s >= 0.25
+
+    def infeasible_when_fast(prob, solver, fast=False):
+        return ("infeasible", 0.0, {}) if fast else pytest.fail("full SDP after a proof")
+    monkeypatch.setattr(sampled, "_solve", infeasible_when_fast)
+    cert = sampled_certificate(_first_order(1.0, 1.0, 1.5, 0.05), "hinf", pieces=2)
+    assert cert.outcome == "not_certified" and cert.details["lean"]
+
+
+def test_two_workers_solve_the_largest_sdps_first_and_return_them_in_order():
+    # the paper-sized blocks are ordered by expected cost, the answers by the request
+    from elevdesign.certify.sampled import _expected_cost
+    small, big = _first_order(1.0, 1.0, 1.5, 0.05), _two_state((40.0, 60.0))
+    assert _expected_cost("hinf", big) > _expected_cost("hinf", small)
+    assert _expected_cost("h2", small) > _expected_cost("hinf", small)
+    one = sampled_certificates(big, ("stability", "hinf", "h2"), workers=1)
+    two = sampled_certificates(big, ("stability", "hinf", "h2"), workers=2)
+    for kind in ("stability", "hinf", "h2"):
+        assert two[kind].kind == kind and two[kind].bound == pytest.approx(one[kind].bound,
+                                                                          rel=1e-9)

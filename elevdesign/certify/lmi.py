@@ -344,17 +344,27 @@ class _Block:
         return out
 
 
-def _solve(prob: cp.Problem, solver: str) -> tuple[str, float, dict[str, Any]]:
+#: Clarabel settings of a first, faster attempt (no iterative refinement of the linear solves,
+#: no merging of the chordal decomposition's cliques): 1.3-1.5x faster on the sampled-loop
+#: SDPs, bounds equal to 3e-4 (none on the continuous ones). Every result is checked a
+#: posteriori with eigenvalues anyway; see :func:`elevdesign.certify.sampled._one`
+FAST_CLARABEL = {"iterative_refinement_enable": False,
+                 "chordal_decomposition_merge_method": "none"}
+
+
+def _solve(prob: cp.Problem, solver: str, fast: bool = False
+           ) -> tuple[str, float, dict[str, Any]]:
     t0 = time.perf_counter()
     with warnings.catch_warnings():        # the status says it; no stray console warning
         warnings.simplefilter("ignore")
-        return _solve_quiet(prob, solver, t0)
+        return _solve_quiet(prob, solver, t0, fast)
 
 
-def _solve_quiet(prob: cp.Problem, solver: str, t0: float) -> tuple[str, float, dict[str, Any]]:
+def _solve_quiet(prob: cp.Problem, solver: str, t0: float, fast: bool = False
+                 ) -> tuple[str, float, dict[str, Any]]:
     try:
         if solver == "clarabel":
-            prob.solve(solver=cp.CLARABEL)
+            prob.solve(solver=cp.CLARABEL, **(FAST_CLARABEL if fast else {}))
         elif solver == "scs":
             prob.solve(solver=cp.SCS, eps=1e-7, max_iters=20000)
         else:
@@ -646,18 +656,22 @@ def _combined(kind: str, parts: list[Certificate]) -> Certificate:
     failed = first_failure(parts)
     if failed is not None:
         return failed
+    binding = 0
     if kind in ("hinf", "saturated"):
-        bound = max(p.bound for p in parts)
+        binding = int(np.argmax([p.bound for p in parts]))
+        bound = parts[binding].bound
     elif kind == "h2":
         bound = float(np.sqrt(sum(p.bound ** 2 for p in parts)))
     else:
         bound = 0.0
-    return Certificate(kind, "certified", bound, parts[0].solver, parts[0].status,
+    # the details (solver bound, iterations, ...) of the block that sets the bound
+    return Certificate(kind, "certified", bound, parts[0].solver, parts[binding].status,
                        sum(p.solve_time_s for p in parts), parts[0].margin,
                        max(p.check_max_eigenvalue for p in parts),
                        max(p.lmi_condition_number for p in parts),
                        max(p.data_condition_number for p in parts),
-                       details=dict(parts[0].details, blocks=len(parts),
+                       details=dict(parts[binding].details, blocks=len(parts),
+                                    binding_block=binding,
                                     block_bounds=[p.bound for p in parts]))
 
 

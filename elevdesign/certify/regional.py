@@ -50,6 +50,7 @@ from .sampled import (
     _conditions,
     _Hybrid,
     _numeric_worst,
+    _positivity,
     _unstable_at,
     split_sampled,
 )
@@ -163,9 +164,7 @@ def _solve_step(h: _Hybrid, mu: float, u0: float, pieces: int, margin: float, so
     G = cp.Variable((h.nu, h.n)) if G_fixed is None else G_fixed
     c = cp.Variable(nonneg=True)
     cons = [M + margin * np.eye(M.shape[0]) << 0 for M in _conditions(h, knots, mu, (T, G))]
-    for P in knots:
-        for s, k in _box_corners(sys):
-            cons.append(_at(P, s, k) >> margin * np.eye(h.nchi))
+    cons += _positivity(h, knots, margin)
     cons += [B >> 0 for B in _containment(h, knots[-1], _g_rows(h, G), c)]
     status, elapsed, _info = _solve(cp.Problem(cp.Minimize(c), cons), solver)
     if status != "optimal":

@@ -383,10 +383,12 @@ Sector = tuple[Any, Any]
 
 def _jump(h: _Hybrid, first: Knot, last: Knot, mu: Any, sector: Sector | None = None
           ) -> list[Any]:
-    """Bernstein coefficients of the jump condition (``|z|^2`` by a Schur complement;
-    saturated: minus the S-procedure term ``2 psi' T (psi - G x)`` of the dead zone's
-    sector condition, ``sector = (T, G)``, ``T >= 0`` the diagonal)."""
+    """Bernstein coefficients of the jump condition (``|z|^2 = v' Z' Z v`` added as the
+    constant matrix it is, not by a Schur complement: a smaller PSD block; saturated: minus
+    the S-procedure term ``2 psi' T (psi - G x)`` of the dead zone's sector condition,
+    ``sector = (T, G)``, ``T >= 0`` the diagonal)."""
     Z = h.z_rows()
+    ZZ = Z.T @ Z
     if h.npsi:
         Spsi = np.zeros((h.npsi, h.nv))
         Spsi[:, h.ipsi] = np.eye(h.npsi)
@@ -405,16 +407,8 @@ def _jump(h: _Hybrid, first: Knot, last: Knot, mu: Any, sector: Sector | None = 
             core = core - mu * (sel.T @ sel)
         if h.npsi:
             core = core - sector_term
-        if not h.nz:
-            return core
-        return _bmat([[core, Z.T], [Z, -np.eye(h.nz)]])
+        return core + ZZ if h.nz else core
     return _bernstein(f, h.sys.n_tol, 1)
-
-
-def _bmat(rows: list[list[Any]]) -> Any:
-    if all(isinstance(b, np.ndarray) for r in rows for b in r):
-        return np.block(rows)
-    return cp.bmat(rows)
 
 
 def _conditions(h: _Hybrid, knots: list[Knot], mu: Any, sector: Sector | None = None
@@ -426,6 +420,18 @@ def _conditions(h: _Hybrid, knots: list[Knot], mu: Any, sector: Sector | None = 
             out += _flow(h, knots, j, end)
     out += _jump(h, knots[0], knots[-1], mu, sector)
     return out
+
+
+def _positivity(h: _Hybrid, knots: list[Knot], margin: float) -> list[Any]:
+    """``Pi(tau_j, s, k) >= margin I`` at the given knots and the corners of the load x
+    tolerance box (so on all of it: ``Pi`` is affine in each). The first knot's is enough in
+    exact arithmetic: the jump condition restricted to ``(chi-, 0, 0)`` (no new rail, no dead
+    zone) gives ``M' Pi(T) M >= margin I``, so ``Pi(T) > 0``, and the flow condition
+    integrated backwards over each piece gives every interior knot's. Without the others,
+    though, Clarabel crashed on an infeasible regional SDP instead of reporting it infeasible
+    (measured; the regional steps pass every knot), and a lean attempt that asks the first
+    knot only (:func:`_attempt`) is followed by the full one unless it ends proven."""
+    return [_at(P, s, k) >> margin * np.eye(h.nchi) for P in knots for s, k in _box_corners(h.sys)]
 
 
 def _box_corners(sys: SampledSystem) -> list[tuple[float, tuple[float, ...]]]:
@@ -500,6 +506,27 @@ def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
                            details=dict(details, unstable_at_s=s_bad,
                                         unstable_corner=list(corner)))
     h = _Hybrid(sys, kind)
+    if solver != "clarabel":
+        return _attempt(h, solver, margin, pieces, details, data_cond, lean=False)
+    lean = _attempt(h, solver, margin, pieces, details, data_cond, lean=True)
+    if lean.certified or lean.status == "infeasible":   # the lean SDP is a relaxation: a
+        return lean                                       # proof it is infeasible is final
+    full = _attempt(h, solver, margin, pieces, details, data_cond, lean=False)
+    full.solve_time_s += lean.solve_time_s
+    full.details["lean_attempt"] = lean.status
+    return full
+
+
+def _attempt(h: _Hybrid, solver: str, margin: float, pieces: int, details: dict[str, Any],
+             data_cond: float, lean: bool) -> Certificate:
+    """One SDP of :func:`_one`. ``lean``: the positivity of ``Pi`` at the first knot only
+    (the others follow, :func:`_positivity`) and, except for H2, :data:`.lmi.FAST_CLARABEL`
+    -- together about 1.5x faster on the car. The lean SDP has fewer constraints, so a
+    certificate from it is one of the full SDP and an infeasibility proof of it one for the
+    full SDP too; any other outcome is followed by the full attempt (every knot, Clarabel's
+    defaults), whose outcome is reported (``details["lean_attempt"]``: how the lean one
+    ended)."""
+    sys, kind = h.sys, h.kind
     knots = [tuple(cp.Variable((h.nchi, h.nchi), symmetric=True)
                    for _ in range(2 + sys.n_tol)) for _ in range(pieces + 1)]
     mu = cp.Variable(nonneg=True) if kind in ("hinf", "saturated") else None
@@ -507,17 +534,16 @@ def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
     sector = cp.Variable(h.npsi, nonneg=True) if h.npsi else None
     cons = [M + margin * np.eye(M.shape[0]) << 0
             for M in _conditions(h, knots, mu, None if sector is None else (sector, sys.K))]
-    for P in knots:
-        for s, k in _box_corners(sys):
-            cons.append(_at(P, s, k) >> margin * np.eye(h.nchi))
+    cons += _positivity(h, knots[:1] if lean else knots, margin)
     if kind == "h2":
         B0 = h.impulse()
         for s, k in _box_corners(sys):
             cons.append(cp.trace(B0.T @ _at(knots[0], s, k) @ B0) <= nu)
     objective = mu if mu is not None else (nu if kind == "h2" else cp.Constant(0.0))
     prob = cp.Problem(cp.Minimize(objective), cons)
-    status, elapsed, info = _solve(prob, solver)
-    details.update(info)
+    # H2: the fast settings took more iterations and ended 1-3 % looser (measured)
+    status, elapsed, info = _solve(prob, solver, fast=lean and kind != "h2")
+    details = dict(details, **info, lean=lean)
     if status == "infeasible":
         return Certificate(kind, "not_certified", None, solver, status, elapsed, margin,
                            data_condition_number=data_cond,
@@ -641,6 +667,13 @@ def _jobs(sys: SampledSystem, kinds: Sequence[str], split: bool
     return out
 
 
+def _expected_cost(kind: str, block: SampledSystem) -> float:
+    """A rough relative solve time of one SDP: ``nchi^6`` (unknowns ~ ``nchi^2``, PSD blocks
+    ~ ``nchi^2`` entries each; an interior-point step costs about unknowns^2 x entries),
+    H2 first among equals (it took the most iterations)."""
+    return _Hybrid(block, kind).nchi ** 6 * (1.2 if kind == "h2" else 1.0)
+
+
 def _solve_job(args: tuple[str, SampledSystem, str, float, int]) -> Certificate:
     kind, block, solver, margin, pieces = args
     return _with_margin_retries(lambda m: _one(block, kind, solver, m, pieces), margin)
@@ -686,8 +719,11 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
     args = [(kind, block, solver, margin, int(pieces)) for kind, block in jobs]
     from ..process_pool import map_in_pool
 
-    parts = map_in_pool(_solve_job, args, workers,
-                        lambda k, n: say(f"sampled certificate: {k} of {n} SDPs solved"))
+    # the largest SDPs first, so that two workers end together (the same results)
+    order = sorted(range(len(jobs)), key=lambda i: _expected_cost(*jobs[i]), reverse=True)
+    solved = map_in_pool(_solve_job, [args[i] for i in order], workers,
+                         lambda k, n: say(f"sampled certificate: {k} of {n} SDPs solved"))
+    parts = [cert for _i, cert in sorted(zip(order, solved, strict=True), key=lambda t: t[0])]
     out = {}
     for kind in kinds:
         mine = [c for (k, _b), c in zip(jobs, parts, strict=True) if k == kind]
