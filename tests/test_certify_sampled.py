@@ -172,7 +172,7 @@ def test_spring_tolerance_box_certified_with_a_tolerance_dependent_lyapunov_matr
 def test_bundled_skyhook_with_ke_tolerance_certified(paper):
     # ke +/-10 % on every shoe: not certifiable with a ke-independent Lyapunov matrix
     # (continuous loop: infeasible_inaccurate); with the tolerance-dependent one the
-    # sampled loop is certified (27.211 vs true 26.835, 1.014) on 21 loads x 3 factors.
+    # sampled loop is certified (27.218 vs true 26.835, 1.014) on 21 loads x 3 factors.
     from elevdesign.certify.job import run_certify
 
     r = run_certify(paper, "skyhook", ke_tolerance=0.1, workers=2)
