@@ -114,6 +114,10 @@ def test_bundled_pd_with_sensor_delay_certified_at_21_loads(paper, tmp_path, cap
     hinf = data["certificates"]["hinf"]
     assert hinf["details"]["block_bounds"][hinf["details"]["binding_block"]] == hinf["bound"]
     assert hinf["details"]["solver_bound"] == pytest.approx(hinf["bound"], rel=1e-3)
+    # both blocks answered by their lean SDPs, and the report says so
+    assert hinf["details"]["lean"] is True and "lean_attempt" not in hinf["details"]
+    assert "Answered by the lean SDP (stability, hinf, h2)" in \
+        (tmp_path / "c" / "CERTIFICATE.md").read_text()
     assert data["verdict"]["certified"] is True
     assert "Loop certified: sampled" in (tmp_path / "c" / "CERTIFICATE.md").read_text()
     # the truth's discrete loop is the one the simulator runs: its modes equal the loop map's

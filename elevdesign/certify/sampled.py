@@ -728,6 +728,13 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
     for kind in kinds:
         mine = [c for (k, _b), c in zip(jobs, parts, strict=True) if k == kind]
         cert = mine[0] if len(mine) == 1 else _combined(kind, mine)
-        cert.details = dict(cert.details, wall_time_s=time.perf_counter() - t0)
+        # lean: every block's answer came from its lean SDP; lean_attempt: how the lean SDP
+        # ended in the blocks where the full one decided
+        fell_back = [c.details["lean_attempt"] for c in mine if "lean_attempt" in c.details]
+        cert.details = {k: v for k, v in cert.details.items() if k != "lean_attempt"}
+        cert.details.update(wall_time_s=time.perf_counter() - t0,
+                            lean=all(c.details.get("lean", False) for c in mine))
+        if fell_back:
+            cert.details["lean_attempt"] = "; ".join(fell_back)
         out[kind] = cert
     return out

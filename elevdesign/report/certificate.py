@@ -243,7 +243,8 @@ def render_certificate(r: CertifyReport) -> str:
             if r.loop == "sampled" else "V = (E x)' P(s) (E x)")
     lines += ["", f"Lyapunov function: {r.lyapunov} ({form}); strict "
               "LMIs with margin 1e-6 (scaled units); a certificate is reported only if the "
-              "solver says optimal and the eigenvalues of the returned matrices confirm it.", ""]
+              "solver says optimal and the eigenvalues of the returned matrices confirm it."
+              + _lean_sentence(r), ""]
     if r.synthesis:
         s = r.synthesis
         lines += ["## Robust gain synthesis", "",
@@ -308,6 +309,23 @@ def write_certificate(report: CertifyReport, out_dir: str | os.PathLike[str]) ->
                            f"{report.loop} loop -- bound for every load vs the true norm at "
                            f"{len(report.truth_loads_kg)} loads")
     return paths
+
+
+def _lean_sentence(r: CertifyReport) -> str:
+    """Which sampled SDPs were answered lean (the first clock knot's positivity, faster
+    solver settings) and which by the full SDP after a lean one that did not end proven."""
+    lean = [k for k, c in r.certificates.items() if c.details.get("lean")]
+    full = [k for k, c in r.certificates.items() if "lean_attempt" in c.details]
+    out = ""
+    if lean:
+        out += (f" Answered by the lean SDP ({', '.join(lean)}): Pi positive at the first "
+                "clock knot only -- the jump and flow conditions then make it positive at "
+                "the others, and the check tests every knot -- and, but for H2, faster solver "
+                "settings.")
+    if full:
+        out += (f" The lean SDP did not end proven for {', '.join(full)} (in at least one "
+                "block): the full one (every knot, the solver's defaults) decided.")
+    return out
 
 
 def _roller_sentence(r: CertifyReport) -> str:
