@@ -346,8 +346,9 @@ class _Block:
 
 #: Clarabel settings of a first, faster attempt (no iterative refinement of the linear solves,
 #: no merging of the chordal decomposition's cliques): 1.3-1.5x faster on the sampled-loop
-#: SDPs, bounds equal to 3e-4 (none on the continuous ones). Every result is checked a
-#: posteriori with eigenvalues anyway; see :func:`elevdesign.certify.sampled._one`
+#: SDPs with bounds equal to 3e-4 (no gain on the continuous SDPs, which therefore never use
+#: them). Every result is checked a posteriori with eigenvalues anyway; see
+#: :func:`elevdesign.certify.sampled._one`
 FAST_CLARABEL = {"iterative_refinement_enable": False,
                  "chordal_decomposition_merge_method": "none"}
 
