@@ -23,6 +23,18 @@ row-0 estimate per rail at 0.3-16 Hz, Welch; the error is of the unwashed rails)
 of the rail at 1-8 Hz, the top rails' filtered error 6 % at 1 Hz rising to 50 % at 8 Hz;
 ``--preview-state`` est 3.78 / 4.06 at 0 kg, 3.42 / 4.12 at 1600 kg (docs/ACTIVE_SHOE.md).
 With the default 1 Hz washout, est: 3.69 / 3.69 at 0 kg.
+
+Measured 2026-12-20 (later) on ride_18 at 0 kg, the default 2 Hz washout (the comfort bound's
+A95 there: 4.59 / 6.36 mg): est 11.68 / 8.58 (2.54x / 1.35x the bound); true 10.55 / 11.99
+(clairvoyant rails *worse* in y than the washed estimate: the washout does not touch the true
+rails); ``--preview-state`` est **7.75 / 6.81** (1.69x / 1.07x), true 7.05 / 9.86. Unwashed:
+est 11.84 / 11.28. ``control.mpc.horizon=100`` gives the horizon-20 numbers to 0.01 mg (est
+and true): the force limit does not bind inside the QP often enough for the horizon to matter,
+so the gap at 18 m/s is neither the preview (clairvoyant rails through this MPC stay 2.3x in
+x) nor the horizon, but the feedback's state estimate -- the robust filter, which believes in
+no rail, against the preview filter's state, which is fragile: with it the corner rides of
+ride_10 at 0 kg (``elevdesign.studies.corner_rides``, ke/ce +/-25 %, 10 s) reach 18.3 / 20.5
+mg in x against passive 6.2 / 7.0 at ke -25 % (nominal 4.28 against 10.20).
 """
 
 from __future__ import annotations
