@@ -166,3 +166,22 @@ def test_problem_file_reference_is_current():
 
     committed = (PAPER.parents[1] / "docs" / "PROBLEM_FILE.md").read_text(encoding="utf-8")
     assert committed == problem_file_reference()
+
+
+def test_preview_delay_is_the_shoe_spacing_over_the_ride_speed():
+    # (a + b) / v, the one place every layer takes the bottom shoes' delay from (the design
+    # ride, the rail preview, compare); a scenario without a speed is refused by name
+    from elevdesign.control.factory import actuator_model, rail_preview
+    from elevdesign.design.model import ride_delay_s
+    from elevdesign.model.plant import build_plant
+    p = load_problem(PAPER)
+    assert p.car.shoe_spacing_m == p.car.a_m + p.car.b_m == pytest.approx(4.6, abs=1e-12)
+    for name in ("ride_6", "ride_10", "ride_18"):
+        assert p.preview_delay_s(name) == (p.car.a_m + p.car.b_m) / p.scenarios[name].speed_m_s
+    assert ride_delay_s(p) == p.preview_delay_s(p.design.ride_scenario)
+    act = actuator_model(p)
+    preview = rail_preview(p, build_plant(p, 0.0, actuators=act.locations), "ride_18")
+    assert preview.delay_s == p.preview_delay_s("ride_18")
+    assert preview.lag == round(4.6 / 18 / p.actuator.sample_time_s)
+    with pytest.raises(ProblemError, match=r"scenarios\.pulse_x\.kind"):
+        p.preview_delay_s("pulse_x")

@@ -271,7 +271,7 @@ def rail_preview(problem: Problem, plant: Plant, scenario: str,
     gap = float(np.hypot(max(s.displacement_noise_m, 1e-7), s.displacement_resolution_m
                          / np.sqrt(12)))
     return RailPreview(plant, actuator or actuator_model(problem),
-                       delay_s=(problem.car.a_m + problem.car.b_m) / sc.speed_m_s,
+                       delay_s=problem.preview_delay_s(scenario),
                        rail_step_m=step, rail_time_constant_s=tau, sample_time_s=dt,
                        acceleration_noise_m_s2=max(s.acceleration_noise_m_s2, 1e-4),
                        displacement_noise_m=gap,

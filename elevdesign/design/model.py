@@ -139,8 +139,7 @@ def ride_delay_s(problem: Problem) -> float:
     -------
     float
     """
-    sc = problem.scenario(problem.design.ride_scenario)
-    return (problem.car.a_m + problem.car.b_m) / sc.speed_m_s
+    return problem.preview_delay_s(problem.design.ride_scenario)
 
 
 def ride_delay_pairs() -> list[tuple[int, int]]:

@@ -67,7 +67,7 @@ def metric_columns(problem: Problem, controller: str) -> tuple[str, ...]:
 def _sample_excitation(problem: Problem, pop: Population, draws: dict[str, np.ndarray], j: int,
                        time_s: np.ndarray) -> Excitation:
     """The sample's ride with its static rail misalignment added to every shoe on that rail."""
-    exc = ride(time_s, sample_ride(pop, draws, j), problem.car.a_m + problem.car.b_m,
+    exc = ride(time_s, sample_ride(pop, draws, j), problem.car.shoe_spacing_m,
                name=f"sample_{int(draws['sample'][j])}")
     rail = exc.rail_m                  # this excitation's own array: offset in place
     for side, shoes in _RAIL_OF.items():

@@ -60,6 +60,12 @@ class CarSpec:
     d_m: float = spec("m", low=0, high=10, low_open=True,
                       doc="half distance between the rails (x) from the car centreline")
 
+    @property
+    def shoe_spacing_m(self) -> float:
+        """Height between the top and the bottom shoes, ``a + b``, m (the same with any load:
+        a load moves the centre of mass, not the shoes)."""
+        return self.a_m + self.b_m
+
 
 def _stiffness(doc: str, default: Any = dataclasses.MISSING) -> Any:
     return spec("N/m", low=0, high=1e9, low_open=True, doc=doc, default=default)
@@ -838,6 +844,23 @@ class Problem:
             raise ProblemError(self.source, f"scenarios.{name}",
                                f"no such scenario; the file defines: {', '.join(self.scenarios)}")
         return self.scenarios[name]
+
+    def preview_delay_s(self, name: str) -> float:
+        """Time between the top and the bottom shoes meeting the same rail point on ride
+        scenario ``name``, ``(a + b) / v``, s.
+
+        Parameters
+        ----------
+        name : str
+            A ride scenario of the file (one with a speed).
+        """
+        sc = self.scenario(name)
+        speed = getattr(sc, "speed_m_s", None)
+        if speed is None:
+            raise ProblemError(self.source, f"scenarios.{name}.kind",
+                               f"value {sc.kind!r}: only a ride scenario has a speed, so a "
+                               "delay between the top and the bottom shoes")
+        return self.car.shoe_spacing_m / float(speed)
 
 
 #: loads above the rated load are allowed up to this factor (static overload tests use 1.25)

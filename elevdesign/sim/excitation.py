@@ -312,7 +312,7 @@ def excitation_for(problem: Problem, name: str) -> Excitation:
     if isinstance(scenario, CounterweightPassScenario):
         return counterweight_pass(t, scenario, problem.load.floor_height_above_bottom_shoes_m
                                   + scenario.car_face_bottom_above_floor_m, name=name)
-    return ride(t, scenario, problem.car.a_m + problem.car.b_m, name=name)
+    return ride(t, scenario, problem.car.shoe_spacing_m, name=name)
 
 
 def ride_realisations(problem: Problem, name: str, seeds: Sequence[int]) -> list[Excitation]:
@@ -337,7 +337,7 @@ def ride_realisations(problem: Problem, name: str, seeds: Sequence[int]) -> list
         raise ProblemError(problem.source, f"scenarios.{name}.kind",
                            f"value {sc.kind!r}: realisations are drawn of ride scenarios only")
     t = time_grid(problem.simulation)
-    return [ride(t, replace(sc, seed=int(s)), problem.car.a_m + problem.car.b_m,
+    return [ride(t, replace(sc, seed=int(s)), problem.car.shoe_spacing_m,
                  name=f"{name}@{int(s)}") for s in seeds]
 
 

@@ -432,7 +432,7 @@ def _preview_design(problem: Problem, key: str, ride: str, model: Plant,
     displacement MPC with the held-rail preview at the nominal load ``model``."""
     if key == "mpc_comfort_preview":
         return lambda plant: preview_comfort_mpc(problem, plant, ride)
-    delay = (problem.car.a_m + problem.car.b_m) / problem.scenarios[ride].speed_m_s
+    delay = problem.preview_delay_s(ride)
     return lambda _plant: _build_controller(problem, key, model, [model], 1, delay, say)
 
 
