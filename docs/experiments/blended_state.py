@@ -29,6 +29,11 @@ table; the default controller in brackets):
   4.75, 4.09 / 5.53; 4 Hz 4.40 / 4.10, 4.79 / 6.29. On ride_10 every blend is worse than
   either filter alone (robust 3.92, preview filter's 3.78 unwashed): the blended state mixes
   two models' estimates of the rollers and the car, which no single model predicts from.
+- Blending the *commands* instead (two comfort MPCs, one on each filter's state, the force
+  the robust one's plus the high-passed difference, 2 Hz; both filters and both controllers'
+  Wd states fed the applied force -- fed their own, it diverges to 30 mg): corner rides of
+  ride_10 at 0 kg 3.67-4.46 / 4.57-5.44 mg (<= 1.28 mm), robust too; rides at 0 kg ride_10
+  4.95 / 4.14, ride_6 4.75 / 5.99, ride_18 10.89 / 11.10: no better than the state blend.
 """
 
 from __future__ import annotations
