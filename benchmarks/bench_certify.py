@@ -102,12 +102,15 @@ def _sampled(problem, act, desc, pd, loads, sections: set[str]) -> None:
     truth = sampled_true_norms(problem, pd, desc, loads, act, T, 1)[0].max()
     print(f"sampled loop (1 kHz, 1 sample delay): truth check {time.perf_counter() - t1:.2f} s, "
           f"worst true H-infinity {truth:.5g}")
+    clarabel = {}                  # the Clarabel certificates (the regional level reuses hinf)
     for name in ("stability", "hinf", "h2") if "sampled" in sections else ():
         times = {}
         for solver in ("clarabel", "scs"):
             t1 = time.perf_counter()
             c = sampled_certificates(sd, (name,), solver=solver, workers=2)[name]
             times[solver] = time.perf_counter() - t1
+            if solver == "clarabel":
+                clarabel[name] = c
             bound = "" if c.bound is None or name == "stability" else f", bound {c.bound:.5g}"
             print(f"  {name:9s} {solver:8s}: {times[solver]:6.2f} s wall on 2 workers "
                   f"({c.solve_time_s:.1f} s of solver time), {c.outcome} "
@@ -117,8 +120,8 @@ def _sampled(problem, act, desc, pd, loads, sections: set[str]) -> None:
     if "regional" not in sections:
         return
     # the saturated loop at the 300 N limit: regional certificates (the PD has no global
-    # one), blocks on 2 workers
-    lin = sampled_certificates(sd, ("hinf",), workers=2)["hinf"]
+    # one), blocks on 2 workers, at 1.2 x the linear bound (solved above if "sampled" ran)
+    lin = clarabel.get("hinf") or sampled_certificates(sd, ("hinf",), workers=2)["hinf"]
     u0 = act.force_limit_N / _FORCE_SCALE_N
     for name, level in (("regional", 1.2 * lin.bound), ("regional_stability", None)):
         times = {}

@@ -137,8 +137,7 @@ def main() -> None:
     scheduled = "--scheduled" in sys.argv
     problem = load_problem(bundled_problem_path())
     act = actuator_model(problem)
-    lag = int(round((problem.car.a_m + problem.car.b_m) / problem.scenarios[ride].speed_m_s
-                    / problem.actuator.sample_time_s))
+    lag = int(round(problem.preview_delay_s(ride) / problem.actuator.sample_time_s))
     protocol = RideProtocol.of(problem)
     nominal = build_plant(problem, problem.load.nominal_kg, actuators=act.locations)
     for load in (0.0, 800.0, 1600.0):

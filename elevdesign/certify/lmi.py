@@ -348,7 +348,7 @@ class _Block:
 #: no merging of the chordal decomposition's cliques): 1.3-1.5x faster on the sampled-loop
 #: SDPs with bounds equal to 3e-4 (no gain on the continuous SDPs, which therefore never use
 #: them). Every result is checked a posteriori with eigenvalues anyway; see
-#: :func:`elevdesign.certify.sampled._one`
+#: :func:`elevdesign.certify.sampled._attempt`
 FAST_CLARABEL = {"iterative_refinement_enable": False,
                  "chordal_decomposition_merge_method": "none"}
 
