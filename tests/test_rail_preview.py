@@ -208,7 +208,8 @@ def test_compare_runs_the_comfort_preview_mpc_when_asked_and_states_its_robustne
     problem = load_problem(PAPER, ["compare.scenarios=['ride_10']",
                                           "compare.load_fractions=[0.0]",
                                           "compare.robustness_loads=2"])
-    cmp = run_comparison(problem, ["passive", "mpc_comfort", "mpc_comfort_preview"],
+    cmp = run_comparison(problem, ["passive", "mpc_comfort", "mpc_comfort_preview",
+                                   "perfect_information"],
                          workers=1, protocol=RideProtocol(duration_s=1.0, realisations=2))
     row = cmp.row("mpc_comfort_preview", "ride_10", 0.0)
     assert row.realisations == 2 and np.isfinite(row.a95_pp_floor_acc_x_mg)
@@ -224,6 +225,16 @@ def test_compare_runs_the_comfort_preview_mpc_when_asked_and_states_its_robustne
     text = (tmp_path / "REPORT.md").read_text()
     assert "comfort MPC + rail preview" in text and "robustness by simulation" in text
     assert "- Rail preview for the comfort MPC (rides ride_10" in text
+    # the perfect-information reference (opt-in too): rides only, ideal sensors, never below
+    # the bound, no robustness claimed, its 1.5x statement and its report line
+    assert "perfect_information" in OPT_IN_CONTROLLERS
+    ref = cmp.row("perfect_information", "ride_10", 0.0)
+    assert ref.comfort_cost >= cmp.row("clairvoyant_comfort", "ride_10", 0.0).comfort_cost
+    assert ref.comfort_cost < row.comfort_cost
+    assert sum("perfect-information reference (true state" in s for s in statements) == 1
+    (loop,) = [r for r in cmp.robustness if r.controller == "perfect_information"]
+    assert loop.cases == 0 and not corner.controller == "perfect_information"
+    assert "- Perfect information (the true state" in text and "no car can run" in text
 
 
 def test_the_washout_makes_the_preview_mpc_ride_the_tolerance_corners():

@@ -10,7 +10,7 @@ from elevdesign import build_plant, load_problem
 from elevdesign.control.factory import actuator_model, pd_controller, sensor_model, with_sensors
 from elevdesign.control.sensed import SENSED_SIGNALS, EstimatedController, reads_only_sensors
 from elevdesign.model.sensors import SensorModel
-from elevdesign.studies.compare import CONTROLLERS, _build_controller, _preview_design
+from elevdesign.studies.compare import CONTROLLERS, REFERENCE_CONTROLLERS, _build_controller, _preview_design
 
 from .conftest import PAPER, loop_map_error
 
@@ -49,6 +49,8 @@ def test_no_compared_controller_reads_an_unmeasured_signal(ideal):
     model = build_plant(problem, 0.0, actuators=act.locations)
     for key in CONTROLLERS:
         if key.startswith("clairvoyant") or key == "robust_lmi":
+            continue
+        if key in REFERENCE_CONTROLLERS:     # a reference reads the true state, by design
             continue
         ctrl = _preview_design(problem, key, "ride_10", model, lambda _m: None)(model) \
             if key == "mpc_comfort_preview" else \

@@ -48,6 +48,7 @@ COMPARED_CONTROLLERS: dict[str, str] = {
     "lqg_comfort": "comfort LQG (Wd-weighted, Kalman filter), saturated",
     "mpc_comfort": "comfort MPC (Wd-weighted, Kalman filter + rail estimate)",
     "mpc_comfort_preview": "comfort MPC + rail preview (top shoes' smoothed rail; weighed load)",
+    "perfect_information": "reference: preview MPC on perfect information (not a car)",
     "clairvoyant": "clairvoyant bound",
     "clairvoyant_comfort": "comfort bound (clairvoyant, comfort cost)",
 }
@@ -55,7 +56,9 @@ COMPARED_CONTROLLERS: dict[str, str] = {
 #: rides and simulated corner rides would take ``compare`` past its 5-minute budget, and whose
 #: robustness to the spring/damper tolerance rests on a washout tuned by simulation (2 Hz; 1 Hz
 #: fails at 6 m/s): a research controller (docs/ACTIVE_SHOE.md, "Rail preview")
-OPT_IN_CONTROLLERS: tuple[str, ...] = ("mpc_comfort_preview",)
+#: and the perfect-information reference of that MPC (rides only; what no causal controller
+#: with the car's information can beat by much: :mod:`elevdesign.control.perfect_information`)
+OPT_IN_CONTROLLERS: tuple[str, ...] = ("mpc_comfort_preview", "perfect_information")
 #: actuator placements of ``elevdesign placement``: name -> active shoes (1, 3 top; 2, 4
 #: bottom; 1, 2 left; 3, 4 right)
 PLACEMENTS: dict[str, tuple[int, ...]] = {

@@ -215,6 +215,17 @@ def render_comparison(cmp: Comparison) -> str:
                                              comfort_rides, f) for f in
                                  ("comfort_cost", "a95_pp_floor_acc_x_mg",
                                   "a95_pp_floor_acc_y_mg")) + ".")
+    ideal_rides = [s for s in cmp.rides if ("perfect_information", s) in cmp.ride_results]
+    for key in ("mpc_comfort", "mpc_comfort_preview"):
+        there = [s for s in ideal_rides if (key, s) in cmp.ride_results]
+        if there:
+            lines.append(f"- Perfect information (the true state, every rail met so far, the "
+                         f"bottom shoes' rail previewed; a reference no car can run) against "
+                         f"the {cmp.labels.get(key, key)} (rides {', '.join(there)}; the comfort "
+                         "cost, and the mean A95 x and y): "
+                         + "; ".join(_mean_ratio(cmp, "perfect_information", key, there, f)
+                                     for f in ("comfort_cost", "a95_pp_floor_acc_x_mg",
+                                               "a95_pp_floor_acc_y_mg")) + ".")
     lines += ["", "Ratios below 1 mean the first controller is better.", ""]
     lines += ["## Per-step solve time of the MPC", "",
               "| controller | steps | unconstrained steps | timed steps | median [ms] | "

@@ -45,9 +45,11 @@ from ..control.factory import (
 )
 from ..control.mpc import merged_timing
 from ..control.open_loop import ForcePlayback
+from ..control.perfect_information import perfect_information_mpc
 from ..control.sensed import EstimatedController
 from ..model.actuator import motor_force_names
 from ..model.plant import Plant, build_plant
+from ..model.sensors import SensorModel
 from ..model.signals import at_shoe, signal
 from ..problem.choices import COMPARED_CONTROLLERS, OPT_IN_CONTROLLERS
 from ..problem.loader import check_compare
@@ -69,6 +71,8 @@ CONTROLLERS = COMPARED_CONTROLLERS
 MAIN_MPC = "mpc_kf"
 #: controllers that read the rail ahead of the bottom shoes: rides only
 PREVIEW_CONTROLLERS = ("mpc_kf_preview", "mpc_comfort_preview")
+#: references, not controllers: rides only, ideal sensors, no robustness analysis
+REFERENCE_CONTROLLERS = ("perfect_information",)
 
 
 @dataclass(frozen=True)
@@ -458,6 +462,13 @@ def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float]
         def controller(plant: Plant) -> Any:
             made.append(design(plant))
             return made[-1]
+    elif key == "perfect_information":   # the rails of the runs it rides, at each load
+        runs = protocol.excitations(problem, ride)
+
+        def controller(plant: Plant) -> Any:
+            made.append(perfect_information_mpc(preview_comfort_mpc(problem, plant, ride),
+                                                plant, act, runs))
+            return made[-1]
     elif key in PREVIEW_CONTROLLERS:
         controller = _preview_design(problem, key, ride, model, lambda _m: None)(model)
     else:
@@ -465,7 +476,8 @@ def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float]
                                        None, lambda _m: None)
     result, _ = run_rides(problem, controller, ride, label=key, loads_kg=loads,
                           protocol=protocol, plants=plants, outputs=_outputs(act.force_names),
-                          actuator=act)
+                          actuator=act,
+                          sensors=SensorModel() if key in REFERENCE_CONTROLLERS else None)
     timing = controller.timing() if hasattr(controller, "timing") else \
         merged_timing(made) if made else None
     return key, ride, result, timing
@@ -552,7 +564,7 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
             ride_async = [pool.apply_async(_ride_job, (a,)) for a in ride_args]
         # the short runs here, while the workers solve and ride
         for key in keys if short else ():
-            if key in PREVIEW_CONTROLLERS:
+            if key in PREVIEW_CONTROLLERS + REFERENCE_CONTROLLERS:
                 continue                  # preview only means something on a run along rails
             say(f"{CONTROLLERS[key]}: {len(plants) * len(excitations)} short runs")
             ctrl = _build_controller(problem, key, model, plants, len(excitations), None, say,
@@ -580,7 +592,8 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     say(f"robustness: every controller's sampled loop at {problem.compare.robustness_loads} "
         f"loads x ke/ce +/-{100 * problem.compare.robustness_tolerance:g} % corners")
     for key in keys:
-        if key not in built and key not in ("robust_lmi",) + PREVIEW_CONTROLLERS:
+        if key not in built and key not in ("robust_lmi",) + PREVIEW_CONTROLLERS \
+                + REFERENCE_CONTROLLERS:
             built[key] = _build_controller(problem, key, model, plants, 1, None, say)
     built["robust_lmi"] = "a gain per car of the comparison, in body-fixed coordinates " \
                           "(elevdesign certify --controller robust certifies it)"
@@ -588,6 +601,9 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
     for key in PREVIEW_CONTROLLERS:
         built[key] = "preview reads the rail estimate's history (no finite linear form " \
                      "here)" + (f"; {simulated[key].summary()}" if key in simulated else "")
+    for key in REFERENCE_CONTROLLERS:
+        built[key] = "a reference, not a controller: it reads the true state and rails " \
+                     "(ideal sensors); no robustness claimed"
     robustness = loop_robustness(problem, {k: built[k] for k in keys},
                                  loads=problem.compare.robustness_loads,
                                  tolerance=problem.compare.robustness_tolerance)
@@ -851,4 +867,23 @@ def _comfort_checks(cmp: Comparison) -> list[ComparisonCheck]:
                     detail=f"x {to_bound['x']:.3f}x, y {to_bound['y']:.3f}x (A95 "
                            f"{prev.a95_pp_floor_acc_x_mg:.2f} / "
                            f"{prev.a95_pp_floor_acc_y_mg:.2f} mg)"))
+    if "perfect_information" in have:    # is the 1.5x reachable with a car's information?
+        for ride in (r for r in cmp.rides if ("perfect_information", r) in cmp.ride_results):
+            for load in cmp.loads_kg:
+                ref = cmp.row("perfect_information", ride, load)
+                bound = cmp.row("clairvoyant_comfort", ride, load)
+                to_bound = _a95_ratio(ref, bound)
+                mpc = _a95_ratio(cmp.row("mpc_comfort", ride, load), ref)
+                checks.append(ComparisonCheck(
+                    statement=f"{ride} at {load:g} kg ({ref.realisations} x "
+                              f"{ref.run_length_s:g} s): the perfect-information reference "
+                              "(true state, the rails a car could know) within 1.5x of the "
+                              "comfort bound's mean A95 (x and y; where not, the 1.5x is "
+                              "beyond this controller even with perfect sensing)",
+                    passed=bool(max(to_bound.values()) <= 1.5),
+                    detail=f"x {to_bound['x']:.3f}x, y {to_bound['y']:.3f}x (A95 "
+                           f"{ref.a95_pp_floor_acc_x_mg:.2f} / "
+                           f"{ref.a95_pp_floor_acc_y_mg:.2f} mg, comfort cost "
+                           f"{ref.comfort_cost_ratio_to_bound:.3f}x the bound's); the comfort MPC's "
+                           f"A95 x {mpc['x']:.3f}x, y {mpc['y']:.3f}x the reference's"))
     return checks
