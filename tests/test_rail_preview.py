@@ -246,10 +246,14 @@ def test_the_washout_makes_the_preview_mpc_ride_the_tolerance_corners():
     from elevdesign.problem.loader import load_problem
     from elevdesign.studies.corner_rides import corner_ride_robustness
 
+    # The kinematic preview (the default source) has no filter state to absorb the
+    # spring-rate error and needs no washout: it rides every corner too.
     verdicts = {}
-    for washout in (0.0, None):
-        problem = load_problem(PAPER, [] if washout is None else
-                               [f"control.mpc.preview_washout_hz={washout}"])
+    for washout in (0.0, None, "kinematic"):
+        problem = load_problem(PAPER, [] if washout == "kinematic" else
+                               ["control.mpc.preview_source=filter"] + (
+                                   [] if washout is None else
+                                   [f"control.mpc.preview_washout_hz={washout}"]))
         rec = corner_ride_robustness(
             problem, "mpc_comfort_preview",
             lambda plant, problem=problem: preview_comfort_mpc(problem, plant, "ride_10"),
@@ -257,5 +261,7 @@ def test_the_washout_makes_the_preview_mpc_ride_the_tolerance_corners():
         verdicts[washout] = rec
     assert not verdicts[0.0].passed and verdicts[0.0].worst.ratio_to_passive > 2
     assert problem.control.mpc.preview_washout_hz == 2.0
-    assert verdicts[None].passed and verdicts[None].worst.ratio_to_passive < 0.9
-    assert max(r.peak_stroke_m for r in verdicts[None].rides) < 2e-3
+    assert problem.control.mpc.preview_source == "kinematic"
+    for key in (None, "kinematic"):
+        assert verdicts[key].passed and verdicts[key].worst.ratio_to_passive < 0.9, key
+        assert max(r.peak_stroke_m for r in verdicts[key].rides) < 2e-3, key

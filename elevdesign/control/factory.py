@@ -10,13 +10,16 @@ import numpy as np
 
 from ..errors import ModelError
 from ..model.actuator import ActuatorModel, actuated_plant
+from ..model.car_model import AXES
 from ..model.plant import Plant
 from ..model.sensors import SensorModel
+from ..model.signals import signal
 from ..problem.choices import COST_PRESETS, MPC_ESTIMATORS
 from ..problem.specs import PDSpec, Problem, RideScenario
 from .comfort import COMFORT_OUTPUTS
 from .cost import STROKE_SIGNALS, ControlCost
 from .estimator import DisturbanceKalmanFilter
+from .kinematic_rails import KinematicRailPreview, RollerParameters
 from .laws import PDCompensationController, SkyhookController, StateFeedbackController
 from .lqg import LQDesign, ShapedLQGController, lq_design
 from .mpc import MPCController
@@ -242,11 +245,15 @@ def preset_cost(problem: Problem, preset: str | None = None) -> ControlCost:
 
 
 def rail_preview(problem: Problem, plant: Plant, scenario: str,
-                 actuator: ActuatorModel | None = None) -> RailPreview:
-    """The rail preview of a ride (:mod:`elevdesign.control.rail_preview`): its filter's rail
-    walk from the ride's PSD, joints and speed (:func:`rail_walk`), the delay ``(a + b) / v``,
-    the gains for the problem's sensor noise (gap-sensor noise and resolution combined), the
-    washout ``[control.mpc] preview_washout_hz``.
+                 actuator: ActuatorModel | None = None
+                 ) -> RailPreview | KinematicRailPreview:
+    """The rail preview of a ride, by ``[control.mpc] preview_source``: ``"kinematic"``
+    (:mod:`elevdesign.control.kinematic_rails`: each shoe's accelerometer and gap sensor and
+    the roller's equation with the nominal shoes, high-passed at ``preview_highpass_hz``) or
+    ``"filter"`` (:mod:`elevdesign.control.rail_preview`: its filter's rail walk from the
+    ride's PSD, joints and speed, the gains for the problem's sensor noise (gap-sensor noise
+    and resolution combined), the washout ``preview_washout_hz``). Both: the delay ``(a + b)
+    / v``, the rows beyond what is known decaying as the ride's walk (:func:`rail_walk`).
 
     Parameters
     ----------
@@ -267,11 +274,22 @@ def rail_preview(problem: Problem, plant: Plant, scenario: str,
                          f"(the file's rides: {rides})")
     dt = problem.actuator.sample_time_s
     step, tau = rail_walk(sc, dt)
+    act = actuator or actuator_model(problem)
+    mpc = problem.control.mpc
+    if mpc.preview_source == "kinematic":
+        sh = problem.shoes
+        rollers = {ax: RollerParameters(getattr(sh, f"ke_{ax}"), getattr(sh, f"ce_{ax}"),
+                                        getattr(sh, f"kr_{ax}"), getattr(sh, f"cr_{ax}"),
+                                        sh.roller_mass_kg) for ax in AXES}
+        rails = [n for n in plant.input_names if signal(n).kind == "rail"]
+        return KinematicRailPreview(rails, rollers, delay_s=problem.preview_delay_s(scenario),
+                                    rail_time_constant_s=tau, sample_time_s=dt,
+                                    force_names=act.force_names,
+                                    highpass_hz=mpc.preview_highpass_hz)
     s = problem.sensors
     gap = float(np.hypot(max(s.displacement_noise_m, 1e-7), s.displacement_resolution_m
                          / np.sqrt(12)))
-    return RailPreview(plant, actuator or actuator_model(problem),
-                       delay_s=problem.preview_delay_s(scenario),
+    return RailPreview(plant, act, delay_s=problem.preview_delay_s(scenario),
                        rail_step_m=step, rail_time_constant_s=tau, sample_time_s=dt,
                        acceleration_noise_m_s2=max(s.acceleration_noise_m_s2, 1e-4),
                        displacement_noise_m=gap,
@@ -282,7 +300,8 @@ def mpc_controller(problem: Problem, plant: Plant, *, estimator: str | None = No
                    disturbance_model: bool | None = None, preview_delay_s: float | None = None,
                    solver: str | None = None, cost: str | None = None,
                    actuator: ActuatorModel | None = None,
-                   preview: RailPreview | None = None) -> MPCController:
+                   preview: RailPreview | KinematicRailPreview | None = None
+                   ) -> MPCController:
     """The problem's MPC on prediction model ``plant`` (built with the actuator's forces).
 
     Keyword arguments override ``[control.mpc]`` (``estimator``: ``"kalman"`` or
@@ -309,7 +328,7 @@ def mpc_controller(problem: Problem, plant: Plant, *, estimator: str | None = No
     actuator : ActuatorModel, optional
         Motors the MPC drives (default: the problem's ``[actuator]``; e.g. other shoes or
         another force limit for a placement study). ``plant`` has its force inputs.
-    preview : RailPreview, optional
+    preview : RailPreview or KinematicRailPreview, optional
         The rails ahead from the top shoes (:func:`rail_preview`; needs the Kalman filter).
     """
     m = problem.control.mpc

@@ -47,6 +47,7 @@ from ..problem.choices import QP_SOLVERS
 from ..problem.specs import MPCSpec
 from ..solver_stats import SolverStats
 from .comfort import weighted_model
+from .kinematic_rails import KinematicRailPreview
 from .mpc_sparse import SparseMPCQP
 from .rail_preview import RailPreview
 from .riccati import solve_dare
@@ -112,11 +113,13 @@ class MPCController:
         rail met this long ago (``(a + b) / v`` on a run at speed ``v``): their rail over the
         horizon is their own estimate now plus the change the top shoes' estimate went through
         over the matching stretch (preview). None: hold every estimate.
-    rail_preview : RailPreview, optional
+    rail_preview : RailPreview or KinematicRailPreview, optional
         With an estimator: the rail every shoe is expected to meet over the next ``L + 1``
-        samples, from a persistent-rail filter and a fixed-lag smoother of the top shoes' rail
-        (:mod:`elevdesign.control.rail_preview`; its own filter, the feedback keeps
-        ``estimator``). The horizon takes its first ``N`` rows; the rest, and the walk's decay
+        samples (``rail_names``, ``span``, ``decay``, ``start()``, ``rails_ahead()``): from a
+        persistent-rail filter and a fixed-lag smoother of the top shoes' rail
+        (:mod:`elevdesign.control.rail_preview`) or from each shoe's sensors and the roller's
+        equation (:mod:`elevdesign.control.kinematic_rails`); the feedback keeps
+        ``estimator``. The horizon takes its first ``N`` rows; the rest, and the walk's decay
         past its last row, enter as the exact linear term ``2 s_N' x_N`` of the infinite-horizon
         cost to go (``s_N = sum_j (A - B K)'^(j+1) P B_w w(N + j)``), so that with no constraint
         active the first move *is* the infinite-horizon LQ preview law (Tomizuka), whatever
@@ -137,7 +140,7 @@ class MPCController:
     estimator: object | None = None
     use_disturbance: bool = True
     preview_delay_s: float | None = None
-    rail_preview: RailPreview | None = None
+    rail_preview: RailPreview | KinematicRailPreview | None = None
     vectorised: bool = True
     solve_times_s: list[float] = field(default_factory=list, init=False, repr=False)
     failures: int = field(default=0, init=False)

@@ -47,15 +47,16 @@ COMPARED_CONTROLLERS: dict[str, str] = {
     "mpc_kf_preview": "MPC + Kalman filter + rail estimate + preview",
     "lqg_comfort": "comfort LQG (Wd-weighted, Kalman filter), saturated",
     "mpc_comfort": "comfort MPC (Wd-weighted, Kalman filter + rail estimate)",
-    "mpc_comfort_preview": "comfort MPC + rail preview (top shoes' smoothed rail; weighed load)",
+    "mpc_comfort_preview": "comfort MPC + rail preview (kinematic rail estimate; weighed load)",
     "perfect_information": "reference: preview MPC on perfect information (not a car)",
     "clairvoyant": "clairvoyant bound",
     "clairvoyant_comfort": "comfort bound (clairvoyant, comfort cost)",
 }
 #: compared only when asked for (``--controllers``): the comfort MPC with rail preview, whose
 #: rides and simulated corner rides would take ``compare`` past its 5-minute budget, and whose
-#: robustness to the spring/damper tolerance rests on a washout tuned by simulation (2 Hz; 1 Hz
-#: fails at 6 m/s): a research controller (docs/ACTIVE_SHOE.md, "Rail preview")
+#: robustness to the spring/damper tolerance is shown by simulation only (its kinematic rail
+#: estimate rides every ke/ce +/-25 % corner of the bundled rides; the filter source needs a
+#: washout tuned by simulation): a research controller (docs/ACTIVE_SHOE.md, "Rail preview")
 #: and the perfect-information reference of that MPC (rides only; what no causal controller
 #: with the car's information can beat by much: :mod:`elevdesign.control.perfect_information`)
 OPT_IN_CONTROLLERS: tuple[str, ...] = ("mpc_comfort_preview", "perfect_information")

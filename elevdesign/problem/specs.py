@@ -481,9 +481,23 @@ class MPCSpec:
                                   "keeps every filter-based controller stable with ke/ce "
                                   "+/-25 % off the model; 1 s and 2e-4 m estimate rail "
                                   "offsets well but go unstable with a 1 % spring error)")
+    preview_source: str = spec(choices=("kinematic", "filter"), default="kinematic",
+                               doc="comfort MPC with rail preview (compare's opt-in "
+                                   "mpc_comfort_preview): where the rails ahead come from; "
+                                   "'kinematic': each shoe's accelerometer and gap sensor "
+                                   "and the roller's equation, no filter state (rides every "
+                                   "ke/ce +/-25 % corner of the bundled 6/10/18 m/s rides); "
+                                   "'filter': the persistent-rail Kalman filter and "
+                                   "fixed-lag smoother, washed out at preview_washout_hz "
+                                   "(docs/ACTIVE_SHOE.md, 'Rail preview')")
+    preview_highpass_hz: float = spec("Hz", low=0, low_open=True, high=10, default=0.3,
+                                      doc="kinematic rail preview: corner of the third-order "
+                                          "high-pass that removes the drift of the "
+                                          "accelerometers' double integration (the car "
+                                          "follows the rail below its ~1 Hz modes anyway)")
     preview_washout_hz: float = spec("Hz", low=0, high=100, default=2.0,
-                                     doc="comfort MPC with rail preview (compare's opt-in "
-                                         "mpc_comfort_preview): corner of the washout of its "
+                                     doc="rail preview from the filter (preview_source = "
+                                         "'filter'): corner of the washout of its "
                                          "rails ahead (the preview filter mistakes a "
                                          "spring-rate error for rail at low frequency; the "
                                          "car follows the rail there anyway); 2 Hz rides "
