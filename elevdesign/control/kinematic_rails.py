@@ -29,15 +29,17 @@ rail now decaying as the walk elsewhere.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 import scipy.signal
 
 from ..errors import ModelError
-from ..model.signals import BELOW, at_shoe, signal
+from ..model.signals import at_shoe, signal
 from .estimator import DEFAULT_SENSORS
+from .rail_preview import rows_ahead, top_rail_sources
 
 __all__ = ["KinematicRailPreview", "RollerParameters"]
 
@@ -106,7 +108,6 @@ class KinematicRailPreview:
     highpass_hz: float = 0.3
     lowpass_hz: float = 20.0
     sensors: Sequence[str] = DEFAULT_SENSORS
-    _paths: list = field(default_factory=list, init=False, repr=False)
 
     def __post_init__(self) -> None:
         dt = self.sample_time_s
@@ -125,8 +126,8 @@ class KinematicRailPreview:
         self.lag, self.decay = lag, float(np.exp(-dt / self.rail_time_constant_s))
         w, wl = 2 * np.pi * self.highpass_hz, 2 * np.pi * self.lowpass_hz
         den = np.polymul(np.poly([-w] * 3), [1, np.sqrt(2) * wl, wl ** 2])
-        self._paths = []
-        for name in self.rail_names:
+        paths = []                                   # (rail, input kind, (a, b, c, d))
+        for j, name in enumerate(self.rail_names):
             r = self.rollers[signal(name).axis]
             m, kr, cr = r.roller_mass_kg, r.kr_N_m, r.cr_N_s_m
             # r = u + (m u'' - ke delta - ce delta' + f) / (kr + cr s), u = a / s^2 - delta,
@@ -136,8 +137,22 @@ class KinematicRailPreview:
             on_acc = wl ** 2 * np.array([m, cr, kr, 0.0])
             on_gap = -wl ** 2 * np.polymul([m, cr + r.ce_N_s_m, kr + r.ke_N_m], [1, 0, 0, 0])
             on_force = wl ** 2 * np.array([1.0, 0, 0, 0])
-            self._paths.append(tuple(_bilinear_ss(num, full, dt)
-                                     for num in (on_acc, on_gap, on_force)))
+            paths += [(j, i, _bilinear_ss(num, full, dt))
+                      for i, num in enumerate((on_acc, on_gap, on_force))]
+        # every path in one discrete system: x' = x A' + u B', rails = x C' + u D', with
+        # u = [accelerations, strokes, forces] (one column of each per rail)
+        nr = len(self.rail_names)
+        self._A = scipy.linalg.block_diag(*(ss[0] for _, _, ss in paths))
+        self._B = np.zeros((self._A.shape[0], 3 * nr))
+        self._C = np.zeros((nr, self._A.shape[0]))
+        self._D = np.zeros((nr, 3 * nr))
+        row = 0
+        for j, i, (a, b, c, d) in paths:
+            block = slice(row, row + a.shape[0])
+            self._B[block, i * nr + j] = b
+            self._C[j, block] = c
+            self._D[j, i * nr + j] = d
+            row += a.shape[0]
         try:
             self._acc = np.array([self.sensors.index(
                 at_shoe("acc", signal(n).axis, signal(n).shoe).name) for n in self.rail_names])
@@ -149,14 +164,7 @@ class KinematicRailPreview:
         forces = {(signal(f).axis, signal(f).shoe): k for k, f in enumerate(self.force_names)}
         self._force = np.array([forces.get((signal(n).axis, signal(n).shoe), -1)
                                 for n in self.rail_names])
-        top_of = {below: top for top, below in BELOW.items()}
-        src = []
-        for n in self.rail_names:
-            s = signal(n)
-            src.append(self.rail_names.index(at_shoe("rail", s.axis, top_of[s.shoe]).name)
-                       if s.shoe in top_of else -1)
-        self.source = np.array(src)
-        self._bottom = np.flatnonzero(self.source >= 0)
+        self.source = top_rail_sources(self.rail_names)
 
     @property
     def span(self) -> int:
@@ -178,17 +186,10 @@ class KinematicRailPreview:
             fp = np.atleast_2d(np.asarray(f_prev, float))
             has = self._force >= 0
             f[:, has] = fp[:, self._force[has]]
-        if state["x"] is None:
-            state["x"] = [[np.zeros((n_runs, p[0].shape[0])) for p in path]
-                          for path in self._paths]
-        inputs = (y[:, self._acc], y[:, self._gap], f)
-        now = np.zeros((n_runs, len(self.rail_names)))
-        for j, path in enumerate(self._paths):
-            for i, (a, b, c, d) in enumerate(path):
-                x, u = state["x"][j][i], inputs[i][:, j]
-                now[:, j] += x @ c + d * u
-                state["x"][j][i] = x @ a.T + u[:, None] * b
-        return now
+        x = np.zeros((n_runs, self._A.shape[0])) if state["x"] is None else state["x"]
+        u = np.hstack([y[:, self._acc], y[:, self._gap], f])
+        state["x"] = x @ self._A.T + u @ self._B.T
+        return x @ self._C.T + u @ self._D.T
 
     def rails_ahead(self, state: dict[str, Any], y: np.ndarray, f_prev: np.ndarray | None
                     ) -> np.ndarray:
@@ -201,10 +202,8 @@ class KinematicRailPreview:
         ring, k, lag = state["ring"], state["count"], self.lag
         ring[:, k % (lag + 1)] = now
         state["count"] = k + 1
-        out = (self.decay ** np.arange(lag + 1))[None, :, None] * now[:, None, :]
-        hist = ring[:, (k - lag + np.arange(lag)) % (lag + 1)][:, :, self.source[self._bottom]]
-        if k < lag:                        # before the top shoe has met it: nothing known
-            hist[:, :lag - k] = 0.0
-        out[:, :lag, self._bottom] = hist
-        out[:, lag, self._bottom] = now[:, self.source[self._bottom]]
-        return out
+        # the bottom shoe at k + j meets what its top shoe met at k + j - L (j < L); a slot
+        # not yet written (before the top shoe met it) is still the ring's zero
+        past = (k - lag + np.arange(lag)) % (lag + 1)
+        bottom = self.source[self.source >= 0]
+        return rows_ahead(now, ring[:, past][:, :, bottom], self.source, self.decay)

@@ -41,7 +41,7 @@ import scipy.linalg
 from ..errors import ModelError
 from ..model.actuator import ActuatorModel, actuated_plant
 from ..model.plant import Plant
-from ..model.signals import BELOW, at_shoe, signal
+from ..model.signals import signal
 from ..native_output import silenced_native_stdout
 from ..problem.choices import QP_SOLVERS
 from ..problem.specs import MPCSpec
@@ -49,7 +49,7 @@ from ..solver_stats import SolverStats
 from .comfort import weighted_model
 from .kinematic_rails import KinematicRailPreview
 from .mpc_sparse import SparseMPCQP
-from .rail_preview import RailPreview
+from .rail_preview import RailPreview, top_rail_sources
 from .riccati import solve_dare
 
 __all__ = ["MPCController", "lqr_gain", "merged_timing"]
@@ -356,7 +356,7 @@ class MPCController:
         self._preview_maps = None
         if self.rail_preview is not None:
             self._preview_maps = self._rail_preview_maps(A, B, Bw, K, P, Omega[N * n:], scale)
-        self._preview_map = self._bottom_from_top() if self.preview_delay_s is not None else None
+        self._preview_map = top_rail_sources(self._rail_names) if self.preview_delay_s is not None else None
         if self._preview_map is not None:    # (lag, lag of each prediction step 1..N-1, ...)
             lag = int(round(self.preview_delay_s / self.sample_time_s))
             backs = np.array([max(int(round((self.preview_delay_s - j * self._step)
@@ -402,16 +402,6 @@ class MPCController:
         Mv = np.vstack([kw, self._Au @ kw])
         Mv[kw.shape[0]:, :N * nw] += self._Aw
         return {"Mg": Mg, "Mv": Mv, "Ms": Ms, "span": span}
-
-    def _bottom_from_top(self) -> np.ndarray:
-        """Index of the top-shoe rail each rail input copies under preview (-1: none)."""
-        top_of = {below: top for top, below in BELOW.items()}
-        index = []
-        for name in self._rail_names:
-            sig = signal(name)
-            src = at_shoe("rail", sig.axis, top_of[sig.shoe]).name if sig.shoe in top_of else None
-            index.append(self._rail_names.index(src) if src in self._rail_names else -1)
-        return np.array(index)
 
     def reset(self) -> None:
         """Forget warm starts, the previous plans, the filters' states: a new batch of runs

@@ -41,6 +41,7 @@ from ..model.car_model import RAIL_INPUTS
 from ..model.plant import Plant
 from ..sim.excitation import Excitation
 from .mpc import MPCController
+from .rail_preview import rows_ahead
 
 __all__ = ["TrueState", "KnownRails", "perfect_information_mpc"]
 
@@ -139,10 +140,8 @@ class KnownRails:
         k = state["count"]
         state["count"] = k + 1
         true = self._padded[:n_runs, k:k + self.lag + 1]
-        out = (self.decay ** np.arange(self.lag + 1))[None, :, None] * true[:, :1]
-        out[:, :self.lag, self._bottom] = true[:, :self.lag, self._bottom]
-        out[:, self.lag, self._bottom] = true[:, 0, self.source[self._bottom]]
-        return out
+        return rows_ahead(true[:, 0], true[:, :self.lag, self._bottom], self.source,
+                          self.decay)
 
 
 def perfect_information_mpc(design: MPCController, plant: Plant, actuator: ActuatorModel,

@@ -28,6 +28,7 @@ With ``washout_hz``, every row less its one-pole low-pass over time (see the fie
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,7 +41,53 @@ from ..model.signals import BELOW, at_shoe, signal
 from ..problem.specs import RideScenario
 from .estimator import DEFAULT_SENSORS, DisturbanceKalmanFilter
 
-__all__ = ["RailPreview", "rail_walk"]
+__all__ = ["RailPreview", "rail_walk", "top_rail_sources", "rows_ahead"]
+
+
+def top_rail_sources(rail_names: Sequence[str]) -> np.ndarray:
+    """For each rail input, the index in ``rail_names`` of the top shoe's rail on the same
+    rail and axis, which that rail meets ``(a + b) / v`` later; -1 for a top shoe's rail (or
+    one whose top shoe's rail is not among the names).
+
+    Parameters
+    ----------
+    rail_names : sequence of str
+        Rail inputs (``rail_<axis><shoe>_m``).
+    """
+    names = list(rail_names)
+    top_of = {below: top for top, below in BELOW.items()}
+    index = []
+    for name in names:
+        sig = signal(name)
+        src = at_shoe("rail", sig.axis, top_of[sig.shoe]).name if sig.shoe in top_of else None
+        index.append(names.index(src) if src in names else -1)
+    return np.array(index, dtype=int)
+
+
+def rows_ahead(now: np.ndarray, bottom_ahead: np.ndarray, source: np.ndarray,
+               decay: float) -> np.ndarray:
+    """The rows ``0 .. L`` of a rail preview, (n_runs, L + 1, n_rails): every rail ``now``
+    (n_runs, n_rails) decaying by ``decay`` per sample, except at the rails with a top rail
+    (``source >= 0``, :func:`top_rail_sources`): rows ``j < L`` are ``bottom_ahead`` (n_runs,
+    L, n_bottom) and row ``L`` is their top rail now.
+
+    Parameters
+    ----------
+    now : numpy.ndarray
+        Every rail at this sample, m.
+    bottom_ahead : numpy.ndarray
+        The bottom rails at the next ``L`` samples (what their top shoes have met), m.
+    source : numpy.ndarray
+        :func:`top_rail_sources` of the rails.
+    decay : float
+        The walk's leak per sample.
+    """
+    lag = bottom_ahead.shape[1]
+    out = (decay ** np.arange(lag + 1))[None, :, None] * now[:, None, :]
+    bottom = np.flatnonzero(source >= 0)
+    out[:, :lag, bottom] = bottom_ahead
+    out[:, lag, bottom] = now[:, source[bottom]]
+    return out
 
 
 def rail_walk(scenario: RideScenario, sample_time_s: float) -> tuple[float, float]:
@@ -137,14 +184,8 @@ class RailPreview:
         self.filter = kf
         names = [n for n in kf.plant.input_names if signal(n).kind == "rail"]
         self.rail_names = tuple(names)
-        top_of = {below: top for top, below in BELOW.items()}
         self.top = np.array([i for i, n in enumerate(names) if signal(n).shoe in BELOW])
-        src = []
-        for n in names:
-            s = signal(n)
-            src.append(names.index(at_shoe("rail", s.axis, top_of[s.shoe]).name)
-                       if s.shoe in top_of else -1)
-        self.source = np.array(src)              # the top rail each bottom rail copies (-1)
+        self.source = top_rail_sources(names)    # the top rail each bottom rail copies (-1)
         self.lag, self.decay = lag, float(np.exp(-self.sample_time_s / self.rail_time_constant_s))
         # fixed-lag smoother gains of the top rail states, lags 0..L: P (F')^i C' S^-1
         n = kf.n_plant
@@ -201,13 +242,10 @@ class RailPreview:
         ring[:, back] += np.einsum("itm,rm->rit", self.smoother_gains[1:], nu)
         ring[:, now % (lag + 1)] = z[:, kf.n_plant + self.top]
         state["count"] = now + 1
-        w_now = z[:, kf.n_plant:]
-        powers = self.decay ** np.arange(lag + 1)
-        out = powers[None, :, None] * w_now[:, None, :]
         # the bottom shoe at now + j meets what the top shoe met at now + j - L (j < L)
         past = (now - lag + np.arange(lag)) % (lag + 1)
-        out[:, :lag, self._bottom] = ring[:, past][:, :, self._bottom_top]
-        out[:, lag, self._bottom] = w_now[:, self.source[self._bottom]]
+        out = rows_ahead(z[:, kf.n_plant:], ring[:, past][:, :, self._bottom_top],
+                         self.source, self.decay)
         if self._washout > 0:                # out - its one-pole low-pass, from the first row
             low = state["low"]
             low = out.copy() if low is None else low + self._washout * (out - low)
