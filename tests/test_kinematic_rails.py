@@ -104,3 +104,25 @@ def test_bad_corners_and_missing_sensors_are_refused():
         _preview(delay_s=1e-4)
     with pytest.raises(ModelError, match="accelerometer and gap"):
         _preview(sensors=("acc_x1_m_s2",))
+
+
+def test_the_filters_start_in_the_steady_state_of_the_first_measurement():
+    # A car at rated speed has had its filters running since it left the landing: a constant
+    # accelerometer bias and a static stroke (an eccentric load) give no false rail from the
+    # first sample on (started from zero, 0.02 m/s^2 through the 0.3 Hz high-pass gave a
+    # false rail of ~1.5 mm: 1.52 mm analytic, b (2 / w)^2 e^-2 / 2); before any
+    # measurement has arrived (a sensor channel's zeros) the filters wait at rest.
+    prev = _preview()
+    n = len(prev.sensors)
+    y = np.zeros((1, n))
+    y[0, :4] = 0.02 * np.array([1.0, -0.5, 0.3, 1.2])           # accelerometer bias, m/s^2
+    y[0, 4:] = 1e-3 * np.array([1.0, 1.0, -1.0, -1.0])          # static strokes, m
+    state = prev.start()
+    assert np.all(prev.rails_now(state, np.zeros((1, n)), None) == 0) and state["x"] is None
+    steady = np.array([prev.rails_now(state, y, None)[0] for _ in range(5000)])
+    assert np.abs(steady).max() < 1e-12
+    # the same input from rest: the double integration's transient, millimetres
+    cold = prev.start()
+    cold["x"] = np.zeros((1, prev._A.shape[0]))
+    transient = np.array([prev.rails_now(cold, y, None)[0] for _ in range(5000)])
+    assert np.abs(transient[:, 0]).max() > 1e-3

@@ -165,6 +165,9 @@ class KinematicRailPreview:
         self._force = np.array([forces.get((signal(n).axis, signal(n).shoe), -1)
                                 for n in self.rail_names])
         self.source = top_rail_sources(self.rail_names)
+        # the steady state of a constant input u: x = u B' (I - A')^-1 (every path's DC gain is
+        # zero, so the rails it gives are zero)
+        self._X0 = np.linalg.solve(np.eye(self._A.shape[0]) - self._A, self._B).T
 
     @property
     def span(self) -> int:
@@ -172,7 +175,12 @@ class KinematicRailPreview:
         return self.lag + 1
 
     def start(self) -> dict[str, Any]:
-        """The state of a new batch of runs (from zero: rails and car at rest)."""
+        """The state of a new batch of runs. The filters start at the first measurement that
+        has arrived in the steady state of it (as if it had been held since long ago): a car at
+        rated speed has had its filters running since it left the landing, so neither the
+        accelerometers' bias nor a static stroke (an eccentric load) starts a transient of the
+        double integration; started from zero, a bias of 0.02 m/s^2 through the 0.3 Hz
+        high-pass gave a false rail of about 1.5 mm over the first seconds."""
         return {"x": None, "ring": None, "count": 0}
 
     def rails_now(self, state: dict[str, Any], y: np.ndarray, f_prev: np.ndarray | None
@@ -186,8 +194,14 @@ class KinematicRailPreview:
             fp = np.atleast_2d(np.asarray(f_prev, float))
             has = self._force >= 0
             f[:, has] = fp[:, self._force[has]]
-        x = np.zeros((n_runs, self._A.shape[0])) if state["x"] is None else state["x"]
         u = np.hstack([y[:, self._acc], y[:, self._gap], f])
+        if state["x"] is None:
+            if not np.any(u[:, :2 * len(self.rail_names)]):
+                # nothing has arrived yet (a sensor channel's zeros before its delay): the
+                # filters wait at rest
+                return np.zeros((n_runs, len(self.rail_names)))
+            state["x"] = u @ self._X0
+        x = state["x"]
         state["x"] = x @ self._A.T + u @ self._B.T
         return x @ self._C.T + u @ self._D.T
 

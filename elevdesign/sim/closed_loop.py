@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ..errors import ModelError
 from ..model.actuator import ActuatorModel, actuated_plant
@@ -150,37 +151,41 @@ def simulate_closed_loop(plants: Plant | Sequence[Plant],
     command = np.zeros((R, f_idx.size))
     controller.reset()
     hist = np.empty((R, _CHUNK, n_aug))
-    for k0 in range(0, nt, _CHUNK):
-        k1 = min(nt, k0 + _CHUNK)
-        # rail contribution to the next state, for every run, this chunk
-        rail = np.stack([u[scen_of[r], k0:k1][:, r_idx] @ BdwT[case_of[r]] for r in range(R)])
-        for k in range(k0, k1):
-            if k % n_hold == 0:
-                uk = u[scen_of, k].copy()
-                uk[:, f_idx] = force
-                true = np.einsum("rn,rnm->rm", x, CmT) + np.einsum("ru,rum->rm", uk, DmT)
-                command = np.asarray(controller.step(channel.measure(true)), float)
-                command = command.reshape(R, f_idx.size)
-                if not np.all(np.isfinite(command)):
-                    raise ModelError(f"controller returned a non-finite force at t = "
-                                     f"{excitations[0].time_s[k]:.6g} s")
-                force = np.clip(command, -limit, limit)
-            hist[:, k - k0] = x
-            applied[:, k] = force
-            commands[:, k] = command
-            if shared:
-                x = x @ AdT + rail[:, k - k0] + np.einsum("rf,rfn->rn", force, BdfT)
-            else:
-                x = np.einsum("rn,rnm->rm", x, AdT) + rail[:, k - k0] + \
-                    np.einsum("rf,rfn->rn", force, BdfT)
-        seg = hist[:, :k1 - k0]
-        u_seg = u[scen_of, k0:k1].copy()
-        u_seg[:, :, f_idx] = applied[:, k0:k1]
-        for c in range(nc):
-            rows = slice(c * ns, (c + 1) * ns)
-            out[rows, k0:k1] = seg[rows] @ Ck[c].T + u_seg[rows] @ Dk[c].T
-        if states is not None:
-            states[:, k0:k1] = seg
+    # one BLAS thread for the step loop: its products are small, and the threads of two
+    # processes side by side spin against each other (measured: ride runs 10x slower;
+    # elevdesign/process_pool.py)
+    with threadpool_limits(1):
+        for k0 in range(0, nt, _CHUNK):
+            k1 = min(nt, k0 + _CHUNK)
+            # rail contribution to the next state, for every run, this chunk
+            rail = np.stack([u[scen_of[r], k0:k1][:, r_idx] @ BdwT[case_of[r]] for r in range(R)])
+            for k in range(k0, k1):
+                if k % n_hold == 0:
+                    uk = u[scen_of, k].copy()
+                    uk[:, f_idx] = force
+                    true = np.einsum("rn,rnm->rm", x, CmT) + np.einsum("ru,rum->rm", uk, DmT)
+                    command = np.asarray(controller.step(channel.measure(true)), float)
+                    command = command.reshape(R, f_idx.size)
+                    if not np.all(np.isfinite(command)):
+                        raise ModelError(f"controller returned a non-finite force at t = "
+                                         f"{excitations[0].time_s[k]:.6g} s")
+                    force = np.clip(command, -limit, limit)
+                hist[:, k - k0] = x
+                applied[:, k] = force
+                commands[:, k] = command
+                if shared:
+                    x = x @ AdT + rail[:, k - k0] + np.einsum("rf,rfn->rn", force, BdfT)
+                else:
+                    x = np.einsum("rn,rnm->rm", x, AdT) + rail[:, k - k0] + \
+                        np.einsum("rf,rfn->rn", force, BdfT)
+            seg = hist[:, :k1 - k0]
+            u_seg = u[scen_of, k0:k1].copy()
+            u_seg[:, :, f_idx] = applied[:, k0:k1]
+            for c in range(nc):
+                rows = slice(c * ns, (c + 1) * ns)
+                out[rows, k0:k1] = seg[rows] @ Ck[c].T + u_seg[rows] @ Dk[c].T
+            if states is not None:
+                states[:, k0:k1] = seg
     u_all = u[scen_of].copy()
     u_all[:, :, f_idx] = applied
     out = np.concatenate([out, commands], axis=2)
