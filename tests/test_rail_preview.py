@@ -235,6 +235,14 @@ def test_compare_runs_the_comfort_preview_mpc_when_asked_and_states_its_robustne
     (loop,) = [r for r in cmp.robustness if r.controller == "perfect_information"]
     assert loop.cases == 0 and not corner.controller == "perfect_information"
     assert "- Perfect information (the true state" in text and "no car can run" in text
+    # asked without the plain comfort MPC, the preview and the reference keep their statements
+    from elevdesign.studies.compare import _comfort_checks
+
+    said = [c.statement for c in _comfort_checks(replace(
+        cmp, rows=[r for r in cmp.rows if r.controller != "mpc_comfort"]))]
+    assert sum("comfort MPC with rail preview within 1.5x" in s for s in said) == 1
+    assert sum("perfect-information reference (true state" in s for s in said) == 1
+    assert not any("comfort MPC's mean A95" in s for s in said)
 
 
 def test_the_washout_makes_the_preview_mpc_ride_the_tolerance_corners():

@@ -826,32 +826,33 @@ def _comfort_checks(cmp: Comparison) -> list[ComparisonCheck]:
     within 1.5x of the comfort bound's A95, and the -50 % goal against passive."""
     checks: list[ComparisonCheck] = []
     have = {r.controller for r in cmp.rows}
-    if not {"mpc_comfort", "passive", "clairvoyant_comfort"} <= have:
+    if "clairvoyant_comfort" not in have:
         return checks
-    for ride in cmp.rides:
-        for load in cmp.loads_kg:
-            mpc, passive = cmp.row("mpc_comfort", ride, load), cmp.row("passive", ride, load)
-            bound = cmp.row("clairvoyant_comfort", ride, load)
-            cut = {ax: 1 - ratio for ax, ratio in _a95_ratio(mpc, passive).items()}
-            to_bound = _a95_ratio(mpc, bound)
-            where = f"{ride} at {load:g} kg ({mpc.realisations} x {mpc.run_length_s:g} s)"
-            checks.append(ComparisonCheck(
-                statement=f"{where}: comfort MPC's mean A95 no worse than passive (x and y)",
-                passed=bool(min(cut.values()) >= 0),
-                detail=f"x {-100 * cut['x']:+.1f} %, y {-100 * cut['y']:+.1f} %"))
-            checks.append(ComparisonCheck(
-                statement=f"{where}: comfort MPC's mean A95 within 1.5x of the comfort "
-                          "bound's (x and y)",
-                passed=bool(max(to_bound.values()) <= 1.5),
-                detail=f"x {to_bound['x']:.3f}x, y {to_bound['y']:.3f}x (bound "
-                       f"{bound.a95_pp_floor_acc_x_mg:.2f} / {bound.a95_pp_floor_acc_y_mg:.2f} mg)"))
-            checks.append(ComparisonCheck(
-                statement=f"{where}: goal A95 -50 % against passive (x and y)",
-                passed=bool(min(cut.values()) >= 0.5),
-                detail=f"comfort MPC x {-100 * cut['x']:+.1f} %, y {-100 * cut['y']:+.1f} %; "
-                       f"the comfort bound (same motor) "
-                       f"x {100 * (bound.a95_pp_floor_acc_x_mg / passive.a95_pp_floor_acc_x_mg - 1):+.1f} %, "
-                       f"y {100 * (bound.a95_pp_floor_acc_y_mg / passive.a95_pp_floor_acc_y_mg - 1):+.1f} %"))
+    # each controller's statements need only its own rows (and passive's for the plain MPC)
+    if {"mpc_comfort", "passive"} <= have:
+        for ride in cmp.rides:
+            for load in cmp.loads_kg:
+                mpc, passive = cmp.row("mpc_comfort", ride, load), cmp.row("passive", ride, load)
+                bound = cmp.row("clairvoyant_comfort", ride, load)
+                cut = {ax: 1 - ratio for ax, ratio in _a95_ratio(mpc, passive).items()}
+                to_bound, bound_cut = _a95_ratio(mpc, bound), _a95_ratio(bound, passive)
+                where = f"{ride} at {load:g} kg ({mpc.realisations} x {mpc.run_length_s:g} s)"
+                checks.append(ComparisonCheck(
+                    statement=f"{where}: comfort MPC's mean A95 no worse than passive (x and y)",
+                    passed=bool(min(cut.values()) >= 0),
+                    detail=f"x {-100 * cut['x']:+.1f} %, y {-100 * cut['y']:+.1f} %"))
+                checks.append(ComparisonCheck(
+                    statement=f"{where}: comfort MPC's mean A95 within 1.5x of the comfort "
+                              "bound's (x and y)",
+                    passed=bool(max(to_bound.values()) <= 1.5),
+                    detail=f"x {to_bound['x']:.3f}x, y {to_bound['y']:.3f}x (bound "
+                           f"{bound.a95_pp_floor_acc_x_mg:.2f} / {bound.a95_pp_floor_acc_y_mg:.2f} mg)"))
+                checks.append(ComparisonCheck(
+                    statement=f"{where}: goal A95 -50 % against passive (x and y)",
+                    passed=bool(min(cut.values()) >= 0.5),
+                    detail=f"comfort MPC x {-100 * cut['x']:+.1f} %, y {-100 * cut['y']:+.1f} %; "
+                           f"the comfort bound (same motor) x {100 * (bound_cut['x'] - 1):+.1f} %, "
+                           f"y {100 * (bound_cut['y'] - 1):+.1f} %"))
     if "mpc_comfort_preview" in have:     # the preview's reach, stated beside the robust MPC's
         for ride in (r for r in cmp.rides if ("mpc_comfort_preview", r) in cmp.ride_results):
             for load in cmp.loads_kg:
@@ -873,7 +874,10 @@ def _comfort_checks(cmp: Comparison) -> list[ComparisonCheck]:
                 ref = cmp.row("perfect_information", ride, load)
                 bound = cmp.row("clairvoyant_comfort", ride, load)
                 to_bound = _a95_ratio(ref, bound)
-                mpc = _a95_ratio(cmp.row("mpc_comfort", ride, load), ref)
+                mpc = ""
+                if "mpc_comfort" in have:
+                    r = _a95_ratio(cmp.row("mpc_comfort", ride, load), ref)
+                    mpc = f"; the comfort MPC's A95 x {r['x']:.3f}x, y {r['y']:.3f}x the reference's"
                 checks.append(ComparisonCheck(
                     statement=f"{ride} at {load:g} kg ({ref.realisations} x "
                               f"{ref.run_length_s:g} s): the perfect-information reference "
@@ -884,6 +888,5 @@ def _comfort_checks(cmp: Comparison) -> list[ComparisonCheck]:
                     detail=f"x {to_bound['x']:.3f}x, y {to_bound['y']:.3f}x (A95 "
                            f"{ref.a95_pp_floor_acc_x_mg:.2f} / "
                            f"{ref.a95_pp_floor_acc_y_mg:.2f} mg, comfort cost "
-                           f"{ref.comfort_cost_ratio_to_bound:.3f}x the bound's); the comfort MPC's "
-                           f"A95 x {mpc['x']:.3f}x, y {mpc['y']:.3f}x the reference's"))
+                           f"{ref.comfort_cost_ratio_to_bound:.3f}x the bound's){mpc}"))
     return checks
