@@ -8,8 +8,9 @@ One BLAS thread per process while a pool runs (the workers from their start, thi
 the pool's life), as Dask does for its workers (``distributed.nanny.pre-spawn-environ``): the
 work is many small matrix products, and two processes each running OpenBLAS's threads on the
 machine's two cores spin against each other -- measured: two 5 x 30 s ride runs of the comfort
-MPC side by side took 350 s each against 32 s alone; a loop of (5 x 144) @ (144 x 144)
-products 2.2-2.6 s side by side against 0.54 s alone, 0.56-0.85 s with one thread each.
+MPC side by side took 350 s each against 32 s alone; a loop of (5 x 144) @ (144 x 144) and
+(300 x 300) products 2.2-2.8 s side by side against 0.3-0.54 s alone, 0.56-0.85 s with one
+thread each (``benchmarks/bench_side_by_side.py``).
 """
 
 from __future__ import annotations
