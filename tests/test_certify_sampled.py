@@ -4,6 +4,7 @@ route, and the bundled car's PD with its sensor delay at 21 loads."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -233,7 +234,7 @@ def test_bundled_saturated_skyhook_certificate_bounds_the_simulator(paper, tmp_p
 
 
 def test_lean_attempt_proves_what_the_full_sdp_proves():
-    # The lean SDP (Pi positive at the first knot only, Clarabel's fast settings) is a
+    # The lean SDP (Pi positive at the first knot only with 2 pieces, Clarabel's fast settings) is a
     # relaxation of the full one: its bound is at most the full one's up to solver accuracy
     # and still at least the truth; "certified" means its matrices passed the a-posteriori
     # check, which tests Pi at every knot (two clock pieces: three knots, two not asked).
@@ -249,6 +250,21 @@ def test_lean_attempt_proves_what_the_full_sdp_proves():
     assert lean.details["lean"] and not full.details["lean"]
     assert truth * (1 - 1e-9) <= lean.bound <= full.bound * (1 + 1e-3)
     assert full.bound <= 1.06 * truth
+
+
+def test_the_lean_sdp_without_positivity_is_checked_for_it():
+    # The lean SDP poses no positivity of Pi; its conditions then prove only Pi(T) > L' Pi(T)
+    # L for the loop's monodromy L. On an unstable loop (m x' = +x: no feedback) a negative
+    # Pi meets them all, and the solver returns one: the a-posteriori check must refuse it,
+    # and the full SDP (every knot positive) must find no certificate.
+    from elevdesign.certify.sampled import _attempt, _Hybrid
+    unstable = _first_order(-1.0, 1.0, 1.5, 0.05)
+    stab = replace(unstable, B_w=np.zeros((1, 0)), C=np.zeros((0, 1)))
+    h = _Hybrid(stab, "stability")
+    lean = _attempt(h, "clarabel", 1e-6, 1, {}, 1.0, lean=True)
+    assert not lean.certified and "a-posteriori check failed" in lean.status
+    full = _attempt(h, "clarabel", 1e-6, 1, {}, 1.0, lean=False)
+    assert full.outcome == "not_certified" and full.status == "infeasible"
 
 
 def test_a_failed_lean_attempt_falls_back_to_the_full_sdp(monkeypatch):

@@ -154,9 +154,11 @@ def _proven(h: _Hybrid, knots: list[Knot], T: np.ndarray, G: np.ndarray, mu: flo
 
 
 def _solve_step(h: _Hybrid, mu: float, u0: float, pieces: int, margin: float, solver: str,
-                T_fixed: np.ndarray | None, G_fixed: np.ndarray | None
-                ) -> tuple[str, float, _Point | None]:
-    """One SDP at level ``mu``: ``T`` or ``G`` fixed, the other free; minimise ``c``."""
+                T_fixed: np.ndarray | None, G_fixed: np.ndarray | None,
+                positivity: bool = True) -> tuple[str, float, _Point | None]:
+    """One SDP at level ``mu``: ``T`` or ``G`` fixed, the other free; minimise ``c``.
+    ``positivity`` False: no ``Pi >= margin I`` constraint (:func:`_proven` checks it at
+    every knot and corner, exactly; see :func:`.sampled._positivity`)."""
     sys = h.sys
     knots = [tuple(cp.Variable((h.nchi, h.nchi), symmetric=True)
                    for _ in range(2 + sys.n_tol)) for _ in range(pieces + 1)]
@@ -164,7 +166,7 @@ def _solve_step(h: _Hybrid, mu: float, u0: float, pieces: int, margin: float, so
     G = cp.Variable((h.nu, h.n)) if G_fixed is None else G_fixed
     c = cp.Variable(nonneg=True)
     cons = [M + margin * np.eye(M.shape[0]) << 0 for M in _conditions(h, knots, mu, (T, G))]
-    cons += _positivity(h, knots, margin)
+    cons += _positivity(h, knots, margin) if positivity else []
     cons += [B >> 0 for B in _containment(h, knots[-1], _g_rows(h, G), c)]
     status, elapsed, _info = _solve(cp.Problem(cp.Minimize(c), cons), solver)
     if status != "optimal":
@@ -202,8 +204,13 @@ def _regional_block(sys: SampledSystem, level: float | None, u0: float, solver: 
     def attempt(fixed: str, T: np.ndarray | None, G: np.ndarray | None) -> _Point | None:
         nonlocal best, total
         status, elapsed, point = "", 0.0, None
-        for factor in (1.0, 10.0):                   # a numerical failure: a larger margin
-            status, t, point = _solve_step(h, mu, u0, pieces, margin * factor, solver, T, G)
+        # first without the positivity of Pi (left to the check: 151 -> 109 s for the
+        # bundled PD's gain search, energy 0.0417 -> 0.0480 mm^2 s); any outcome but a
+        # checked point or a proof of infeasibility: with it (without it Clarabel crashed on
+        # an infeasible step), then with a larger margin
+        for factor, positive in ((1.0, False), (1.0, True), (10.0, True)):
+            status, t, point = _solve_step(h, mu, u0, pieces, margin * factor, solver, T, G,
+                                           positivity=positive)
             elapsed += t
             if point is not None or status.startswith("infeasible"):
                 break

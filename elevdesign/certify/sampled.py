@@ -424,13 +424,17 @@ def _conditions(h: _Hybrid, knots: list[Knot], mu: Any, sector: Sector | None = 
 
 def _positivity(h: _Hybrid, knots: list[Knot], margin: float) -> list[Any]:
     """``Pi(tau_j, s, k) >= margin I`` at the given knots and the corners of the load x
-    tolerance box (so on all of it: ``Pi`` is affine in each). The first knot's is enough in
-    exact arithmetic: the jump condition restricted to ``(chi-, 0, 0)`` (no new rail, no dead
-    zone) gives ``M' Pi(T) M >= margin I``, so ``Pi(T) > 0``, and the flow condition
-    integrated backwards over each piece gives every interior knot's. Without the others,
-    though, Clarabel crashed on an infeasible regional SDP instead of reporting it infeasible
-    (measured; the regional steps pass every knot), and a lean attempt that asks the first
-    knot only (:func:`_attempt`) is followed by the full one unless it ends proven."""
+    tolerance box (so on all of it: ``Pi`` is jointly affine in ``s`` and ``k``). The first
+    knot's is enough in exact arithmetic: the jump condition restricted to ``(chi-, 0, 0)``
+    (no new rail, no dead zone) gives ``M' Pi(T) M >= M+' Pi(0) M+ + margin I > 0``, and the
+    flow condition integrated backwards over each piece gives every interior knot's. Without
+    any, the conditions alone say only ``Pi(T) > L' Pi(T) L`` for the loop's monodromy ``L``,
+    which proves ``Pi(T) > 0`` only where the loop is stable -- so the lean attempt of
+    :func:`_attempt`, which poses none, leaves positivity to the a-posteriori check of every
+    knot at every corner (exact, for the same affinity), and is followed by the full SDP if
+    that check fails. Without the knots after the first, Clarabel crashed on an infeasible
+    regional SDP instead of reporting it infeasible (measured; the regional steps pass every
+    knot)."""
     return [_at(P, s, k) >> margin * np.eye(h.nchi) for P in knots for s, k in _box_corners(h.sys)]
 
 
@@ -519,13 +523,20 @@ def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
 
 def _attempt(h: _Hybrid, solver: str, margin: float, pieces: int, details: dict[str, Any],
              data_cond: float, lean: bool) -> Certificate:
-    """One SDP of :func:`_one`. ``lean``: the positivity of ``Pi`` at the first knot only
-    (the others follow, :func:`_positivity`) and, except for H2, :data:`.lmi.FAST_CLARABEL`
-    -- together about 1.5x faster on the car. The lean SDP has fewer constraints, so a
-    certificate from it is one of the full SDP and an infeasibility proof of it one for the
-    full SDP too; any other outcome is followed by the full attempt (every knot, Clarabel's
-    defaults), whose outcome is reported (``details["lean_attempt"]``: how the lean one
-    ended)."""
+    """One SDP of :func:`_one`. ``lean``: no positivity constraint on ``Pi`` with one clock
+    piece (the default), the first knot's with more (the a-posteriori check of
+    :func:`_bound_of` tests every knot at every corner of the load x tolerance box, which is
+    exact: ``Pi`` is affine there; see :func:`_positivity`) and,
+    except for H2, :data:`.lmi.FAST_CLARABEL`. On the car the positivity blocks were a
+    seventh of the SDP and slowed Clarabel's convergence: without them the bundled PD's
+    H-infinity blocks took 23 / 31 iterations instead of 24 / 29 and 14.1 s of solver time
+    instead of 18.2 s; the sky-hook's 12 / 28 instead of 25 / 32 (12.0 s, was 24.1 s), and the
+    H2 bounds came out tighter (PD 0.334 / 0.540 against 0.352 / 0.574 per block). The lean
+    SDP has fewer constraints, so a certificate from it that passes the check is one of the
+    full SDP and an infeasibility proof of it one for the full SDP too; any other outcome
+    (inaccurate, a crash, a failed check) is followed by the full attempt (every knot,
+    Clarabel's defaults), whose outcome is reported (``details["lean_attempt"]``: how the
+    lean one ended)."""
     sys, kind = h.sys, h.kind
     knots = [tuple(cp.Variable((h.nchi, h.nchi), symmetric=True)
                    for _ in range(2 + sys.n_tol)) for _ in range(pieces + 1)]
@@ -534,7 +545,9 @@ def _attempt(h: _Hybrid, solver: str, margin: float, pieces: int, details: dict[
     sector = cp.Variable(h.npsi, nonneg=True) if h.npsi else None
     cons = [M + margin * np.eye(M.shape[0]) << 0
             for M in _conditions(h, knots, mu, None if sector is None else (sector, sys.K))]
-    cons += _positivity(h, knots[:1] if lean else knots, margin)
+    # lean: none with one clock piece; with more, the first knot's (without it Clarabel
+    # crashed on the two-state tolerance loop of the tests at 2 pieces)
+    cons += _positivity(h, knots if not lean else knots[:1] if pieces > 1 else [], margin)
     if kind == "h2":
         B0 = h.impulse()
         for s, k in _box_corners(sys):

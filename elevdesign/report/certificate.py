@@ -312,16 +312,17 @@ def write_certificate(report: CertifyReport, out_dir: str | os.PathLike[str]) ->
 
 
 def _lean_sentence(r: CertifyReport) -> str:
-    """Which sampled SDPs were answered lean (the first clock knot's positivity, faster
-    solver settings) and which by the full SDP after a lean one that did not end proven."""
+    """Which sampled SDPs were answered lean (no positivity of ``Pi`` posed with one clock
+    piece, the first knot's with more; faster solver settings) and which by the full SDP
+    after a lean one that did not end proven."""
     lean = [k for k, c in r.certificates.items() if c.details.get("lean")]
     full = [k for k, c in r.certificates.items() if "lean_attempt" in c.details]
     out = ""
     if lean:
-        out += (f" Answered by the lean SDP ({', '.join(lean)}): Pi positive at the first "
-                "clock knot only -- the jump and flow conditions then make it positive at "
-                "the others, and the check tests every knot -- and, but for H2, faster solver "
-                "settings.")
+        out += (f" Answered by the lean SDP ({', '.join(lean)}): Pi's positivity not posed "
+                "(with more than one clock piece, at the first knot only) but checked on the "
+                "returned matrices at every knot and corner of the load (and tolerance) box "
+                "(exact: Pi is affine in each) -- and, but for H2, faster solver settings.")
     if full:
         out += (f" The lean SDP did not end proven for {', '.join(full)} (in at least one "
                 "block): the full one (every knot, the solver's defaults) decided.")
