@@ -234,10 +234,10 @@ def test_bundled_saturated_skyhook_certificate_bounds_the_simulator(paper, tmp_p
 
 
 def test_lean_attempt_proves_what_the_full_sdp_proves():
-    # The lean SDP (Pi positive at the first knot only with 2 pieces, Clarabel's fast settings) is a
-    # relaxation of the full one: its bound is at most the full one's up to solver accuracy
-    # and still at least the truth; "certified" means its matrices passed the a-posteriori
-    # check, which tests Pi at every knot (two clock pieces: three knots, two not asked).
+    # The lean SDP (with 2 clock pieces: Pi positive at the first knot only; Clarabel's fast
+    # settings) is a relaxation of the full one: its bound is at most the full one's up to
+    # solver accuracy and still at least the truth; "certified" means its matrices passed the
+    # a-posteriori check, which tests Pi at every knot (three knots, two not asked).
     from elevdesign.certify.sampled import _attempt, _Hybrid
     sys = _two_state((40.0, 60.0))
     h = _Hybrid(sys, "hinf")

@@ -206,8 +206,8 @@ def _regional_block(sys: SampledSystem, level: float | None, u0: float, solver: 
         status, elapsed, point = "", 0.0, None
         # first without the positivity of Pi (left to the check: 151 -> 109 s for the
         # bundled PD's gain search, energy 0.0417 -> 0.0480 mm^2 s); any outcome but a
-        # checked point or a proof of infeasibility: with it (without it Clarabel crashed on
-        # an infeasible step), then with a larger margin
+        # checked point or a proof of infeasibility: with it (with the first knot's only,
+        # Clarabel once crashed on an infeasible step), then with a larger margin
         for factor, positive in ((1.0, False), (1.0, True), (10.0, True)):
             status, t, point = _solve_step(h, mu, u0, pieces, margin * factor, solver, T, G,
                                            positivity=positive)

@@ -531,7 +531,7 @@ def _attempt(h: _Hybrid, solver: str, margin: float, pieces: int, details: dict[
     seventh of the SDP and slowed Clarabel's convergence: without them the bundled PD's
     H-infinity blocks took 23 / 31 iterations instead of 24 / 29 and 14.1 s of solver time
     instead of 18.2 s; the sky-hook's 12 / 28 instead of 25 / 32 (12.0 s, was 24.1 s), and the
-    H2 bounds came out tighter (PD 0.334 / 0.540 against 0.352 / 0.574 per block). The lean
+    H2 bounds came out tighter (PD 0.333 / 0.540 against 0.352 / 0.574 per block). The lean
     SDP has fewer constraints, so a certificate from it that passes the check is one of the
     full SDP and an infeasibility proof of it one for the full SDP too; any other outcome
     (inaccurate, a crash, a failed check) is followed by the full attempt (every knot,
