@@ -545,9 +545,10 @@ def _attempt(h: _Hybrid, solver: str, margin: float, pieces: int, details: dict[
     sector = cp.Variable(h.npsi, nonneg=True) if h.npsi else None
     cons = [M + margin * np.eye(M.shape[0]) << 0
             for M in _conditions(h, knots, mu, None if sector is None else (sector, sys.K))]
-    # lean: none with one clock piece; with more, the first knot's (without it Clarabel
-    # crashed on the two-state tolerance loop of the tests at 2 pieces)
-    cons += _positivity(h, knots if not lean else knots[:1] if pieces > 1 else [], margin)
+    positive = knots
+    if lean:    # none with one clock piece; with more, the first knot's (without it Clarabel
+        positive = knots[:1] if pieces > 1 else []   # crashed on the tests' two-state loop)
+    cons += _positivity(h, positive, margin)
     if kind == "h2":
         B0 = h.impulse()
         for s, k in _box_corners(sys):

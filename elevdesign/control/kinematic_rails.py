@@ -196,7 +196,7 @@ class KinematicRailPreview:
             f[:, has] = fp[:, self._force[has]]
         u = np.hstack([y[:, self._acc], y[:, self._gap], f])
         if state["x"] is None:
-            if not np.any(u[:, :2 * len(self.rail_names)]):
+            if not np.any(u[:, :self._acc.size + self._gap.size]):
                 # nothing has arrived yet (a sensor channel's zeros before its delay): the
                 # filters wait at rest
                 return np.zeros((n_runs, len(self.rail_names)))
