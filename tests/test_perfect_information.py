@@ -98,3 +98,16 @@ def test_the_reference_never_beats_the_comfort_bound_and_beats_the_real_preview(
         mine = cost.evaluate(got, 0, s).total
         assert mine >= bound * (1 - 1e-9)
         assert mine < cost.evaluate(real, 0, s).total
+
+
+def test_the_reference_steps_a_batch_as_one_run_at_a_time(short_ride):
+    # Stepped one run at a time, each run reads its own rails (the state's run index), not the
+    # batch's first: the forces of the vectorised batch to 1e-12 (relative).
+    _problem, act, plant, runs, design = short_ride
+    out = {}
+    for vectorised in (False, True):
+        ref = perfect_information_mpc(design, plant, act, runs)
+        ref.vectorised = vectorised
+        out[vectorised] = simulate_closed_loop([plant], runs, ref, actuator=act,
+                                               sensors=SensorModel()).outputs
+    assert np.abs(out[True] - out[False]).max() <= 1e-12 * np.abs(out[False]).max()

@@ -7,10 +7,18 @@ import numpy as np
 import pytest
 
 from elevdesign import build_plant, load_problem
-from elevdesign.control.factory import actuator_model, pd_controller, sensor_model, with_sensors
+from elevdesign.control.factory import (
+    actuator_model,
+    map_comfort_mpc,
+    pd_controller,
+    sensor_model,
+    with_sensors,
+)
 from elevdesign.control.sensed import SENSED_SIGNALS, EstimatedController, reads_only_sensors
 from elevdesign.model.sensors import SensorModel
 from elevdesign.studies.compare import CONTROLLERS, REFERENCE_CONTROLLERS, _build_controller, _preview_design
+from elevdesign.studies.rail_survey import survey_rail_maps
+from elevdesign.studies.ride_protocol import RideProtocol
 
 from .conftest import PAPER, loop_map_error
 
@@ -52,9 +60,15 @@ def test_no_compared_controller_reads_an_unmeasured_signal(ideal):
             continue
         if key in REFERENCE_CONTROLLERS:     # a reference reads the true state, by design
             continue
-        ctrl = _preview_design(problem, key, "ride_10", model, lambda _m: None)(model) \
-            if key == "mpc_comfort_preview" else \
-            _build_controller(problem, key, model, [model], 1, 0.46, lambda _m: None)
+        if key == "mpc_comfort_preview":
+            ctrl = _preview_design(problem, key, "ride_10", model, lambda _m: None)(model)
+        elif key == "mpc_comfort_map":       # its map from a survey of the car's sensors
+            runs = RideProtocol(duration_s=1.0, realisations=2).excitations(problem, "ride_10")
+            ctrl = map_comfort_mpc(problem, model, "ride_10",
+                                   survey_rail_maps(problem, "ride_10", runs),
+                                   runs[0].time_s.size)
+        else:
+            ctrl = _build_controller(problem, key, model, [model], 1, 0.46, lambda _m: None)
         assert reads_only_sensors(ctrl) or ideal, key
     pd = _build_controller(problem, "pd", model, [model], 1, None, lambda _m: None)
     assert isinstance(pd, EstimatedController) != ideal

@@ -105,6 +105,11 @@ class DisturbanceKalmanFilter:
         #: steady-state covariance of the one-step prediction's error, and of the innovation
         self.prediction_covariance, self.innovation_covariance = P, S
         self._step_maps = self.update_map()               # the step as three products
+        #: the known rails' map (a rail map read at the car's position, :mod:`.rail_map`):
+        #: ``z += rail_prev Mr'`` for the rail held over the last sample; the filter's rail
+        #: states are then what the known rails miss
+        self.known_rail_map = (np.eye(self.A.shape[0]) - self.L @ self.C) @ np.vstack(
+            [d.Bd[:, rail], np.zeros((nw, nw))])
         err = (np.eye(self.A.shape[0]) - self.L @ self.C) @ self.A
         self.error_spectral_radius = float(np.abs(np.linalg.eigvals(err)).max())
 
@@ -118,7 +123,8 @@ class DisturbanceKalmanFilter:
         ia = np.eye(self.A.shape[0]) - self.L @ self.C
         return ia @ self.A, ia @ self.B - self.L @ self.D, self.L
 
-    def update(self, run: int, y: np.ndarray, f_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def update(self, run: int, y: np.ndarray, f_prev: np.ndarray,
+               rail_prev: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Estimate after measuring ``y`` with ``f_prev`` held since the last sample:
         (plant state, rail offsets).
 
@@ -130,13 +136,15 @@ class DisturbanceKalmanFilter:
             Sensor readings of this run, in the order of ``sensors``.
         f_prev : numpy.ndarray
             Force applied over the last sample, N.
+        rail_prev : numpy.ndarray, optional
+            The rails known to have acted over the last sample, m (see :meth:`next_estimate`).
         """
-        z = self.next_estimate(self._z.get(run), y, f_prev)
+        z = self.next_estimate(self._z.get(run), y, f_prev, rail_prev)
         self._z[run] = z
         return z[:self.n_plant], z[self.n_plant:]
 
-    def next_estimate(self, z_prev: np.ndarray | None, y: np.ndarray, f_prev: np.ndarray
-                      ) -> np.ndarray:
+    def next_estimate(self, z_prev: np.ndarray | None, y: np.ndarray, f_prev: np.ndarray,
+                      rail_prev: np.ndarray | None = None) -> np.ndarray:
         """The filter's step without its memory: the estimate after measuring ``y`` with
         ``f_prev`` held since the last estimate ``z_prev`` (None: the first sample, from
         zero); one run (vectors) or many at once (a leading run axis on every argument).
@@ -149,9 +157,16 @@ class DisturbanceKalmanFilter:
             Sensor readings, in the order of ``sensors``.
         f_prev : numpy.ndarray
             Force applied over the last sample, N.
+        rail_prev : numpy.ndarray, optional
+            Rails known to have been held over the last sample (a rail map's, m; the plant's
+            rail inputs in order): a known input of the prediction, so that the filter's rail
+            states carry only what it misses. Default: none known.
         """
         f_prev = np.asarray(f_prev, float)
         if z_prev is None:                 # from zero: the measurement's correction only
             return (y - f_prev @ self.D.T) @ self.L.T
         Mz, Mf, L = self._step_maps        # = z_pred + (y - C z_pred - D f) L' (update_map)
-        return z_prev @ Mz.T + f_prev @ Mf.T + y @ L.T
+        z = z_prev @ Mz.T + f_prev @ Mf.T + y @ L.T
+        if rail_prev is not None:
+            z = z + np.asarray(rail_prev, float) @ self.known_rail_map.T
+        return z

@@ -24,13 +24,14 @@ from .laws import PDCompensationController, SkyhookController, StateFeedbackCont
 from .lqg import LQDesign, ShapedLQGController, lq_design
 from .mpc import MPCController
 from .open_loop import PassiveController
+from .rail_map import MappedRails, RailMap, mapped_rails
 from .rail_preview import RailPreview, rail_walk
 from .sensed import EstimatedController, reads_only_sensors
 
 __all__ = ["actuator_model", "sensor_model", "pd_controller", "skyhook_controller",
            "passive_controller", "active_axes", "control_cost", "mpc_controller",
            "lqr_controller", "lqg_controller", "comfort_cost", "preset_cost", "with_sensors",
-           "sensing_label", "rail_preview", "preview_comfort_mpc"]
+           "sensing_label", "rail_preview", "preview_comfort_mpc", "roller_parameters", "map_comfort_mpc"]
 
 
 def active_axes(problem: Problem) -> tuple[str, ...]:
@@ -244,6 +245,20 @@ def preset_cost(problem: Problem, preset: str | None = None) -> ControlCost:
     return comfort_cost(problem) if preset == "comfort" else control_cost(problem)
 
 
+def roller_parameters(problem: Problem) -> dict[str, RollerParameters]:
+    """Each axis's nominal shoe and roller (the rail estimates' model).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    """
+    sh = problem.shoes
+    return {ax: RollerParameters(getattr(sh, f"ke_{ax}"), getattr(sh, f"ce_{ax}"),
+                                 getattr(sh, f"kr_{ax}"), getattr(sh, f"cr_{ax}"),
+                                 sh.roller_mass_kg) for ax in AXES}
+
+
 def rail_preview(problem: Problem, plant: Plant, scenario: str,
                  actuator: ActuatorModel | None = None
                  ) -> RailPreview | KinematicRailPreview:
@@ -277,10 +292,7 @@ def rail_preview(problem: Problem, plant: Plant, scenario: str,
     act = actuator or actuator_model(problem)
     mpc = problem.control.mpc
     if mpc.preview_source == "kinematic":
-        sh = problem.shoes
-        rollers = {ax: RollerParameters(getattr(sh, f"ke_{ax}"), getattr(sh, f"ce_{ax}"),
-                                        getattr(sh, f"kr_{ax}"), getattr(sh, f"cr_{ax}"),
-                                        sh.roller_mass_kg) for ax in AXES}
+        rollers = roller_parameters(problem)
         rails = [n for n in plant.input_names if signal(n).kind == "rail"]
         return KinematicRailPreview(rails, rollers, delay_s=problem.preview_delay_s(scenario),
                                     rail_time_constant_s=tau, sample_time_s=dt,
@@ -300,7 +312,7 @@ def mpc_controller(problem: Problem, plant: Plant, *, estimator: str | None = No
                    disturbance_model: bool | None = None, preview_delay_s: float | None = None,
                    solver: str | None = None, cost: str | None = None,
                    actuator: ActuatorModel | None = None,
-                   preview: RailPreview | KinematicRailPreview | None = None
+                   preview: RailPreview | KinematicRailPreview | MappedRails | None = None
                    ) -> MPCController:
     """The problem's MPC on prediction model ``plant`` (built with the actuator's forces).
 
@@ -371,6 +383,46 @@ def preview_comfort_mpc(problem: Problem, plant: Plant, scenario: str,
     return mpc_controller(problem, plant, estimator="kalman", disturbance_model=True,
                           cost="comfort", actuator=actuator,
                           preview=rail_preview(problem, plant, scenario, actuator))
+
+
+def map_comfort_mpc(problem: Problem, plant: Plant, scenario: str, maps: Sequence[RailMap],
+                    n_samples: int, actuator: ActuatorModel | None = None) -> MPCController:
+    """The comfort MPC with a rail map on ride ``scenario`` (:mod:`.rail_map`), designed for
+    the car ``plant`` (the weighed load), for a batch of runs each on the hoistway of one map.
+
+    The problem's Kalman filter for the feedback, fed the map's rail now as a known input;
+    every shoe's map over the next ``[control.rail_map] preview_s`` as the rails ahead (read
+    at the car's position with ``position_error_m``); past them the rails decay as the ride's
+    walk (:func:`~.rail_preview.rail_walk`).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study (a validated problem file).
+    plant : Plant
+        The car at the load of the runs, with the actuator's force inputs.
+    scenario : str
+        A ride scenario of the file (its speed).
+    maps : sequence of RailMap
+        One per run, in the simulator's order
+        (:func:`~elevdesign.studies.rail_survey.survey_rail_maps`).
+    n_samples : int
+        Controller samples of each run.
+    actuator : ActuatorModel, optional
+        Default: the problem's ``[actuator]``.
+    """
+    sc = problem.scenarios.get(scenario)
+    if not isinstance(sc, RideScenario):
+        raise ModelError(f"rail map of scenario {scenario!r}: only a ride runs along rails")
+    spec = problem.control.rail_map
+    dt = problem.actuator.sample_time_s
+    rails = [n for n in plant.input_names if signal(n).kind == "rail"]
+    mapped = MappedRails(rails, mapped_rails(maps, rails, dt, sc.speed_m_s, n_samples,
+                                             spec.position_error_m),
+                         span=max(2, int(round(spec.preview_s / dt))),
+                         decay=float(np.exp(-dt / rail_walk(sc, dt)[1])))
+    return mpc_controller(problem, plant, estimator="kalman", disturbance_model=True,
+                          cost="comfort", actuator=actuator, preview=mapped)
 
 
 def lqr_controller(problem: Problem, plant: Plant) -> StateFeedbackController:

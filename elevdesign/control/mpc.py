@@ -49,6 +49,7 @@ from ..solver_stats import SolverStats
 from .comfort import weighted_model
 from .kinematic_rails import KinematicRailPreview
 from .mpc_sparse import SparseMPCQP
+from .rail_map import MappedRails
 from .rail_preview import RailPreview, top_rail_sources
 from .riccati import solve_dare
 
@@ -113,7 +114,7 @@ class MPCController:
         rail met this long ago (``(a + b) / v`` on a run at speed ``v``): their rail over the
         horizon is their own estimate now plus the change the top shoes' estimate went through
         over the matching stretch (preview). None: hold every estimate.
-    rail_preview : RailPreview or KinematicRailPreview, optional
+    rail_preview : RailPreview, KinematicRailPreview or MappedRails, optional
         With an estimator: the rail every shoe is expected to meet over the next ``L + 1``
         samples (``rail_names``, ``span``, ``decay``, ``start()``, ``rails_ahead()``): from a
         persistent-rail filter and a fixed-lag smoother of the top shoes' rail
@@ -123,7 +124,12 @@ class MPCController:
         past its last row, enter as the exact linear term ``2 s_N' x_N`` of the infinite-horizon
         cost to go (``s_N = sum_j (A - B K)'^(j+1) P B_w w(N + j)``), so that with no constraint
         active the first move *is* the infinite-horizon LQ preview law (Tomizuka), whatever
-        the horizon (tested). Needs the prediction step equal to the sample time.
+        the horizon (tested). Needs the prediction step equal to the sample time. A preview
+        with ``known_rails = True`` (a rail map, :class:`~elevdesign.control.rail_map.
+        MappedRails`) also hands its row 0 to ``estimator`` at the next step, as the rail
+        held over that sample (a known input of the filter's prediction). Stepping one run at
+        a time, the MPC keeps a preview state per run with its index as ``state["run"]`` (a
+        preview holding every run's rails, a map or the truth, reads that run's).
     vectorised : bool
         Step every run of a batch at once where the plan is unconstrained (default True; no
         force-rate limit, dense solver): the same forces as one run at a time (tested to
@@ -140,7 +146,7 @@ class MPCController:
     estimator: object | None = None
     use_disturbance: bool = True
     preview_delay_s: float | None = None
-    rail_preview: RailPreview | KinematicRailPreview | None = None
+    rail_preview: RailPreview | KinematicRailPreview | MappedRails | None = None
     vectorised: bool = True
     solve_times_s: list[float] = field(default_factory=list, init=False, repr=False)
     failures: int = field(default=0, init=False)
@@ -644,13 +650,17 @@ class MPCController:
         if self.estimator is None:
             x_plant = m
         else:
-            z = self.estimator.next_estimate(b["z"], m, b["applied"])
+            known = b.get("rail_prev")             # a rail map's rails (known_rails)
+            z = self.estimator.next_estimate(b["z"], m, b["applied"]) if known is None \
+                else self.estimator.next_estimate(b["z"], m, b["applied"], known)
             b["z"] = z
             x_plant, w = z[:, :self.estimator.n_plant], z[:, self.estimator.n_plant:]
             if self.rail_preview is not None:
                 if "preview" not in b:
                     b["preview"] = self.rail_preview.start()
                 rails = self.rail_preview.rails_ahead(b["preview"], m, b["applied"])
+                if getattr(self.rail_preview, "known_rails", False):
+                    b["rail_prev"] = rails[:, 0].copy()
             elif self.use_disturbance:
                 rails = w if self._preview_map is None else self._preview_batch(b, w)
         x0 = np.hstack([x_plant, b["xw"]])
@@ -706,10 +716,19 @@ class MPCController:
         if self.estimator is None:
             return measurement, None
         f_prev = self._applied.get(run, np.zeros(self._nu))
-        x, w = self.estimator.update(run, measurement, f_prev)
         if self.rail_preview is not None:
-            state = self._rail_history.setdefault(run, self.rail_preview.start())
-            return x, self.rail_preview.rails_ahead(state, measurement[None], f_prev[None])[0]
+            state = self._rail_history.get(run)
+            if state is None:      # one run at a time: a preview that holds every run's
+                state = self._rail_history[run] = self.rail_preview.start()
+                state["run"] = run                 # rails (a map) reads this run's
+            known = state.get("rail_prev")         # a rail map's rails (known_rails)
+            x, w = self.estimator.update(run, measurement, f_prev) if known is None else \
+                self.estimator.update(run, measurement, f_prev, known)
+            rails = self.rail_preview.rails_ahead(state, measurement[None], f_prev[None])[0]
+            if getattr(self.rail_preview, "known_rails", False):
+                state["rail_prev"] = rails[0].copy()
+            return x, rails
+        x, w = self.estimator.update(run, measurement, f_prev)
         if not self.use_disturbance:
             return x, None
         if self._preview_map is None:

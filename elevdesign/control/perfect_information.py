@@ -132,14 +132,18 @@ class KnownRails:
                     ) -> np.ndarray:
         """The rails every shoe is known to meet at samples ``0 .. L`` from now,
         (n_runs, L + 1, n_rails), m: the true rail now at every shoe decaying as the walk,
-        the bottom shoes' true rail for ``j < L`` and the top shoes' now at ``j = L``."""
+        the bottom shoes' true rail for ``j < L`` and the top shoes' now at ``j = L`` (of runs
+        ``0 ..`` of the batch, or from run ``state["run"]`` when the MPC steps one run at a
+        time)."""
         n_runs = np.atleast_2d(y).shape[0]
-        if n_runs > self.rails_m.shape[0]:
-            raise ModelError(f"perfect-information preview: {n_runs} runs, rails of "
+        if state.get("run", 0) + n_runs > self.rails_m.shape[0]:
+            raise ModelError(f"perfect-information preview: {n_runs} runs from run "
+                             f"{state.get('run', 0)}, rails of "
                              f"{self.rails_m.shape[0]} given")
         k = state["count"]
         state["count"] = k + 1
-        true = self._padded[:n_runs, k:k + self.lag + 1]
+        first = state.get("run", 0)      # stepped one run at a time: that run's rails
+        true = self._padded[first:first + n_runs, k:k + self.lag + 1]
         return rows_ahead(true[:, 0], true[:, :self.lag, self._bottom], self.source,
                           self.decay)
 

@@ -14,14 +14,16 @@ from dataclasses import dataclass
 
 from ..errors import ModelError
 
-__all__ = ["Signal", "signal", "SIGNALS", "SHOES", "AXES", "BELOW", "SHOE_KINDS", "BODY_LOAD_SIGNALS",
-           "at_shoe", "shoe_signal", "body_signal", "coordinate", "velocity_state",
+__all__ = ["Signal", "signal", "SIGNALS", "SHOES", "AXES", "BELOW", "RAIL_SIDE", "SHOE_KINDS",
+           "BODY_LOAD_SIGNALS", "at_shoe", "shoe_signal", "body_signal", "coordinate", "velocity_state",
            "COORDINATE_SIGNALS"]
 
 SHOES: tuple[int, ...] = (1, 2, 3, 4)
 AXES: tuple[str, ...] = ("x", "y")
 #: the bottom shoe on the same rail below each top shoe
 BELOW: dict[int, int] = {1: 2, 3: 4}
+#: the guide rail each shoe runs on (shoes 1 and 2 on the left one, 3 and 4 on the right)
+RAIL_SIDE: dict[int, str] = {1: "left", 2: "left", 3: "right", 4: "right"}
 
 #: readable unit of each unit code
 UNIT_TEXT: dict[str, str] = {"m": "m", "m_s": "m/s", "m_s2": "m/s^2", "rad": "rad",

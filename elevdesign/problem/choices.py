@@ -48,6 +48,7 @@ COMPARED_CONTROLLERS: dict[str, str] = {
     "lqg_comfort": "comfort LQG (Wd-weighted, Kalman filter), saturated",
     "mpc_comfort": "comfort MPC (Wd-weighted, Kalman filter + rail estimate)",
     "mpc_comfort_preview": "comfort MPC + rail preview (kinematic rail estimate; weighed load)",
+    "mpc_comfort_map": "comfort MPC + rail map (surveyed on an earlier run; weighed load)",
     "perfect_information": "reference: preview MPC on perfect information (not a car)",
     "clairvoyant": "clairvoyant bound",
     "clairvoyant_comfort": "comfort bound (clairvoyant, comfort cost)",
@@ -58,8 +59,11 @@ COMPARED_CONTROLLERS: dict[str, str] = {
 #: estimate rides every ke/ce +/-25 % corner of the bundled rides; the filter source needs a
 #: washout tuned by simulation): a research controller (docs/ACTIVE_SHOE.md, "Rail preview")
 #: and the perfect-information reference of that MPC (rides only; what no causal controller
-#: with the car's information can beat by much: :mod:`elevdesign.control.perfect_information`)
-OPT_IN_CONTROLLERS: tuple[str, ...] = ("mpc_comfort_preview", "perfect_information")
+#: with the car's information can beat by much: :mod:`elevdesign.control.perfect_information`),
+#: and the comfort MPC with a rail map, which needs a survey run of the hoistway
+#: (:mod:`elevdesign.control.rail_map`; rides only, about 40 s per load and ride)
+OPT_IN_CONTROLLERS: tuple[str, ...] = ("mpc_comfort_preview", "perfect_information",
+                                       "mpc_comfort_map")
 #: actuator placements of ``elevdesign placement``: name -> active shoes (1, 3 top; 2, 4
 #: bottom; 1, 2 left; 3, 4 right)
 PLACEMENTS: dict[str, tuple[int, ...]] = {

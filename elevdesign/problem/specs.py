@@ -32,7 +32,7 @@ __all__ = [
     "CarSpec", "ShoeOverride", "ShoeSpec", "LoadSpec", "SimulationSpec", "PulseScenario",
     "StepScenario", "RideScenario", "CounterweightPassScenario", "Scenario", "Problem",
     "SCENARIO_KINDS", "MPCSpec",
-    "CompareSpec", "RideEvaluationSpec", "MonteCarloSpec", "SuspensionSpec", "resolve_load",
+    "CompareSpec", "RideEvaluationSpec", "RailMapSpec", "MonteCarloSpec", "SuspensionSpec", "resolve_load",
     "OVERLOAD_FACTOR", "EccentricLoadCase",
     "SillLoadCase", "RailOffsetCase", "SteadyForceCase", "StaticCase", "STATIC_KINDS",
 ]
@@ -507,12 +507,45 @@ class MPCSpec:
 
 
 @dataclass(frozen=True)
+class RailMapSpec:
+    """Comfort MPC with a rail map (compare's opt-in ``mpc_comfort_map``,
+    :mod:`elevdesign.control.rail_map`): a survey run maps the rails, every ride reads the
+    map at the car's position."""
+
+    preview_s: float = spec("s", low=0.01, high=5.0, default=1.2,
+                            doc="how far ahead the MPC reads the map (its rail preview; the "
+                                "per-step cost grows with it): on the bundled ride_18 at 0 kg "
+                                "the surveyed map read 0.6 / 1.2 / 2.0 s ahead rides 1.23 / "
+                                "1.07 / 1.03x the comfort bound's A95 in x")
+    survey_load_fraction: float = spec(low=0, high=1, default=0.0,
+                                       doc="load of the survey run, as a fraction of the "
+                                           "envelope (0: load.min_kg, a commissioning run "
+                                           "with the car empty); motors off")
+    position_error_m: float = spec("m", low=-1.0, high=1.0, default=0.005,
+                                   doc="constant error of the car's position reading between "
+                                       "the survey and the ride (the map is read at v t + "
+                                       "this); an assumption: absolute hoistway position "
+                                       "systems read to about a millimetre")
+    highpass_hz: float = spec("Hz", low=0, low_open=True, high=10, default=0.1,
+                              doc="the reconstruction's high-pass corner (third order, applied "
+                                  "forwards and backwards: the double integration's drift and "
+                                  "the accelerometers' bias); the map keeps no rail below it")
+    lowpass_hz: float = spec("Hz", low=0, low_open=True, high=200, default=20.0,
+                             doc="the reconstruction's low-pass corner (second-order "
+                                 "Butterworth, forwards and backwards: the sensor noise)")
+    survey_seed: int = spec(low=0, high=2**32 - 1, default=1,
+                            doc="seed of the survey run's sensor noise and bias (must differ "
+                                "from sensors.seed: the survey is another trip)")
+
+
+@dataclass(frozen=True)
 class ControlSpec:
     """Controller settings."""
 
     pd: PDSpec = PDSpec()
     skyhook: SkyhookSpec = SkyhookSpec()
     mpc: MPCSpec = MPCSpec()
+    rail_map: RailMapSpec = RailMapSpec()
 
 
 @dataclass(frozen=True)

@@ -177,7 +177,7 @@ def render_comparison(cmp: Comparison) -> str:
     for c in cmp.corner_robustness:
         lines += [f"### {cmp.labels.get(c.controller, c.controller)}: robustness by "
                   "simulation", "",
-                  f"No finite linear form here, so the controller, designed for the nominal "
+                  f"Simulated ({c.reason}): the controller, designed for the nominal "
                   f"car, rides the car with every ke and ce {100 * c.tolerance:+g} % / "
                   f"{-100 * c.tolerance:+g} % (one {c.duration_s:g} s realisation of "
                   f"{c.scenario}, seed {c.seed}, per load and corner); the passive car at the "
@@ -215,6 +215,14 @@ def render_comparison(cmp: Comparison) -> str:
                                              comfort_rides, f) for f in
                                  ("comfort_cost", "a95_pp_floor_acc_x_mg",
                                   "a95_pp_floor_acc_y_mg")) + ".")
+    map_rides = [s for s in cmp.rides if ("mpc_comfort_map", s) in cmp.ride_results]
+    if map_rides:
+        lines.append(f"- A rail map for the comfort MPC (surveyed on an earlier run with the "
+                     f"motors off; rides {', '.join(map_rides)}; the comfort cost, and the mean "
+                     "A95 x and y): "
+                     + "; ".join(_mean_ratio(cmp, "mpc_comfort_map", "mpc_comfort", map_rides, f)
+                                 for f in ("comfort_cost", "a95_pp_floor_acc_x_mg",
+                                           "a95_pp_floor_acc_y_mg")) + ".")
     ideal_rides = [s for s in cmp.rides if ("perfect_information", s) in cmp.ride_results]
     for key in ("mpc_comfort", "mpc_comfort_preview"):
         there = [s for s in ideal_rides if (key, s) in cmp.ride_results]
@@ -331,7 +339,8 @@ def write_comparison(cmp: Comparison, out_dir: str | os.PathLike[str]) -> list[P
         if s in cmp.rides:
             plot_floor_acceleration(
                 _traces(cmp, s, load, ("passive", "pd", "mpc_comfort", "lqg_comfort",
-                                       "mpc_comfort_preview", "clairvoyant_comfort")),
+                                       "mpc_comfort_preview", "mpc_comfort_map",
+                                       "clairvoyant_comfort")),
                 out / f"floor_acc_{s}.png", title=f"{s} at {load:g} kg (first realisation)")
             paths.append(out / f"floor_acc_{s}.png")
     write_text_atomic(out / "REPORT.md", render_comparison(cmp))

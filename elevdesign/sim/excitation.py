@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import ModelError, ProblemError
 from ..model.car_model import BODY_INPUTS, RAIL_INPUTS
+from ..model.signals import BELOW, RAIL_SIDE, SHOES
 from ..problem.loader import check_design_scenarios
 from ..problem.specs import (
     STATIC_KINDS,
@@ -223,9 +224,10 @@ def ride(time_s: np.ndarray, scenario: RideScenario, shoe_spacing_m: float,
     s_bottom = s_top - shoe_spacing_m
     rail = np.zeros((time_s.size, len(RAIL_INPUTS)))
     for ax in ("x", "y"):
-        for shoe, side, s in ((1, "left", s_top), (2, "left", s_bottom),
-                              (3, "right", s_top), (4, "right", s_bottom)):
-            profiles[f"{side}_{ax}"](s, out=rail[:, RAIL_INPUTS.index(f"rail_{ax}{shoe}_m")])
+        for shoe in SHOES:
+            s = s_top if shoe in BELOW else s_bottom
+            profiles[f"{RAIL_SIDE[shoe]}_{ax}"](s, out=rail[:, RAIL_INPUTS.index(
+                f"rail_{ax}{shoe}_m")])
     return Excitation(name=name, time_s=time_s, rail_m=rail, start_at_equilibrium=True)
 
 

@@ -34,6 +34,7 @@ from ..control.factory import (
     control_cost,
     lqg_controller,
     lqr_controller,
+    map_comfort_mpc,
     mpc_controller,
     passive_controller,
     pd_controller,
@@ -58,7 +59,8 @@ from ..process_pool import worker_pool
 from ..sim.closed_loop import simulate_closed_loop
 from ..sim.excitation import excitation_for
 from ..sim.results import SimulationResult, stack_results
-from .corner_rides import CornerRobustness, corner_ride_robustness
+from .corner_rides import CornerRobustness, corner_ride, corner_ride_robustness
+from .rail_survey import corner_rail_maps, survey_rail_maps
 from .ride_protocol import RideProtocol, RideStatistics, ride_statistics, run_rides
 from .robustness import LoopRobustness, loop_robustness
 
@@ -73,6 +75,8 @@ MAIN_MPC = "mpc_kf"
 PREVIEW_CONTROLLERS = ("mpc_kf_preview", "mpc_comfort_preview")
 #: references, not controllers: rides only, ideal sensors, no robustness analysis
 REFERENCE_CONTROLLERS = ("perfect_information",)
+#: controllers that read a rail map surveyed on an earlier run (rides only)
+MAP_CONTROLLERS = ("mpc_comfort_map",)
 
 
 @dataclass(frozen=True)
@@ -440,6 +444,17 @@ def _preview_design(problem: Problem, key: str, ride: str, model: Plant,
     return lambda _plant: _build_controller(problem, key, model, [model], 1, delay, say)
 
 
+def _map_corner_design(problem: Problem, ride: str, tolerance: float, duration_s: float
+                       ) -> Callable[[Plant], Any]:
+    """The map MPC for the corner rides: each corner's car surveys the corner ride's hoistway
+    (:func:`~.rail_survey.corner_rail_maps`), and the MPC designed for the nominal car reads
+    the map of the car it drives."""
+    excitation, _seed = corner_ride(problem, ride, duration_s)
+    maps = corner_rail_maps(problem, ride, excitation, tolerance)
+    samples = int(round(excitation.time_s[-1] / problem.actuator.sample_time_s)) + 1
+    return lambda plant: map_comfort_mpc(problem, plant, ride, maps, samples)
+
+
 def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float] | None]:
     """One controller over the ride protocol (every load x realisation): in a worker.
     ``args``: problem, controller key, ride, protocol, loads, and the robust LMI gain already
@@ -468,6 +483,14 @@ def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float]
         def controller(plant: Plant) -> Any:
             made.append(perfect_information_mpc(preview_comfort_mpc(problem, plant, ride),
                                                 plant, act, runs))
+            return made[-1]
+    elif key == "mpc_comfort_map":       # a survey run per hoistway, designed at each load
+        runs = protocol.excitations(problem, ride)
+        maps = survey_rail_maps(problem, ride, runs)
+        samples = int(round(runs[0].time_s[-1] / problem.actuator.sample_time_s)) + 1
+
+        def controller(plant: Plant) -> Any:
+            made.append(map_comfort_mpc(problem, plant, ride, maps, samples))
             return made[-1]
     elif key in PREVIEW_CONTROLLERS:
         controller = _preview_design(problem, key, ride, model, lambda _m: None)(model)
@@ -564,7 +587,7 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
             ride_async = [pool.apply_async(_ride_job, (a,)) for a in ride_args]
         # the short runs here, while the workers solve and ride
         for key in keys if short else ():
-            if key in PREVIEW_CONTROLLERS + REFERENCE_CONTROLLERS:
+            if key in PREVIEW_CONTROLLERS + REFERENCE_CONTROLLERS + MAP_CONTROLLERS:
                 continue                  # preview only means something on a run along rails
             say(f"{CONTROLLERS[key]}: {len(plants) * len(excitations)} short runs")
             ctrl = _build_controller(problem, key, model, plants, len(excitations), None, say,
@@ -581,6 +604,13 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
             problem, key, _preview_design(problem, key, rides[0], model, say), rides[0], loads,
             tolerance=tol, duration_s=min(10.0, protocol.duration_s), progress=say)
             for key in keys if key in PREVIEW_CONTROLLERS and rides and tol > 0]
+        corner_s = min(10.0, protocol.duration_s)
+        corners += [corner_ride_robustness(
+            problem, key, _map_corner_design(problem, rides[0], tol, corner_s), rides[0],
+            loads, tolerance=tol, duration_s=corner_s, progress=say,
+            reason="the map each mis-built car surveys itself, reconstructed with the nominal "
+                   "shoes; the loop's stability is the linear table's")
+            for key in keys if key in MAP_CONTROLLERS and rides and tol > 0]
         if pool is not None:
             solved, rode = _gather(bound_async, ride_async, say)
         else:
@@ -593,8 +623,13 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
         f"loads x ke/ce +/-{100 * problem.compare.robustness_tolerance:g} % corners")
     for key in keys:
         if key not in built and key not in ("robust_lmi",) + PREVIEW_CONTROLLERS \
-                + REFERENCE_CONTROLLERS:
+                + REFERENCE_CONTROLLERS + MAP_CONTROLLERS:
             built[key] = _build_controller(problem, key, model, plants, 1, None, say)
+    for key in (k for k in MAP_CONTROLLERS if k in keys):
+        # the map is an exogenous input: the loop is the filter and the LQ gain, as in the
+        # comfort MPC that uses no rail estimate (the same unconstrained move, rails zero)
+        built[key] = with_sensors(problem, mpc_controller(
+            problem, model, estimator="kalman", disturbance_model=False, cost="comfort"), model)
     built["robust_lmi"] = "a gain per car of the comparison, in body-fixed coordinates " \
                           "(elevdesign certify --controller robust certifies it)"
     simulated = {c.controller: c for c in corners}
@@ -810,7 +845,7 @@ def acceptance_checks(cmp: Comparison, problem: Problem) -> list[ComparisonCheck
         checks.append(ComparisonCheck(
             statement=f"{cmp.labels.get(c.controller, c.controller)}: no worse than passive "
                       f"(A95 x and y) and within the stroke limit at every load x ke/ce "
-                      f"+/-{100 * c.tolerance:g} % corner (simulated: no linear form)",
+                      f"+/-{100 * c.tolerance:g} % corner (simulated: {c.reason})",
             passed=c.passed, detail=c.summary()))
     return checks
 
@@ -868,6 +903,29 @@ def _comfort_checks(cmp: Comparison) -> list[ComparisonCheck]:
                     detail=f"x {to_bound['x']:.3f}x, y {to_bound['y']:.3f}x (A95 "
                            f"{prev.a95_pp_floor_acc_x_mg:.2f} / "
                            f"{prev.a95_pp_floor_acc_y_mg:.2f} mg)"))
+    if "mpc_comfort_map" in have:         # the top shoes' future from a survey run
+        for ride in (r for r in cmp.rides if ("mpc_comfort_map", r) in cmp.ride_results):
+            for load in cmp.loads_kg:
+                mapped = cmp.row("mpc_comfort_map", ride, load)
+                bound = cmp.row("clairvoyant_comfort", ride, load)
+                to_bound = _a95_ratio(mapped, bound)
+                where = f"{ride} at {load:g} kg ({mapped.realisations} x " \
+                        f"{mapped.run_length_s:g} s)"
+                detail = (f"x {to_bound['x']:.3f}x, y {to_bound['y']:.3f}x (A95 "
+                          f"{mapped.a95_pp_floor_acc_x_mg:.2f} / "
+                          f"{mapped.a95_pp_floor_acc_y_mg:.2f} mg)")
+                checks.append(ComparisonCheck(
+                    statement=f"{where}: comfort MPC with a rail map (surveyed on an earlier "
+                              "run) within 1.5x of the comfort bound's mean A95 (x and y)",
+                    passed=bool(max(to_bound.values()) <= 1.5), detail=detail))
+                if "passive" in have:
+                    cut = {ax: 1 - r for ax, r in
+                           _a95_ratio(mapped, cmp.row("passive", ride, load)).items()}
+                    checks.append(ComparisonCheck(
+                        statement=f"{where}: comfort MPC with a rail map no worse than "
+                                  "passive (mean A95, x and y)",
+                        passed=bool(min(cut.values()) >= 0),
+                        detail=f"x {-100 * cut['x']:+.1f} %, y {-100 * cut['y']:+.1f} %"))
     if "perfect_information" in have:    # is the 1.5x reachable with a car's information?
         for ride in (r for r in cmp.rides if ("perfect_information", r) in cmp.ride_results):
             for load in cmp.loads_kg:

@@ -29,7 +29,7 @@ from ..sim.closed_loop import simulate_closed_loop
 from .ride_protocol import RIDE_OUTPUTS, RideProtocol, ride_statistics
 from .robustness import TOLERANCE_CORNERS, corner_label, corner_parameters
 
-__all__ = ["CornerRide", "CornerRobustness", "corner_ride_robustness"]
+__all__ = ["CornerRide", "CornerRobustness", "corner_ride_robustness", "corner_ride"]
 
 
 @dataclass(frozen=True)
@@ -65,6 +65,8 @@ class CornerRobustness:
     seed: int
     stroke_limit_m: float
     rides: tuple[CornerRide, ...]
+    #: why the corners are simulated (the reports say it)
+    reason: str = "no linear form"
 
     @property
     def worst(self) -> CornerRide:
@@ -94,16 +96,36 @@ class CornerRobustness:
         return {"controller": self.controller, "scenario": self.scenario,
                 "tolerance": self.tolerance, "duration_s": self.duration_s, "seed": self.seed,
                 "stroke_limit_m": self.stroke_limit_m, "passed": self.passed,
-                "summary": self.summary(),
+                "reason": self.reason, "summary": self.summary(),
                 "rides": [dataclasses.asdict(r) | {"ratio_to_passive": r.ratio_to_passive}
                           for r in self.rides]}
+
+
+def corner_ride(problem: Problem, scenario: str, duration_s: float) -> tuple[Any, int]:
+    """The ride every corner rides (:func:`corner_ride_robustness`): the ride protocol's first
+    realisation, ``duration_s`` long; (excitation, its seed).
+
+    Parameters
+    ----------
+    problem : Problem
+        The study.
+    scenario : str
+        A ride scenario of the file.
+    duration_s : float
+        Length of the ride, s.
+    """
+    protocol = dataclasses.replace(RideProtocol.of(problem), duration_s=float(duration_s),
+                                   realisations=1)
+    (ride,) = protocol.excitations(problem, scenario)
+    return ride, int(protocol.seeds(problem, scenario)[0])
 
 
 def corner_ride_robustness(problem: Problem, controller: str,
                            design: Callable[[Plant], Any], scenario: str,
                            loads_kg: Sequence[float], *, tolerance: float,
                            duration_s: float = 10.0,
-                           progress: Callable[[str], None] | None = None) -> CornerRobustness:
+                           progress: Callable[[str], None] | None = None,
+                           reason: str = "no linear form") -> CornerRobustness:
     """``design(nominal car)`` riding ``scenario`` on the car at every tolerance corner.
 
     The corners of a load are the runs of one batch (one controller, its state per run).
@@ -116,7 +138,9 @@ def corner_ride_robustness(problem: Problem, controller: str,
         The controller's name in the record.
     design : callable
         The controller for a car (with the actuator's force inputs): called once per load
-        with the nominal car; that controller rides the load's corners as one batch.
+        with the nominal car; that controller rides the load's corners as one batch (its
+        runs in the order of :data:`~.robustness.TOLERANCE_CORNERS`, on
+        :func:`corner_ride`).
     scenario : str
         A ride scenario of the file.
     loads_kg : sequence of float
@@ -127,14 +151,13 @@ def corner_ride_robustness(problem: Problem, controller: str,
         Length of each ride, s (one realisation: the ride protocol's first seed).
     progress : callable, optional
         Called with a line per load.
+    reason : str
+        Why the corners are simulated (kept in the record for the reports).
     """
     if not 0 < tolerance < 1:
         raise ModelError(f"corner_ride_robustness: tolerance {tolerance!r} (0 < t < 1)")
     act = actuator_model(problem)
-    full = RideProtocol.of(problem)
-    protocol = dataclasses.replace(full, duration_s=float(duration_s), realisations=1)
-    seed = protocol.seeds(problem, scenario)[0]
-    (ride,) = protocol.excitations(problem, scenario)
+    ride, seed = corner_ride(problem, scenario, duration_s)
     sensors = sensor_model(problem)
     labels = [corner_label(ke, ce, tolerance) for ke, ce in TOLERANCE_CORNERS]
     rides = []
@@ -160,4 +183,4 @@ def corner_ride_robustness(problem: Problem, controller: str,
                                  f"{label}: non-finite ride statistics {values}")
             rides.append(CornerRide(load, label, *map(float, values)))
     return CornerRobustness(controller, scenario, float(tolerance), float(duration_s), int(seed),
-                            float(problem.actuator.stroke_limit_m), tuple(rides))
+                            float(problem.actuator.stroke_limit_m), tuple(rides), reason)
