@@ -291,3 +291,25 @@ def test_the_map_mpc_steps_a_batch_as_one_run_at_a_time(setting):
                                                sensors=sensor_model(problem)).outputs
         assert mpc.unconstrained_steps < len(short) * 1500
     assert np.abs(out[True] - out[False]).max() <= 1e-12 * np.abs(out[False]).max()
+
+
+def test_a_design_per_load_is_analysed_at_its_own_loads_corners():
+    # loop_robustness with a function of the car: each load's loop is the design for that
+    # load's nominal car. A PD whose spring compensation is sized for the car it is given is
+    # the same at every load (its gains do not depend on the load), so the table equals the
+    # single design's; the map MPC's feedback designed per load is stable everywhere.
+    from elevdesign.control.factory import pd_controller, with_sensors
+    from elevdesign.studies.compare import _map_feedback
+    from elevdesign.studies.robustness import loop_robustness
+
+    problem = load_problem(PAPER)
+    model = build_plant(problem, 0.0, actuators=actuator_model(problem).locations)
+    pd = with_sensors(problem, pd_controller(problem), model)
+    once, per_load, mapped = loop_robustness(
+        problem, {"once": pd, "per_load": lambda _car: pd, "map": _map_feedback(problem)},
+        loads=3, tolerance=0.25)
+    assert once.cases == per_load.cases == 15
+    assert per_load.stable_cases == once.stable_cases
+    assert per_load.worst_spectral_radius == once.worst_spectral_radius
+    assert per_load.min_damping_ratio == once.min_damping_ratio
+    assert mapped.cases == 15 and mapped.stable_cases == 15

@@ -154,7 +154,9 @@ def render_comparison(cmp: Comparison) -> str:
         lines += [f"![ride A95 {r}](ride_a95_{r}.png)" for r in cmp.rides] + [""]
     if cmp.robustness:
         lines += ["## Robustness of the sampled loop", "",
-                  "Every controller as built (nominal load), its linear form (no limit "
+                  "Every controller as built (nominal load; a controller designed at the "
+                  "weighed load, the comfort MPC with a rail map, as designed for each load of "
+                  "the grid, its map an exogenous input), its linear form (no limit "
                   "binding; `elevdesign.control.linear_map`, checked against the simulator to "
                   "1e-12) closing the 1 kHz loop (hold, motor lag, the sensors' delay) with "
                   "the car at every load of the table's grid and every ke/ce tolerance corner "

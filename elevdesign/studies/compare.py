@@ -444,6 +444,13 @@ def _preview_design(problem: Problem, key: str, ride: str, model: Plant,
     return lambda _plant: _build_controller(problem, key, model, [model], 1, delay, say)
 
 
+def _map_feedback(problem: Problem) -> Callable[[Plant], Any]:
+    """The map MPC's loop for a car (the map an exogenous input): the comfort MPC that uses no
+    rail estimate, designed for that car, on the problem's sensors."""
+    return lambda plant: with_sensors(problem, mpc_controller(
+        problem, plant, estimator="kalman", disturbance_model=False, cost="comfort"), plant)
+
+
 def _map_corner_design(problem: Problem, ride: str, tolerance: float, duration_s: float
                        ) -> Callable[[Plant], Any]:
     """The map MPC for the corner rides: each corner's car surveys the corner ride's hoistway
@@ -627,9 +634,9 @@ def run_comparison(problem: Problem, controllers: Sequence[str] | None = None,
             built[key] = _build_controller(problem, key, model, plants, 1, None, say)
     for key in (k for k in MAP_CONTROLLERS if k in keys):
         # the map is an exogenous input: the loop is the filter and the LQ gain, as in the
-        # comfort MPC that uses no rail estimate (the same unconstrained move, rails zero)
-        built[key] = with_sensors(problem, mpc_controller(
-            problem, model, estimator="kalman", disturbance_model=False, cost="comfort"), model)
+        # comfort MPC that uses no rail estimate (the same unconstrained move, rails zero),
+        # designed at each (weighed) load as the map MPC's rides are
+        built[key] = _map_feedback(problem)
     built["robust_lmi"] = "a gain per car of the comparison, in body-fixed coordinates " \
                           "(elevdesign certify --controller robust certifies it)"
     simulated = {c.controller: c for c in corners}

@@ -117,9 +117,11 @@ def loop_robustness(problem: Problem, controllers: Mapping[str, object], *, load
     ----------
     problem : Problem
         The study (the car, its actuator, the sensors' delay).
-    controllers : mapping of str to Controller, str or None
-        Built once (at the nominal load); any without a linear form gets a row with a note
-        (a string: the reason it is not analysed; None: not built).
+    controllers : mapping of str to Controller, callable, str or None
+        Built once (at the nominal load), or a function of the car returning the controller
+        designed for it (a controller designed at the weighed load: called with each load's
+        nominal car, its loop checked at that load's corners); any without a linear form gets
+        a row with a note (a string: the reason it is not analysed; None: not built).
     loads : int
         Loads from ``load.min_kg`` to ``load.rated_kg`` (>= 2).
     tolerance : float
@@ -149,15 +151,20 @@ def loop_robustness(problem: Problem, controllers: Mapping[str, object], *, load
             rows.append(LoopRobustness(key, 0, 0, float("nan"), "", float("nan"),
                                        float("nan"), "", f"not analysed: {ctrl or 'not built'}"))
             continue
-        try:
-            lin = linear_controller(ctrl)
+        n_corners = len(TOLERANCE_CORNERS)
+        per_load = callable(ctrl) and not hasattr(ctrl, "step")
+        try:                        # per load: the design for its nominal car (corner 0)
+            lins = [linear_controller(ctrl(plants[g * n_corners]) if per_load else ctrl)
+                    for g in range(len(grid) if per_load else 1)]
         except ModelError as exc:
             rows.append(LoopRobustness(key, 0, 0, float("nan"), "", float("nan"),
                                        float("nan"), "", f"not analysed: {exc}"))
             continue
-        delay = int(round(delay_s / lin.sample_time_s))
-        modes = [loop_modes(closed_loop_matrix(p, act, lin, delay), lin.sample_time_s)
-                 for p in plants]
+        modes = []
+        for i, p in enumerate(plants):
+            lin = lins[i // n_corners if per_load else 0]
+            delay = int(round(delay_s / lin.sample_time_s))
+            modes.append(loop_modes(closed_loop_matrix(p, act, lin, delay), lin.sample_time_s))
         rho = np.array([m.spectral_radius for m in modes])
         zeta = np.array([m.min_damping_ratio for m in modes])
         i, j = int(np.argmax(rho)), int(np.argmin(zeta))
