@@ -313,3 +313,47 @@ def test_a_design_per_load_is_analysed_at_its_own_loads_corners():
     assert per_load.worst_spectral_radius == once.worst_spectral_radius
     assert per_load.min_damping_ratio == once.min_damping_ratio
     assert mapped.cases == 15 and mapped.stable_cases == 15
+
+
+def test_the_reconstruction_takes_the_motors_force_on_the_plants_clock(setting):
+    # With the motors pushing (random forces of ~100 N RMS below ~5 Hz, as a controller's,
+    # commanded per sample) and the sensors one sample late, the reconstruction given the
+    # motors' force (their output, after the 2 ms lag) finds the rail at the active shoe as
+    # well as with the motors off (ideal sensors otherwise: 0.7-0.9 %); without it, not.
+    import scipy.signal
+
+    problem, act, runs = setting
+    spec = problem.control.rail_map
+    T = problem.actuator.sample_time_s
+    plant = build_plant(problem, 0.0, actuators=act.locations)
+    white = np.random.default_rng(5).standard_normal((runs[0].time_s.size, 2))
+    b, a = scipy.signal.butter(2, 5.0, fs=1 / T)
+    forces = scipy.signal.lfilter(b, a, white, axis=0)
+    forces *= 100.0 / forces.std()
+
+    class Pushing(SurveyRecorder):
+        def step(self, measurement):
+            super().step(measurement)
+            k = len(self.records) - 1
+            return np.repeat(forces[k:k + 1], np.atleast_2d(measurement).shape[0], axis=0)
+
+    rec = Pushing(act.force_names, DEFAULT_SENSORS, T)
+    motor = [f"motor_{name}" for name in act.force_names]
+    res = simulate_closed_loop([plant], runs, rec, actuator=act, sensors=SensorModel(delay_s=T),
+                               outputs=motor)
+    pushed_N = res.outputs[0][..., [res.output_names.index(m) for m in motor]]
+    true = zero_phase_band(np.stack([e.rail_m for e in runs]), T, spec.highpass_hz,
+                           spec.lowpass_hz)
+
+    def error(with_forces):
+        est = reconstruct_rails(rec.recorded(), DEFAULT_SENSORS, RAIL_INPUTS,
+                                roller_parameters(problem), T, delay_samples=1,
+                                forces_N=pushed_N if with_forces else None,
+                                force_names=act.force_names,
+                                highpass_hz=spec.highpass_hz, lowpass_hz=spec.lowpass_hz)
+        pushed = [RAIL_INPUTS.index(f"rail_{ax}1_m") for ax in "xy"]     # the active shoe
+        e = est[..., pushed] - true[..., pushed]
+        return float(np.sqrt((e ** 2).mean() / (true[..., pushed] ** 2).mean()))
+
+    assert error(True) < 0.012
+    assert error(False) > 5 * error(True)

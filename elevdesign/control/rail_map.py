@@ -123,7 +123,7 @@ def reconstruct_rails(measurements: np.ndarray, sensors: Sequence[str],
                       rail_names: Sequence[str], rollers: Mapping[str, RollerParameters],
                       sample_time_s: float, *, delay_samples: int = 0,
                       forces_N: np.ndarray | None = None, force_names: Sequence[str] = (),
-                      highpass_hz: float = 0.3, lowpass_hz: float = 20.0) -> np.ndarray:
+                      highpass_hz: float = 0.1, lowpass_hz: float = 20.0) -> np.ndarray:
     """Each shoe's rail from a recorded run of the car's sensors, offline: the causal
     kinematic estimate (:meth:`~.kinematic_rails.KinematicRailPreview.rails_now`) forwards,
     the same window backwards (:func:`backward_band`: zero phase), the sensor delay undone.
@@ -144,8 +144,9 @@ def reconstruct_rails(measurements: np.ndarray, sensors: Sequence[str],
     delay_samples : int
         The sensors' delay, samples: the estimate of sample ``k`` is read ``k + d``.
     forces_N : numpy.ndarray, optional
-        The motors' forces held over each sample (n_runs, n_samples, n_forces), N (default:
-        motors off).
+        The force each motor puts on its roller at every sample (n_runs, n_samples,
+        n_forces), N: the motor's output, after its lag (not the command), on the plant's
+        clock (not delayed); default: motors off.
     force_names : sequence of str
         ``forces_N``'s columns.
     highpass_hz, lowpass_hz : float
@@ -172,8 +173,9 @@ def reconstruct_rails(measurements: np.ndarray, sensors: Sequence[str],
     f = np.zeros((n_runs, n, len(force_names))) if forces_N is None else \
         np.asarray(forces_N, float)
     state = est.start()
-    # the estimate at sample k reads the force held over the sample before it
-    rails = np.stack([est.rails_now(state, y[:, k], f[:, k - 1] if k else None)
+    # the measurement at sample k is of sample k - d: the motors' force then goes with it
+    d = delay_samples
+    rails = np.stack([est.rails_now(state, y[:, k], f[:, k - d] if k >= d else None)
                       for k in range(n)], axis=1)
     rails = backward_band(rails, sample_time_s, highpass_hz, lowpass_hz)
     if delay_samples:
