@@ -362,6 +362,9 @@ class MPCController:
         self._preview_maps = None
         if self.rail_preview is not None:
             self._preview_maps = self._rail_preview_maps(A, B, Bw, K, P, Omega[N * n:], scale)
+        #: a rail map's rails ahead through the unconstrained plan, every sample of every run
+        #: (computed at the first batch step: MappedRails.through)
+        self._map_free: np.ndarray | None = None
         self._preview_map = top_rail_sources(self._rail_names) if self.preview_delay_s is not None else None
         if self._preview_map is not None:    # (lag, lag of each prediction step 1..N-1, ...)
             lag = int(round(self.preview_delay_s / self.sample_time_s))
@@ -500,8 +503,8 @@ class MPCController:
         return (np.asarray(z).ravel()[:self._N * self._nu] * self._scale).reshape(self._N, -1)
 
     def solve(self, x0: np.ndarray, warm: np.ndarray | None = None,
-              rail_m: np.ndarray | None = None, last_force_N: np.ndarray | None = None
-              ) -> tuple[np.ndarray, bool]:
+              rail_m: np.ndarray | None = None, last_force_N: np.ndarray | None = None,
+              rail_free: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """The QP at state ``x0``: (plan of forces (N, n_forces) in N, success).
 
         ``rail_m``: rail inputs over the horizon, (n_rails,) held or (N, n_rails) per
@@ -519,6 +522,9 @@ class MPCController:
             m (default 0).
         last_force_N : numpy.ndarray, optional
             The force applied at the previous sample, N (for the rate limit; default 0).
+        rail_free : numpy.ndarray, optional
+            What ``rail_m`` adds to the unconstrained plan and strokes, if already known
+            (a rail map's precomputed feedforward); ``rail_m`` still sets the QP.
         """
         if self._sparse is not None:
             seq = None
@@ -538,7 +544,9 @@ class MPCController:
                                                            <= d["uba"]))
         else:
             v = self._free_x @ x0
-            if rail_m is not None:
+            if rail_free is not None:
+                v = v + rail_free
+            elif rail_m is not None:
                 rail_m = np.asarray(rail_m, float)
                 v = v + self._free_rail_map(rail_m) @ rail_m.ravel()
             nz = self._N * self._nu
@@ -617,12 +625,13 @@ class MPCController:
         return out
 
     def _timed_plan(self, x0: np.ndarray, warm: np.ndarray | None, rails: np.ndarray | None,
-                    applied: np.ndarray | None, prev: np.ndarray | None) -> np.ndarray:
+                    applied: np.ndarray | None, prev: np.ndarray | None,
+                    rail_free: np.ndarray | None = None) -> np.ndarray:
         """One run's plan through :meth:`solve`, timed; a failed solve is counted and falls
         back to the previous plan's next moves (or zero)."""
         t0 = time.perf_counter()
         try:
-            plan, ok = self.solve(x0, warm, rails, applied)
+            plan, ok = self.solve(x0, warm, rails, applied, rail_free)
         except RuntimeError:
             plan, ok = None, False
         self.solve_times_s.append(time.perf_counter() - t0)
@@ -665,7 +674,16 @@ class MPCController:
                 rails = w if self._preview_map is None else self._preview_batch(b, w)
         x0 = np.hstack([x_plant, b["xw"]])
         v = x0 @ self._free_x.T
-        if rails is not None:
+        rail_free = None
+        if rails is not None and hasattr(self.rail_preview, "through"):
+            # a map known before the trip: its feedforward precomputed for every sample
+            if self._map_free is None:
+                self._map_free = self.rail_preview.through(self._preview_maps["Mv"])
+            k = b["preview"]["count"] - 1          # the sample rails_ahead just served
+            rail_free = self._map_free[:n_runs, k] if k < self._map_free.shape[1] else \
+                np.zeros((n_runs, self._map_free.shape[2]))
+            v = v + rail_free
+        elif rails is not None:
             v = v + rails.reshape(n_runs, -1) @ self._free_rail_map(rails[0]).T
         nz = N * nu
         free = (np.abs(v[:, :nz]).max(axis=1) <= 1.0) & \
@@ -680,7 +698,8 @@ class MPCController:
         prev = b["plans"]
         for r in np.flatnonzero(~rest):
             plans[r] = self._timed_plan(x0[r], None, None if rails is None else rails[r],
-                                        b["applied"][r], None if prev is None else prev[r])
+                                        b["applied"][r], None if prev is None else prev[r],
+                                        None if rail_free is None else rail_free[r])
         b["plans"] = plans
         out = np.clip(plans[:, 0], -self.actuator.force_limit_N, self.actuator.force_limit_N)
         b["applied"] = out

@@ -320,7 +320,9 @@ class MappedRails:
     """The rails ahead from a rail map: the interface of
     :class:`~elevdesign.control.rail_preview.RailPreview` (``rail_names``, ``span``,
     ``decay``, ``start``, ``rails_ahead``), plus ``known_rails``: the MPC gives row 0 to its
-    Kalman filter as a known input.
+    Kalman filter as a known input, and :meth:`through`: the rows through a linear map at
+    every sample of the trip at once (the MPC's unconstrained feedforward of the map,
+    precomputed instead of a product per step).
 
     Parameters
     ----------
@@ -357,6 +359,31 @@ class MappedRails:
     def start(self) -> dict[str, Any]:
         """A new batch of runs (sample 0 next)."""
         return {"count": 0}
+
+    def through(self, gains: np.ndarray) -> np.ndarray:
+        """``gains`` (n_out, span * n_rails) applied to the rails ahead of every sample of every
+        run at once, (n_runs, n_samples, n_out): ``out[r, k] = gains @ rails_ahead(k).ravel()``
+        (the map is known before the trip, so a controller's feedforward of it is one
+        correlation per rail, by FFT, instead of a product per step).
+
+        Parameters
+        ----------
+        gains : numpy.ndarray
+            A linear map of the flattened rows (row ``j``, rail ``c`` at ``j * n_rails + c``).
+        """
+        n_runs, n, nw = self.rails_m.shape
+        g = np.asarray(gains, float)
+        if g.ndim != 2 or g.shape[1] != self.span * nw:
+            raise ModelError(f"rail map feedforward: gains of shape {g.shape}, rows of "
+                             f"{self.span} x {nw} rails")
+        kernel = g.reshape(g.shape[0], self.span, nw)
+        out = np.zeros((n_runs, n, g.shape[0]))
+        for c in range(nw):
+            # out[r, k, i] += sum_j kernel[i, j, c] padded[r, k + j, c]: a correlation
+            out += scipy.signal.fftconvolve(self._padded[:, :n + self.span - 1, c, None],
+                                            kernel[None, :, ::-1, c].transpose(0, 2, 1),
+                                            mode="valid", axes=1)
+        return out
 
     def rails_ahead(self, state: dict[str, Any], y: np.ndarray, f_prev: np.ndarray | None
                     ) -> np.ndarray:
