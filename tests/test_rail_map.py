@@ -153,6 +153,17 @@ def test_mapped_rails_rows_are_the_map_ahead_and_zero_past_it():
             np.testing.assert_array_equal(out[:, j], want)
     with pytest.raises(ModelError, match="3 runs"):
         mapped.rails_ahead(mapped.start(), np.zeros((3, 5)), None)
+    # through: a linear map of the rows at every sample at once (FFT) equals the rows, one
+    # sample at a time, through the map (1e-12)
+    gains = rng.standard_normal((5, 4 * 3))
+    every = mapped.through(gains)
+    state = mapped.start()
+    for k in range(6):
+        rows = mapped.rails_ahead(state, np.zeros((2, 5)), None)
+        np.testing.assert_allclose(every[:, k], rows.reshape(2, -1) @ gains.T, rtol=0,
+                                   atol=1e-12)
+    with pytest.raises(ModelError, match="gains of shape"):
+        mapped.through(gains[:, :-1])
     with pytest.raises(ModelError, match="not finite"):
         MappedRails(("a",), np.full((1, 3, 1), np.nan), span=2, decay=0.9)
 
@@ -207,8 +218,8 @@ def test_the_map_mpc_feedback_is_the_comfort_mpc_without_a_rail_estimate(setting
 def test_a_surveyed_map_brings_the_comfort_mpc_near_the_bound(setting):
     # On the car's real sensors, with a map from a survey run (its own noise draw), the
     # comfort MPC's comfort cost on ride_18 (8 s, 2 realisations, 0 kg) falls well below the
-    # comfort MPC's without it and stays above the clairvoyant bound's. Measured: 0.45-0.49x
-    # the plain MPC's cost, 1.2-1.3x the bound's.
+    # comfort MPC's without it and stays above the clairvoyant bound's. Measured: 0.43 and
+    # 0.62x the plain MPC's cost, 1.09 and 1.12x the bound's.
     problem, act, runs = setting
     plant = build_plant(problem, 0.0, actuators=act.locations)
     cost = comfort_cost(problem)

@@ -61,7 +61,7 @@ COMPARED_CONTROLLERS: dict[str, str] = {
 #: and the perfect-information reference of that MPC (rides only; what no causal controller
 #: with the car's information can beat by much: :mod:`elevdesign.control.perfect_information`),
 #: and the comfort MPC with a rail map, which needs a survey run of the hoistway
-#: (:mod:`elevdesign.control.rail_map`; rides only, about 40 s per load and ride)
+#: (:mod:`elevdesign.control.rail_map`; rides only, a survey run per realisation)
 OPT_IN_CONTROLLERS: tuple[str, ...] = ("mpc_comfort_preview", "perfect_information",
                                        "mpc_comfort_map")
 #: actuator placements of ``elevdesign placement``: name -> active shoes (1, 3 top; 2, 4

@@ -26,6 +26,7 @@ from ..errors import ModelError
 from ..model.plant import Plant, build_plant, build_plants
 from ..problem.specs import Problem
 from ..sim.closed_loop import simulate_closed_loop
+from ..sim.excitation import Excitation
 from .ride_protocol import RIDE_OUTPUTS, RideProtocol, ride_statistics
 from .robustness import TOLERANCE_CORNERS, corner_label, corner_parameters
 
@@ -101,7 +102,7 @@ class CornerRobustness:
                           for r in self.rides]}
 
 
-def corner_ride(problem: Problem, scenario: str, duration_s: float) -> tuple[Any, int]:
+def corner_ride(problem: Problem, scenario: str, duration_s: float) -> tuple[Excitation, int]:
     """The ride every corner rides (:func:`corner_ride_robustness`): the ride protocol's first
     realisation, ``duration_s`` long; (excitation, its seed).
 

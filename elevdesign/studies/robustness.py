@@ -151,10 +151,11 @@ def loop_robustness(problem: Problem, controllers: Mapping[str, object], *, load
             rows.append(LoopRobustness(key, 0, 0, float("nan"), "", float("nan"),
                                        float("nan"), "", f"not analysed: {ctrl or 'not built'}"))
             continue
-        n_corners = len(TOLERANCE_CORNERS)
+        n_corners, nominal = len(TOLERANCE_CORNERS), TOLERANCE_CORNERS.index((0, 0))
         per_load = callable(ctrl) and not hasattr(ctrl, "step")
-        try:                        # per load: the design for its nominal car (corner 0)
-            lins = [linear_controller(ctrl(plants[g * n_corners]) if per_load else ctrl)
+        try:                        # per load: the design for that load's nominal car
+            lins = [linear_controller(ctrl(plants[g * n_corners + nominal]) if per_load
+                                      else ctrl)
                     for g in range(len(grid) if per_load else 1)]
         except ModelError as exc:
             rows.append(LoopRobustness(key, 0, 0, float("nan"), "", float("nan"),
