@@ -103,3 +103,42 @@ def test_an_unknown_placement_is_refused_with_the_field():
         load_problem(PAPER, ['placement.configurations=["shoe1", "shoe9"]'])
     with pytest.raises(ProblemError, match=r"placement\.scenario.*not a ride"):
         load_problem(PAPER, ['placement.scenario="pulse_xy"'])
+
+
+def test_the_placement_study_runs_the_map_mpc_when_asked(tmp_path):
+    # [placement] controller = "comfort_mpc_map": every placement's runs are the comfort MPC
+    # with a rail map (one survey, designed at each load): never below its placement's bound,
+    # better than the plain comfort MPC of the same placement, and the report says which ran.
+    from elevdesign.control.factory import map_comfort_mpc
+    from elevdesign.studies.rail_survey import survey_rail_maps
+
+    problem = load_problem(PAPER, ["placement.controller=comfort_mpc_map",
+                                   "placement.scenario=ride_18"])
+    mapped = run_placement(problem, configurations=("shoe1", "all"), force_limits_N=(300.0,),
+                           protocol=SHORT, workers=1)
+    plain = run_placement(load_problem(PAPER, ["placement.scenario=ride_18"]),
+                          configurations=("shoe1", "all"), force_limits_N=(300.0,),
+                          protocol=SHORT, workers=1)
+    assert mapped.controller == "comfort_mpc_map" and plain.controller == "comfort_mpc"
+    for c in ("shoe1", "all"):
+        for k in range(len(mapped.loads_kg)):
+            mine = np.array(mapped.run(c, 300.0).statistics[k].costs["comfort"])
+            bound = np.array(mapped.bound(c).statistics[k].costs["comfort"])
+            theirs = np.array(plain.run(c, 300.0).statistics[k].costs["comfort"])
+            assert np.all(mine >= bound * (1 - 1e-9)) and mine.mean() < theirs.mean()
+    # shoe 1 at the problem's limit is the map MPC compare runs, on the same survey
+    act = actuator_model(problem)
+    runs = SHORT.excitations(problem, "ride_18")
+    maps = survey_rail_maps(problem, "ride_18", runs)
+    load = mapped.loads_kg[-1]
+    plant = build_plant(problem, load, actuators=act.locations)
+    _, (st,) = run_rides(problem, map_comfort_mpc(problem, plant, "ride_18", maps,
+                                                  runs[0].time_s.size), "ride_18",
+                         label="map", loads_kg=[load], protocol=SHORT, plants=[plant])
+    assert st.a95_x_mg == mapped.run("shoe1", 300.0).statistics[-1].a95_x_mg
+    write_placement(mapped, tmp_path)
+    text = (tmp_path / "REPORT.md").read_text()
+    assert "Controller: the comfort MPC with a rail map" in text
+    assert "## Comfort MPC + rail map: mean A95" in text
+    assert json.loads((tmp_path / "placement.json").read_text())["controller"] == \
+        "comfort_mpc_map"

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 __all__ = ["COST_PRESETS", "QP_SOLVERS", "MPC_ESTIMATORS", "LMI_SOLVERS", "CERTIFIED_CONTROLLERS",
            "CERTIFIED_OUTPUTS", "COMPARED_CONTROLLERS", "OPT_IN_CONTROLLERS", "PLACEMENTS",
+           "PLACEMENT_CONTROLLERS",
            "AXIS_CHOICES", "ROLLER_MODELS",
            "QUASI_STATIC_COMMANDS"]
 
@@ -69,6 +70,11 @@ OPT_IN_CONTROLLERS: tuple[str, ...] = ("mpc_comfort_preview", "perfect_informati
 PLACEMENTS: dict[str, tuple[int, ...]] = {
     "shoe1": (1,), "shoe2": (2,), "shoe3": (3,), "shoe4": (4,),
     "top": (1, 3), "bottom": (2, 4), "all": (1, 2, 3, 4),
+}
+#: controllers of ``elevdesign placement`` (``[placement] controller``), with their labels
+PLACEMENT_CONTROLLERS: dict[str, str] = {
+    "comfort_mpc": "comfort MPC",
+    "comfort_mpc_map": "comfort MPC + rail map",
 }
 #: axis settings of actuators and scenarios
 AXIS_CHOICES: tuple[str, ...] = ("x", "y", "xy")

@@ -20,6 +20,7 @@ from .choices import (
     AXIS_CHOICES,
     COST_PRESETS,
     MPC_ESTIMATORS,
+    PLACEMENT_CONTROLLERS,
     PLACEMENTS,
     QP_SOLVERS,
     ROLLER_MODELS,
@@ -585,6 +586,11 @@ class PlacementSpec:
     load_fractions: tuple[float, ...] = spec(low=0, high=1, default=(0.0, 1.0),
                                              doc="loads, as fractions of the envelope")
     scenario: str = spec(default="ride_10", doc="the ride (a ride scenario of this file)")
+    controller: str = spec(choices=tuple(PLACEMENT_CONTROLLERS), default="comfort_mpc",
+                           doc="the controller of every placement: 'comfort_mpc' (built at "
+                               "the nominal load, what the car's sensors know on the trip) "
+                               "or 'comfort_mpc_map' (with a rail map surveyed on an earlier "
+                               "run, designed at each weighed load: [control.rail_map])")
 
 
 @dataclass(frozen=True)

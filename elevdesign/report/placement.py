@@ -31,15 +31,15 @@ def render_placement(study: PlacementStudy) -> str:
              f"`{study.scenario}`, {p.describe()} per load (the ride-evaluation protocol of "
              "`compare`: the same rails and seeds), loads "
              f"{', '.join(f'{v:g}' for v in study.loads_kg)} kg. Every motor acts in "
-             f"{' and '.join(study.axes)} at its shoe. Controller: the comfort MPC (Wd-weighted "
-             "floor acceleration, Kalman filter from the car's sensors, `[control.mpc]`'s "
-             "comfort preset), built for each placement at the nominal load. Bound: the "
+             f"{' and '.join(study.axes)} at its shoe. Controller: " + _controller_text(study)
+             + " Bound: the "
              "comfort bound of each placement (clairvoyant: the rail known in advance; no force "
              "limit), its forces replayed through the simulator.", ""]
     if not p.full_length:
         lines += ["**SHORT PROTOCOL: these are not ride statistics** ([ride_evaluation] "
                   "duration_s >= 30 and realisations >= 2).", ""]
-    lines += ["## Comfort MPC: mean A95 x / y [mg] by placement and force limit", "",
+    lines += [f"## {study.controller_label[0].upper()}{study.controller_label[1:]}: mean A95 "
+              "x / y [mg] by placement and force limit", "",
               "| placement | shoes | load [kg] | "
               + " | ".join(f"{lim:g} N" for lim in study.force_limits_N)
               + " | peak force used [N] | comfort bound (no limit) | bound's peak force [N] |",
@@ -61,7 +61,8 @@ def render_placement(study: PlacementStudy) -> str:
     lines += ["", "## What more force and more motors buy", ""]
     lines += _findings(study)
     lines += ["", "## Comfort cost against the bound", "",
-              "Mean comfort cost of the comfort MPC over its placement's bound (>= 1: no "
+              f"Mean comfort cost of the {study.controller_label} over its placement's bound "
+              "(>= 1: no "
               "controller beats the bound; the bound has no force limit, so it stays a lower "
               "bound at every limit). The bound minimises the comfort *cost* (Wd-weighted "
               "acceleration, stroke and force terms); its A95 is that trajectory's, not a "
@@ -82,6 +83,17 @@ def render_placement(study: PlacementStudy) -> str:
     return "\n".join(lines)
 
 
+def _controller_text(study: PlacementStudy) -> str:
+    """One sentence: which controller every placement ran."""
+    if study.controller == "comfort_mpc_map":
+        return ("the comfort MPC with a rail map (one survey run per hoistway with the motors "
+                "off, the map read ahead at the car's position and handed to the Kalman filter; "
+                "`[control.rail_map]`), designed for each placement at each weighed load.")
+    return ("the comfort MPC (Wd-weighted floor acceleration, Kalman filter from the car's "
+            "sensors, `[control.mpc]`'s comfort preset), built for each placement at the "
+            "nominal load.")
+
+
 def _findings(study: PlacementStudy) -> list[str]:
     """The answers, in numbers: the force limit's effect, the best placement, the bound."""
     out = []
@@ -98,13 +110,15 @@ def _findings(study: PlacementStudy) -> list[str]:
         st = study.run(best, hi).statistics[k]
         bound = min(study.configurations, key=lambda c: _mean(study.bound(c).statistics[k],
                                                               "cost:comfort"))
-        out.append(f"- {load:g} kg: from {lo:g} to {hi:g} N the comfort MPC's mean A95 moves "
+        out.append(f"- {load:g} kg: from {lo:g} to {hi:g} N the {study.controller_label}'s "
+                   "mean A95 moves "
                    f"by at most {100 * max(changes):.1f} % in any placement; the best placement "
                    f"at {hi:g} N is `{best}` ({_mean(st, 'a95_x_mg'):.2f} / "
                    f"{_mean(st, 'a95_y_mg'):.2f} mg); the lowest comfort bound is `{bound}`'s.")
     peak = max(st.spread("peak_force_N").worst for r in study.runs for st in r.statistics)
     if peak < lo:
-        out.append(f"- The comfort MPC never uses more than {peak:.0f} N on this ride: the force "
+        out.append(f"- The {study.controller_label} never uses more than {peak:.0f} N on this "
+                   "ride: the force "
                    "limit does not bind, its cost and what the filter knows of the rail do "
                    "(the bound, which knows the rail, uses up to "
                    f"{max(b.peak_force_N for b in study.bounds):.0f} N).")
@@ -141,7 +155,7 @@ def write_placement(study: PlacementStudy, out_dir: str | os.PathLike[str]) -> l
               for k, load in enumerate(study.loads_kg)}
     plot_placement(curves, bounds, out / "placement_a95.png",
                    title=f"{study.problem}: {study.scenario}, ride A95 by actuator placement",
-                   protocol=study.protocol.describe())
+                   protocol=study.protocol.describe(), controller=study.controller_label)
     paths.append(out / "placement_a95.png")
     paths.append(write_text_atomic(out / "REPORT.md", render_placement(study)))
     return paths

@@ -601,7 +601,8 @@ def plot_tornado(correlations: dict[str, dict[str, tuple[float, float, float]]],
 def plot_placement(curves: dict[float, dict[str, dict[str, tuple[Sequence[float],
                                                                Sequence[float]]]]],
                    bounds: dict[float, dict[str, dict[str, tuple[float, float]]]],
-                   path: str | os.PathLike[str], title: str = "", protocol: str = "") -> None:
+                   path: str | os.PathLike[str], title: str = "", protocol: str = "",
+                   controller: str = "comfort MPC") -> None:
     """Ride A95 against the motors' force limit, one line per actuator placement, with
     each placement's comfort bound; one panel per load (rows) and floor axis (columns).
 
@@ -609,7 +610,7 @@ def plot_placement(curves: dict[float, dict[str, dict[str, tuple[Sequence[float]
     ----------
     curves : dict
         ``curves[load_kg][axis][placement] = (force limits [N], mean A95 [mg])`` of the
-        comfort MPC.
+        controller.
     bounds : dict
         ``bounds[load_kg][axis][placement] = (mean A95 [mg], peak force [N])`` of the comfort
         bound (no force limit; exact from its peak force on).
@@ -619,6 +620,8 @@ def plot_placement(curves: dict[float, dict[str, dict[str, tuple[Sequence[float]
         Figure title.
     protocol : str
         The ride protocol, for the title.
+    controller : str
+        What the solid lines are, for the legend and the note.
     """
     loads = sorted(curves)
     axes_names = list(next(iter(curves.values())))
@@ -631,7 +634,7 @@ def plot_placement(curves: dict[float, dict[str, dict[str, tuple[Sequence[float]
             ax = axes[i, j]
             for k, (name, (limits, a95)) in enumerate(curves[load][axis].items()):
                 colour = colours[k % len(colours)]
-                ax.plot(limits, a95, "o-", color=colour, label=f"{name}: comfort MPC")
+                ax.plot(limits, a95, "o-", color=colour, label=f"{name}: {controller}")
                 b_a95, b_peak = bounds[load][axis][name]
                 ax.axhline(b_a95, color=colour, ls="--", lw=1)
                 ax.plot([b_peak], [b_a95], "D", color=colour, ms=5, mfc="none")
@@ -643,6 +646,6 @@ def plot_placement(curves: dict[float, dict[str, dict[str, tuple[Sequence[float]
             if i == len(loads) - 1:
                 ax.set_xlabel("force limit of every motor [N]")
     axes[0, 0].legend(fontsize=7, loc="lower left")
-    note = ("solid: comfort MPC (mean over the realisations); dashed: the placement's comfort "
+    note = (f"solid: {controller} (mean over the realisations); dashed: the placement's comfort "
             "bound without a force limit, exact from its peak force (diamond) on")
     finish_figure(fig, path, f"{title}\n{note}" + (f" ({protocol})" if protocol else ""))

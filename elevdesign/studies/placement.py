@@ -33,15 +33,17 @@ from typing import Any
 import numpy as np
 
 from ..control.clairvoyant import clairvoyant_bound
-from ..control.factory import comfort_cost, mpc_controller
+from ..control.factory import comfort_cost, map_comfort_mpc, mpc_controller
+from ..control.mpc import merged_timing
 from ..errors import ModelError
 from ..model.actuator import ActuatorModel
-from ..model.plant import build_plant
-from ..problem.choices import PLACEMENTS
+from ..model.plant import Plant, build_plant
+from ..problem.choices import PLACEMENT_CONTROLLERS, PLACEMENTS
 from ..problem.specs import Problem, RideScenario
 from ..process_pool import worker_pool
 from ..sim.closed_loop import simulate_closed_loop
 from ..sim.results import stack_results
+from .rail_survey import survey_rail_maps
 from .ride_protocol import (
     RIDE_OUTPUTS,
     RideProtocol,
@@ -184,6 +186,13 @@ class PlacementStudy:
     bounds: list[PlacementBound]
     wall_time_s: float = 0.0
     notes: list[str] = field(default_factory=list)
+    #: ``[placement] controller``: a key of :data:`~elevdesign.problem.choices.PLACEMENT_CONTROLLERS`
+    controller: str = "comfort_mpc"
+
+    @property
+    def controller_label(self) -> str:
+        """The controller's name for reports."""
+        return PLACEMENT_CONTROLLERS[self.controller]
 
     def run(self, configuration: str, force_limit_N: float) -> PlacementRun:
         """The comfort MPC's run of a configuration at a force limit.
@@ -218,14 +227,14 @@ class PlacementStudy:
                 "axes": list(self.axes), "configurations": list(self.configurations),
                 "force_limits_N": list(self.force_limits_N),
                 "runs": [r.to_dict() for r in self.runs],
-                "bounds": [b.to_dict() for b in self.bounds],
+                "bounds": [b.to_dict() for b in self.bounds], "controller": self.controller,
                 "wall_time_s": self.wall_time_s, "notes": self.notes}
 
     def rows(self) -> list[dict[str, Any]]:
         """One flat row per configuration, force limit (``inf`` for the bound) and load, for
         the CSV: means over the realisations, SI units and mg in the names."""
         out = []
-        for kind, items in (("comfort_mpc", self.runs), ("comfort_bound", self.bounds)):
+        for kind, items in ((self.controller, self.runs), ("comfort_bound", self.bounds)):
             for item in items:
                 for st in item.statistics:
                     out.append({
@@ -252,10 +261,11 @@ def _mpc_job(args: tuple) -> list[PlacementRun]:
     worker), the largest limit first: when no constraint was active on any step of a run and
     no plan asked for more than the next limit, the run at that limit is the same run (the
     unconstrained minimiser does not depend on the limit), and it is reused, not re-run."""
-    problem, configuration, limits, scenario, protocol, loads = args
+    problem, configuration, limits, scenario, protocol, loads, maps = args
     act = placement_actuator(problem, configuration, max(limits))
     plants = [build_plant(problem, load, actuators=act.locations) for load in loads]
     model = build_plant(problem, problem.load.nominal_kg, actuators=act.locations)
+    label = PLACEMENT_CONTROLLERS[problem.placement.controller]
     runs, previous = {}, None
     for limit in sorted(limits, reverse=True):
         if previous is not None and previous[1]["steps"] == previous[1]["unconstrained_steps"] \
@@ -264,13 +274,25 @@ def _mpc_job(args: tuple) -> list[PlacementRun]:
             reused = previous[2]
         else:
             act = placement_actuator(problem, configuration, limit)
-            ctrl = mpc_controller(problem, model, estimator="kalman", disturbance_model=True,
-                                  cost="comfort", actuator=act)
+            made: list[Any] = []
+            if maps is None:
+                made.append(mpc_controller(problem, model, estimator="kalman",
+                                           disturbance_model=True, cost="comfort",
+                                           actuator=act))
+                ctrl: Any = made[0]
+            else:                       # the rail map's MPC, designed at each weighed load
+                samples = int(round(protocol.duration_s / problem.actuator.sample_time_s)) + 1
+
+                def ctrl(plant: Plant, act: Any = act, made: list[Any] = made,
+                         samples: int = samples) -> Any:
+                    made.append(map_comfort_mpc(problem, plant, scenario, maps, samples,
+                                                actuator=act))
+                    return made[-1]
             _, stats = run_rides(problem, ctrl, scenario,
-                                 label=f"comfort MPC, {configuration}", loads_kg=loads,
+                                 label=f"{label}, {configuration}", loads_kg=loads,
                                  protocol=protocol, plants=plants,
                                  costs={"comfort": comfort_cost(problem)}, actuator=act)
-            timing, reused = ctrl.timing(), limit
+            timing, reused = merged_timing(made), limit
             previous = (stats, timing, limit)
         share = timing["unconstrained_steps"] / max(timing["steps"], 1)
         runs[limit] = PlacementRun(configuration, tuple(PLACEMENTS[configuration]),
@@ -344,7 +366,11 @@ def run_placement(problem: Problem, *, configurations: Sequence[str] | None = No
     protocol = protocol or RideProtocol.of(problem)
     scenario = placement_scenario(problem)
     loads = tuple(float(v) for v in problem.load.at_fractions(spec.load_fractions))
-    mpc_args = [(problem, c, limits, scenario, protocol, loads) for c in configs]
+    maps = None
+    if spec.controller == "comfort_mpc_map":    # one survey of every hoistway, motors off
+        say(f"rail survey of {protocol.realisations} hoistways ({scenario})")
+        maps = survey_rail_maps(problem, scenario, protocol.excitations(problem, scenario))
+    mpc_args = [(problem, c, limits, scenario, protocol, loads, maps) for c in configs]
     bound_args = [(problem, c, scenario, protocol, loads) for c in configs]
     n = len(mpc_args) + len(bound_args)
     say(f"{len(mpc_args)} comfort-MPC jobs ({len(limits)} force limits each) and "
@@ -383,7 +409,7 @@ def run_placement(problem: Problem, *, configurations: Sequence[str] | None = No
                            protocol=protocol, loads_kg=loads,
                            axes=tuple(ax for ax, _ in problem.actuator.locations),
                            configurations=configs, force_limits_N=limits, runs=runs,
-                           bounds=bounds)
+                           bounds=bounds, controller=spec.controller)
     study.notes = _notes(study)
     study.wall_time_s = time.perf_counter() - t0
     return study
