@@ -378,3 +378,24 @@ def test_a_relaxed_bound_says_so_in_the_trace_legend(short_comparison):
     label = _traces(dataclasses.replace(cmp, comfort_bounds=relaxed), "ride_10", load,
                     ("clairvoyant_comfort",))[0].label
     assert label == plain + ", relaxed: no force limit (a lower bound)"
+
+
+@pytest.mark.parametrize("scenario, idle", [("pulse_x", "y"), ("pulse_y", "x")])
+def test_the_bound_of_a_one_axis_pulse_solves(scenario, idle):
+    # A pulse on one axis moves no state of the other: the QP's scale of those states came
+    # from the passive response alone (1e-3 of the largest state) and Clarabel ended
+    # NumericalError / AlmostSolved; scaled by the motors' own response too, it solves, both
+    # costs, and the idle axis's motor does nothing (the axes are decoupled: 1e-6 N).
+    from elevdesign.control.factory import actuator_model, comfort_cost
+    from elevdesign.studies.compare import _comparison_problem
+
+    problem = load_problem(PAPER, ["compare.duration_s=1.5"])
+    act = actuator_model(problem)
+    plant = build_plant(problem, 0.0, actuators=act.locations)
+    exc = excitation_for(_comparison_problem(problem), scenario)
+    for cost in (control_cost(problem), comfort_cost(problem)):
+        b = clairvoyant_bound(plant, act, exc, cost, problem.actuator.sample_time_s)
+        assert np.isfinite(b.cost) and b.cost > 0
+        col = [i for i, n in enumerate(b.force_names) if n == f"force_{idle}1_N"]
+        assert np.abs(b.forces_N[:, col]).max() < 1e-6
+        assert np.abs(b.forces_N).max() > 1.0

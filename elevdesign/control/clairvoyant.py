@@ -18,6 +18,7 @@ and is exact when the rest keeps every limit (:func:`_windowed_qp`).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -119,23 +120,36 @@ class ClairvoyantBound:
 
 def _state_scale(plant: Plant, excitation: Excitation, wm: WeightedModel, force_limit: float
                  ) -> np.ndarray:
-    """Per-state scale: the passive response's largest magnitude (motor states: the limit;
-    Wd filter states: theirs on the passive response)."""
+    """Per-state scale: the larger of the passive response's largest magnitude and the
+    response to every motor pushing at the limit from the start (motor states: the limit; Wd
+    filter states: theirs on both). Without the forced response a state the
+    rails do not move (the y axis under an x-only pulse) was scaled by 1e-3 of the largest
+    state, and Clarabel ended the QP NumericalError / AlmostSolved."""
     passive = simulate(plant, excitation, store_states=True)
     states = passive.states[0, 0]
-    size = np.abs(states).max(axis=0)
-    size = np.maximum(size, 1e-3 * size.max() + 1e-12)
     motor = force_limit if np.isfinite(force_limit) else 1e3
+    n_forces = plant.force_input_indices.size
+    quiet = dataclasses.replace(excitation, rail_m=np.zeros_like(excitation.rail_m),
+                                body_N=None if excitation.body_N is None
+                                else np.zeros_like(excitation.body_N),
+                                start_at_equilibrium=False)
+    pushed = simulate(plant, quiet, forces_N=np.full((excitation.time_s.size, n_forces), motor),
+                      store_states=True)
+    size = np.maximum(np.abs(states).max(axis=0), np.abs(pushed.states[0, 0]).max(axis=0))
+    size = np.maximum(size, 1e-3 * size.max() + 1e-12)
     n_motor = wm.n_plant - size.size
     scales = [size, np.full(n_motor, motor)]
     if wm.channels:
-        x = np.hstack([states, np.zeros((states.shape[0], n_motor))])
-        xw = np.zeros(wm.n_states - wm.n_plant)
-        u = np.zeros(wm.B.shape[1])
-        peak = np.zeros_like(xw)
-        for k in range(x.shape[0]):
-            xw = wm.filter_step(xw, x[k], u)
-            np.maximum(peak, np.abs(xw), out=peak)
+        peak = np.zeros(wm.n_states - wm.n_plant)
+        pushing = np.zeros(wm.B.shape[1])
+        pushing[wm.plant.force_input_indices] = motor
+        for run, u, held in ((states, np.zeros(wm.B.shape[1]), 0.0),
+                             (pushed.states[0, 0], pushing, motor)):
+            x = np.hstack([run, np.full((run.shape[0], n_motor), held)])
+            xw = np.zeros_like(peak)
+            for k in range(x.shape[0]):
+                xw = wm.filter_step(xw, x[k], u)
+                np.maximum(peak, np.abs(xw), out=peak)
         scales.append(np.maximum(peak, 1e-3 * peak.max() + 1e-12))
     return np.concatenate(scales)
 
