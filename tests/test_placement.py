@@ -132,8 +132,7 @@ def test_the_placement_study_runs_the_map_mpc_when_asked(tmp_path):
     maps = survey_rail_maps(problem, "ride_18", runs)
     load = mapped.loads_kg[-1]
     plant = build_plant(problem, load, actuators=act.locations)
-    _, (st,) = run_rides(problem, map_comfort_mpc(problem, plant, "ride_18", maps,
-                                                  runs[0].time_s.size), "ride_18",
+    _, (st,) = run_rides(problem, map_comfort_mpc(problem, plant, "ride_18", maps), "ride_18",
                          label="map", loads_kg=[load], protocol=SHORT, plants=[plant])
     assert st.a95_x_mg == mapped.run("shoe1", 300.0).statistics[-1].a95_x_mg
     write_placement(mapped, tmp_path)

@@ -199,11 +199,10 @@ def test_the_map_mpc_feedback_is_the_comfort_mpc_without_a_rail_estimate(setting
     problem, _act, runs = setting
     act = actuator_model(problem, force_limit_N=20.0)
     plant = build_plant(problem, 0.0, actuators=act.locations)
-    n = runs[0].time_s.size
     maps = [rail_map_of(np.zeros_like(e.rail_m), RAIL_INPUTS, problem.actuator.sample_time_s,
                         problem.scenario(RIDE).speed_m_s, problem.car.shoe_spacing_m, 0.3,
                         20.0) for e in runs]
-    mapped = map_comfort_mpc(problem, plant, RIDE, maps, n, actuator=act)
+    mapped = map_comfort_mpc(problem, plant, RIDE, maps, actuator=act)
     plain = mpc_controller(problem, plant, estimator="kalman", disturbance_model=False,
                            cost="comfort", actuator=act)
     sensors = sensor_model(problem)
@@ -224,7 +223,7 @@ def test_a_surveyed_map_brings_the_comfort_mpc_near_the_bound(setting):
     plant = build_plant(problem, 0.0, actuators=act.locations)
     cost = comfort_cost(problem)
     maps = survey_rail_maps(problem, RIDE, runs)
-    mapped = map_comfort_mpc(problem, plant, RIDE, maps, runs[0].time_s.size)
+    mapped = map_comfort_mpc(problem, plant, RIDE, maps)
     plain = mpc_controller(problem, plant, estimator="kalman", disturbance_model=True,
                            cost="comfort")
     sensors = sensor_model(problem)
@@ -296,7 +295,7 @@ def test_the_map_mpc_steps_a_batch_as_one_run_at_a_time(setting):
     maps = survey_rail_maps(problem, RIDE, runs)
     out = {}
     for vectorised in (False, True):
-        mpc = map_comfort_mpc(problem, plant, RIDE, maps, runs[0].time_s.size, actuator=act)
+        mpc = map_comfort_mpc(problem, plant, RIDE, maps, actuator=act)
         mpc.vectorised = vectorised
         out[vectorised] = simulate_closed_loop([plant], short, mpc, actuator=act,
                                                sensors=sensor_model(problem)).outputs

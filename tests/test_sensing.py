@@ -65,8 +65,7 @@ def test_no_compared_controller_reads_an_unmeasured_signal(ideal):
         elif key == "mpc_comfort_map":       # its map from a survey of the car's sensors
             runs = RideProtocol(duration_s=1.0, realisations=2).excitations(problem, "ride_10")
             ctrl = map_comfort_mpc(problem, model, "ride_10",
-                                   survey_rail_maps(problem, "ride_10", runs),
-                                   runs[0].time_s.size)
+                                   survey_rail_maps(problem, "ride_10", runs))
         else:
             ctrl = _build_controller(problem, key, model, [model], 1, 0.46, lambda _m: None)
         assert reads_only_sensors(ctrl) or ideal, key

@@ -139,17 +139,21 @@ def _state_scale(plant: Plant, excitation: Excitation, wm: WeightedModel, force_
     size = np.maximum(size, 1e-3 * size.max() + 1e-12)
     n_motor = wm.n_plant - size.size
     scales = [size, np.full(n_motor, motor)]
-    if wm.channels:
-        peak = np.zeros(wm.n_states - wm.n_plant)
+    if wm.channels:                 # both runs through the filters at once
+        n = wm.n_plant
         pushing = np.zeros(wm.B.shape[1])
         pushing[wm.plant.force_input_indices] = motor
-        for run, u, held in ((states, np.zeros(wm.B.shape[1]), 0.0),
-                             (pushed.states[0, 0], pushing, motor)):
-            x = np.hstack([run, np.full((run.shape[0], n_motor), held)])
-            xw = np.zeros_like(peak)
-            for k in range(x.shape[0]):
-                xw = wm.filter_step(xw, x[k], u)
-                np.maximum(peak, np.abs(xw), out=peak)
+        x = np.stack([np.hstack([run, np.full((run.shape[0], n_motor), held)])
+                      for run, held in ((states, 0.0), (pushed.states[0, 0], motor))])
+        # xw[k+1] = Aw xw[k] + Ax x[k] + Bu u (u held: zero, then every motor at the limit)
+        drive = x @ wm.A[n:, :n].T + np.stack([np.zeros_like(pushing), pushing])[:, None, :] \
+            @ wm.B[n:].T
+        aw_t = wm.A[n:, n:].T
+        xw = np.zeros((2, wm.n_states - n))
+        peak = np.zeros(wm.n_states - n)
+        for k in range(x.shape[1]):
+            xw = xw @ aw_t + drive[:, k]
+            np.maximum(peak, np.abs(xw).max(axis=0), out=peak)
         scales.append(np.maximum(peak, 1e-3 * peak.max() + 1e-12))
     return np.concatenate(scales)
 

@@ -386,7 +386,7 @@ def preview_comfort_mpc(problem: Problem, plant: Plant, scenario: str,
 
 
 def map_comfort_mpc(problem: Problem, plant: Plant, scenario: str, maps: Sequence[RailMap],
-                    n_samples: int, actuator: ActuatorModel | None = None) -> MPCController:
+                    actuator: ActuatorModel | None = None) -> MPCController:
     """The comfort MPC with a rail map on ride ``scenario`` (:mod:`.rail_map`), designed for
     the car ``plant`` (the weighed load), for a batch of runs each on the hoistway of one map.
 
@@ -405,9 +405,8 @@ def map_comfort_mpc(problem: Problem, plant: Plant, scenario: str, maps: Sequenc
         A ride scenario of the file (its speed).
     maps : sequence of RailMap
         One per run, in the simulator's order
-        (:func:`~elevdesign.studies.rail_survey.survey_rail_maps`).
-    n_samples : int
-        Controller samples of each run.
+        (:func:`~elevdesign.studies.rail_survey.survey_rail_maps`); a run longer than its
+        map's stretch reads zero rails past it.
     actuator : ActuatorModel, optional
         Default: the problem's ``[actuator]``.
     """
@@ -417,6 +416,9 @@ def map_comfort_mpc(problem: Problem, plant: Plant, scenario: str, maps: Sequenc
     spec = problem.control.rail_map
     dt = problem.actuator.sample_time_s
     rails = [n for n in plant.input_names if signal(n).kind == "rail"]
+    # the samples the maps cover at this speed (past them every map reads zero)
+    n_samples = int(np.floor(max(m.position_m[-1] for m in maps) / (sc.speed_m_s * dt)
+                             + 1e-6)) + 1
     mapped = MappedRails(rails, mapped_rails(maps, rails, dt, sc.speed_m_s, n_samples,
                                              spec.position_error_m),
                          span=max(2, int(round(spec.preview_s / dt))),

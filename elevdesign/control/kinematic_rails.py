@@ -41,7 +41,7 @@ from ..model.signals import at_shoe, signal
 from .estimator import DEFAULT_SENSORS
 from .rail_preview import rows_ahead, top_rail_sources
 
-__all__ = ["KinematicRailPreview", "RollerParameters"]
+__all__ = ["KinematicRailPreview", "RollerParameters", "window_polynomials"]
 
 
 @dataclass(frozen=True)
@@ -63,6 +63,20 @@ class RollerParameters:
     kr_N_m: float
     cr_N_s_m: float
     roller_mass_kg: float
+
+
+def window_polynomials(highpass_hz: float, lowpass_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """The estimate's window ``HP(s) LP(s)``: the third-order high-pass ``s^3 / (s + w)^3``
+    times the second-order Butterworth low-pass, as (numerator, denominator) in ``s``.
+
+    Parameters
+    ----------
+    highpass_hz, lowpass_hz : float
+        Corners, Hz.
+    """
+    w, wl = 2 * np.pi * highpass_hz, 2 * np.pi * lowpass_hz
+    return (wl ** 2 * np.array([1.0, 0, 0, 0]),
+            np.polymul(np.poly([-w] * 3), [1, np.sqrt(2) * wl, wl ** 2]))
 
 
 def _bilinear_ss(num: np.ndarray, den: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
@@ -124,8 +138,8 @@ class KinematicRailPreview:
         self.rail_names = tuple(self.rail_names)
         self.sensors = tuple(self.sensors)
         self.lag, self.decay = lag, float(np.exp(-dt / self.rail_time_constant_s))
-        w, wl = 2 * np.pi * self.highpass_hz, 2 * np.pi * self.lowpass_hz
-        den = np.polymul(np.poly([-w] * 3), [1, np.sqrt(2) * wl, wl ** 2])
+        wl = 2 * np.pi * self.lowpass_hz
+        on_force, den = window_polynomials(self.highpass_hz, self.lowpass_hz)
         paths = []                                   # (rail, input kind, (a, b, c, d))
         for j, name in enumerate(self.rail_names):
             r = self.rollers[signal(name).axis]
@@ -136,7 +150,6 @@ class KinematicRailPreview:
             full = np.polymul(den, tyre)
             on_acc = wl ** 2 * np.array([m, cr, kr, 0.0])
             on_gap = -wl ** 2 * np.polymul([m, cr + r.ce_N_s_m, kr + r.ke_N_m], [1, 0, 0, 0])
-            on_force = wl ** 2 * np.array([1.0, 0, 0, 0])
             paths += [(j, i, _bilinear_ss(num, full, dt))
                       for i, num in enumerate((on_acc, on_gap, on_force))]
         # every path in one discrete system: x' = x A' + u B', rails = x C' + u D', with

@@ -56,7 +56,7 @@ import scipy.signal
 
 from ..errors import ModelError
 from ..model.signals import BELOW, RAIL_SIDE, at_shoe, signal
-from .kinematic_rails import KinematicRailPreview, RollerParameters
+from .kinematic_rails import KinematicRailPreview, RollerParameters, window_polynomials
 
 __all__ = ["RailMap", "MappedRails", "reconstruct_rails", "rail_map_of", "mapped_rails",
            "SurveyRecorder", "zero_phase_band", "backward_band"]
@@ -64,12 +64,10 @@ __all__ = ["RailMap", "MappedRails", "reconstruct_rails", "rail_map_of", "mapped
 
 def _band_filter(sample_time_s: float, highpass_hz: float, lowpass_hz: float
                  ) -> tuple[np.ndarray, np.ndarray]:
-    """The kinematic estimate's window as one discrete filter (bilinear): the third-order
-    high-pass ``s^3 / (s + w)^3`` times the second-order Butterworth low-pass."""
-    w, wl = 2 * np.pi * highpass_hz, 2 * np.pi * lowpass_hz
-    num = wl ** 2 * np.array([1.0, 0, 0, 0])
-    den = np.polymul(np.poly([-w] * 3), [1, np.sqrt(2) * wl, wl ** 2])
-    b, a = scipy.signal.bilinear(num, den, fs=1.0 / sample_time_s)
+    """The kinematic estimate's window (:func:`~.kinematic_rails.window_polynomials`) as one
+    discrete filter, by the same bilinear map."""
+    b, a = scipy.signal.bilinear(*window_polynomials(highpass_hz, lowpass_hz),
+                                 fs=1.0 / sample_time_s)
     return b, a
 
 

@@ -458,8 +458,7 @@ def _map_corner_design(problem: Problem, ride: str, tolerance: float, duration_s
     the map of the car it drives."""
     excitation, _seed = corner_ride(problem, ride, duration_s)
     maps = corner_rail_maps(problem, ride, excitation, tolerance)
-    samples = int(round(excitation.time_s[-1] / problem.actuator.sample_time_s)) + 1
-    return lambda plant: map_comfort_mpc(problem, plant, ride, maps, samples)
+    return lambda plant: map_comfort_mpc(problem, plant, ride, maps)
 
 
 def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float] | None]:
@@ -492,12 +491,10 @@ def _ride_job(args: tuple) -> tuple[str, str, SimulationResult, dict[str, float]
                                                 plant, act, runs))
             return made[-1]
     elif key == "mpc_comfort_map":       # a survey run per hoistway, designed at each load
-        runs = protocol.excitations(problem, ride)
-        maps = survey_rail_maps(problem, ride, runs)
-        samples = int(round(runs[0].time_s[-1] / problem.actuator.sample_time_s)) + 1
+        maps = survey_rail_maps(problem, ride, protocol.excitations(problem, ride))
 
         def controller(plant: Plant) -> Any:
-            made.append(map_comfort_mpc(problem, plant, ride, maps, samples))
+            made.append(map_comfort_mpc(problem, plant, ride, maps))
             return made[-1]
     elif key in PREVIEW_CONTROLLERS:
         controller = _preview_design(problem, key, ride, model, lambda _m: None)(model)

@@ -281,12 +281,8 @@ def _mpc_job(args: tuple) -> list[PlacementRun]:
                                            actuator=act))
                 ctrl: Any = made[0]
             else:                       # the rail map's MPC, designed at each weighed load
-                samples = int(round(protocol.duration_s / problem.actuator.sample_time_s)) + 1
-
-                def ctrl(plant: Plant, act: Any = act, made: list[Any] = made,
-                         samples: int = samples) -> Any:
-                    made.append(map_comfort_mpc(problem, plant, scenario, maps, samples,
-                                                actuator=act))
+                def ctrl(plant: Plant, act: Any = act, made: list[Any] = made) -> Any:
+                    made.append(map_comfort_mpc(problem, plant, scenario, maps, actuator=act))
                     return made[-1]
             _, stats = run_rides(problem, ctrl, scenario,
                                  label=f"{label}, {configuration}", loads_kg=loads,
