@@ -36,6 +36,9 @@ from elevdesign.problem.bundled import bundled_problem_path
 from elevdesign.sim.excitation import pulse_energy_mm2_s
 
 SECTIONS = ("continuous", "sampled", "regional", "synthesis")
+#: the sampled and regional certificates' solvers: the built-in normal-equations IPM (the
+#: default of ``elevdesign certify``), Clarabel (the reference of the ratios) and SCS
+SDP_SOLVERS = ("ipm", "clarabel", "scs")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -105,7 +108,7 @@ def _sampled(problem, act, desc, pd, loads, sections: set[str]) -> None:
     clarabel = {}                  # the Clarabel certificates (the regional level reuses hinf)
     for name in ("stability", "hinf", "h2") if "sampled" in sections else ():
         times = {}
-        for solver in ("clarabel", "scs"):
+        for solver in SDP_SOLVERS:
             t1 = time.perf_counter()
             c = sampled_certificates(sd, (name,), solver=solver, workers=2)[name]
             times[solver] = time.perf_counter() - t1
@@ -115,17 +118,18 @@ def _sampled(problem, act, desc, pd, loads, sections: set[str]) -> None:
             print(f"  {name:9s} {solver:8s}: {times[solver]:6.2f} s wall on 2 workers "
                   f"({c.solve_time_s:.1f} s of solver time), {c.outcome} "
                   f"({c.status[:60]}){bound}")
-        print(f"  {name:9s} ratio SCS / Clarabel time: "
-              f"{times['scs'] / max(times['clarabel'], 1e-9):.1f}x (target: under 10 s)")
+        print(f"  {name:9s} time ratio to Clarabel: ipm {_ratio(times, 'ipm')}, SCS "
+              f"{_ratio(times, 'scs')} (target: under 10 s)")
     if "regional" not in sections:
         return
     # the saturated loop at the 300 N limit: regional certificates (the PD has no global
     # one), blocks on 2 workers, at 1.2 x the linear bound (solved above if "sampled" ran)
-    lin = clarabel.get("hinf") or sampled_certificates(sd, ("hinf",), workers=2)["hinf"]
+    lin = clarabel.get("hinf") or sampled_certificates(sd, ("hinf",), solver="clarabel",
+                                                       workers=2)["hinf"]
     u0 = act.force_limit_N / _FORCE_SCALE_N
     for name, level in (("regional", 1.2 * lin.bound), ("regional_stability", None)):
         times = {}
-        for solver in ("clarabel", "scs"):
+        for solver in SDP_SOLVERS:
             t1 = time.perf_counter()
             c = regional_certificate(sd, level, u0, solver=solver, workers=2)
             times[solver] = time.perf_counter() - t1
@@ -133,8 +137,12 @@ def _sampled(problem, act, desc, pd, loads, sections: set[str]) -> None:
             got = "" if e is None else f", energy {e * T:.4g} mm^2 s"
             print(f"  {name:18s} {solver:8s}: {times[solver]:6.1f} s, {c.outcome} "
                   f"({c.status[:50]}){got}")
-        print(f"  {name:18s} ratio SCS / Clarabel time: "
-              f"{times['scs'] / max(times['clarabel'], 1e-9):.1f}x (target: under 60 s)")
+        print(f"  {name:18s} time ratio to Clarabel: ipm {_ratio(times, 'ipm')}, SCS "
+              f"{_ratio(times, 'scs')} (target: under 60 s)")
+
+
+def _ratio(times: dict[str, float], solver: str) -> str:
+    return f"{times[solver] / max(times['clarabel'], 1e-9):.2f}x"
 
 
 if __name__ == "__main__":

@@ -140,7 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "requested and do not count in the exit status (e.g. leave out h2 "
                           "on the acceleration and comfort channels, where it fails with "
                           "gravity)")
-    cer.add_argument("--solver", default="clarabel", choices=LMI_SOLVERS)
+    cer.add_argument("--solver", default="ipm", choices=LMI_SOLVERS,
+                     help="SDP solver: ipm (built-in, Clarabel where it cannot decide; default), "
+                          "clarabel or scs")
     cer.add_argument("--lyapunov", default="affine", choices=("affine", "common"),
                      help="Lyapunov matrix affine in the load (default) or common")
     cer.add_argument("--ke-tolerance", type=float, default=0.0, metavar="FRACTION",

@@ -117,6 +117,7 @@ def test_bundled_pd_with_sensor_delay_certified_at_21_loads(paper, tmp_path, cap
     assert hinf["details"]["solver_bound"] == pytest.approx(hinf["bound"], rel=1e-3)
     # both blocks answered by their lean SDPs, and the report says so
     assert hinf["details"]["lean"] is True and "lean_attempt" not in hinf["details"]
+    assert hinf["solver"] == "ipm" and data["solver"] == "ipm"    # the default: the built-in IPM
     assert "Answered by the lean SDP (stability, hinf, h2)" in \
         (tmp_path / "c" / "CERTIFICATE.md").read_text()
     assert data["verdict"]["certified"] is True
@@ -173,11 +174,12 @@ def test_spring_tolerance_box_certified_with_a_tolerance_dependent_lyapunov_matr
     assert refused.outcome == "not_certified" and "tolerance corner (1,)" in refused.status
 
 
-@pytest.mark.slow   # ~7.5 min on 2 cores: run with `pytest -m slow`
+@pytest.mark.slow   # ~1 min on 2 cores with the built-in IPM (7.5 min with Clarabel): `pytest -m slow`
 def test_bundled_skyhook_with_ke_tolerance_certified(paper):
     # ke +/-10 % on every shoe: not certifiable with a ke-independent Lyapunov matrix
     # (continuous loop: infeasible_inaccurate); with the tolerance-dependent one the
-    # sampled loop is certified (27.218 vs true 26.835, 1.014) on 21 loads x 3 factors.
+    # sampled loop is certified (27.203 vs true 26.835, 1.014; Clarabel 27.218) on 21 loads x
+    # 3 factors.
     from elevdesign.certify.job import run_certify
 
     r = run_certify(paper, "skyhook", ke_tolerance=0.1, workers=2)
@@ -273,7 +275,7 @@ def test_a_failed_lean_attempt_falls_back_to_the_full_sdp(monkeypatch):
     import elevdesign.certify.sampled as sampled
     real = sampled._solve
 
-    def crash_when_fast(prob, solver, fast=False):
+    def crash_when_fast(prob, solver, fast=False, use_ipm=False):
         if fast:
             return "solver error: made up", 0.25, {}
         return real(prob, solver)
@@ -283,7 +285,7 @@ def test_a_failed_lean_attempt_falls_back_to_the_full_sdp(monkeypatch):
     assert cert.details["lean_attempt"] == "solver error: made up"
     assert cert.solve_time_s >= 0.25
 
-    def infeasible_when_fast(prob, solver, fast=False):
+    def infeasible_when_fast(prob, solver, fast=False, use_ipm=False):
         return ("infeasible", 0.0, {}) if fast else pytest.fail("full SDP after a proof")
     monkeypatch.setattr(sampled, "_solve", infeasible_when_fast)
     cert = sampled_certificate(_first_order(1.0, 1.0, 1.5, 0.05), "hinf", pieces=2)

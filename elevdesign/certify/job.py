@@ -251,7 +251,7 @@ def _json_safe(obj: Any) -> Any:
 
 
 def run_certify(problem: Problem, controller: str = "pd", output: str = "displacement",
-                solver: str = "clarabel", lyapunov: str = "affine",
+                solver: str = "ipm", lyapunov: str = "affine",
                 n_truth: int = N_TRUTH, ke_tolerance: float = 0.0,
                 ce_tolerance: float = 0.0, loop: str | None = None,
                 clock_pieces: int = DEFAULT_PIECES, workers: int = 1, saturated: bool = False,
@@ -270,7 +270,8 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     output : str
         Performance channel, one of :data:`~elevdesign.problem.choices.CERTIFIED_OUTPUTS`.
     solver : str
-        ``"clarabel"`` or ``"scs"``.
+        ``"ipm"`` (the built-in normal-equations interior-point method, Clarabel where it
+        cannot decide and for the regional searches), ``"clarabel"`` or ``"scs"``.
     lyapunov : str
         ``"affine"`` (parameter-dependent) or ``"common"``.
     n_truth : int
@@ -342,10 +343,14 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     act = actuator_model(problem)
     desc = load_descriptor(problem, act)
     synthesis: dict[str, Any] = {}
+    # the built-in IPM is for the sampled loop's SDPs; the continuous ones, the synthesis and
+    # the regional searches are Clarabel's (see elevdesign.certify.normal_ipm)
+    clarabel_if_ipm = "clarabel" if solver == "ipm" else solver
     if controller == "robust":
         pd = controller_for(problem, "pd", desc)
         energy = pulse_energy_mm2_s(problem)
-        res = synthesize_robust_gain(desc, pd, output, act.force_limit_N, energy, solver=solver)
+        res = synthesize_robust_gain(desc, pd, output, act.force_limit_N, energy,
+                                     solver=clarabel_if_ipm)
         law: LinearController = res.controller
         loads = problem.load.envelope(n_truth)
         pd_true = true_norms(problem, pd, desc, output, loads, act)[0]
@@ -383,8 +388,8 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
                             law.closed_loop_B(desc))
         solve = {"stability": stability_certificate, "hinf": hinf_certificate,
                  "h2": h2_certificate}
-        certs = {k: solve[k](sys, lyapunov, solver) if k in wanted else
-                 not_requested(k, solver) for k in LINEAR_KINDS}
+        certs = {k: solve[k](sys, lyapunov, clarabel_if_ipm) if k in wanted else
+                 not_requested(k, clarabel_if_ipm) for k in LINEAR_KINDS}
 
         def truth(kf: float, cf: float) -> tuple[np.ndarray, np.ndarray]:
             return true_norms(problem, law, desc, output, loads, act, kf, cf)

@@ -353,12 +353,24 @@ FAST_CLARABEL = {"iterative_refinement_enable": False,
                  "chordal_decomposition_merge_method": "none"}
 
 
-def _solve(prob: cp.Problem, solver: str, fast: bool = False
+def _solve(prob: cp.Problem, solver: str, fast: bool = False, use_ipm: bool = False
            ) -> tuple[str, float, dict[str, Any]]:
+    """Solve ``prob``: its status (cvxpy's), the time it took and solver facts.
+
+    ``solver="ipm"``: with ``use_ipm`` (the sampled-loop certificates, whose callers fall back
+    to Clarabel themselves), the normal-equations interior-point method of
+    :mod:`.normal_ipm`; without it, Clarabel: on the continuous-time and regional SDPs that
+    method's points were sometimes far from the optimum (see
+    :func:`.normal_ipm.solve_cone_program`)."""
     t0 = time.perf_counter()
     with warnings.catch_warnings():        # the status says it; no stray console warning
         warnings.simplefilter("ignore")
-        return _solve_quiet(prob, solver, t0, fast)
+        if solver == "ipm" and use_ipm:
+            from .normal_ipm import solve_cvxpy_problem
+
+            status, info = solve_cvxpy_problem(prob)
+            return status, time.perf_counter() - t0, info
+        return _solve_quiet(prob, "clarabel" if solver == "ipm" else solver, t0, fast)
 
 
 def _solve_quiet(prob: cp.Problem, solver: str, t0: float, fast: bool = False
@@ -381,6 +393,8 @@ def _solve_quiet(prob: cp.Problem, solver: str, t0: float, fast: bool = False
 
 
 _TRY = {
+    "ipm": "try solver='clarabel' (it decides where the built-in method cannot), a narrower "
+           "load envelope, or the other Lyapunov structure",
     "clarabel": "try solver='scs' for comparison, a narrower load envelope, or the "
                 "other Lyapunov structure; check the closed loop's damping",
     "scs": "try solver='clarabel' (interior point, more accurate)",
@@ -665,15 +679,18 @@ def _combined(kind: str, parts: list[Certificate]) -> Certificate:
         bound = float(np.sqrt(sum(p.bound ** 2 for p in parts)))
     else:
         bound = 0.0
-    # the details (solver bound, iterations, ...) of the block that sets the bound
-    return Certificate(kind, "certified", bound, parts[0].solver, parts[binding].status,
+    # the details (solver bound, iterations, ...) of the block that sets the bound; the
+    # solvers that answered, in block order ("ipm + clarabel" where the IPM decided one)
+    solver = " + ".join(dict.fromkeys(p.solver for p in parts))
+    return Certificate(kind, "certified", bound, solver, parts[binding].status,
                        sum(p.solve_time_s for p in parts), parts[0].margin,
                        max(p.check_max_eigenvalue for p in parts),
                        max(p.lmi_condition_number for p in parts),
                        max(p.data_condition_number for p in parts),
                        details=dict(parts[binding].details, blocks=len(parts),
                                     binding_block=binding,
-                                    block_bounds=[p.bound for p in parts]))
+                                    block_bounds=[p.bound for p in parts],
+                                    block_solvers=[p.solver for p in parts]))
 
 
 #: output regularisations tried when an H2 solve ends inaccurate (scaled units)

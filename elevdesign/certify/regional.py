@@ -185,6 +185,8 @@ def _regional_block(sys: SampledSystem, level: float | None, u0: float, solver: 
                     margin: float, pieces: int, max_solves: int, tolerance: float
                     ) -> Certificate:
     kind = "regional" if level is not None else "regional_stability"
+    if solver == "ipm":     # Clarabel: on these SDPs the built-in method stalls far from the
+        solver = "clarabel"  # optimum (the PD's first y step: c 2.8x Clarabel's)
     if level is None:                   # no output: the supply rate |w|^2 alone (scale-free)
         sys = replace(sys, C=np.zeros((0, sys.n)))
     h = _Hybrid(sys, "saturated")

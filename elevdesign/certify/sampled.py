@@ -510,6 +510,8 @@ def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
                            details=dict(details, unstable_at_s=s_bad,
                                         unstable_corner=list(corner)))
     h = _Hybrid(sys, kind)
+    if solver == "ipm":     # the built-in method's lean SDP alone (Clarabel: _solve_job)
+        return _attempt(h, "ipm", margin, pieces, details, data_cond, lean=True)
     if solver != "clarabel":
         return _attempt(h, solver, margin, pieces, details, data_cond, lean=False)
     lean = _attempt(h, solver, margin, pieces, details, data_cond, lean=True)
@@ -556,7 +558,7 @@ def _attempt(h: _Hybrid, solver: str, margin: float, pieces: int, details: dict[
     objective = mu if mu is not None else (nu if kind == "h2" else cp.Constant(0.0))
     prob = cp.Problem(cp.Minimize(objective), cons)
     # H2: the fast settings took more iterations and ended 1-3 % looser (measured)
-    status, elapsed, info = _solve(prob, solver, fast=lean and kind != "h2")
+    status, elapsed, info = _solve(prob, solver, fast=lean and kind != "h2", use_ipm=True)
     details = dict(details, **info, lean=lean)
     if status == "infeasible":
         return Certificate(kind, "not_certified", None, solver, status, elapsed, margin,
@@ -689,8 +691,19 @@ def _expected_cost(kind: str, block: SampledSystem) -> float:
 
 
 def _solve_job(args: tuple[str, SampledSystem, str, float, int]) -> Certificate:
+    """One block's certificate, with the margin retries. ``solver="ipm"``: the built-in
+    method at every margin first, Clarabel's lean-then-full path (with its own retries) only
+    if none gave a certificate or a proof of infeasibility -- the sky-hook's sampled comfort
+    channel needed the IPM's third margin, and Clarabel's two failed margins in between had
+    cost 10 min (``details.ipm_attempt``: how the IPM ended)."""
     kind, block, solver, margin, pieces = args
-    return _with_margin_retries(lambda m: _one(block, kind, solver, m, pieces), margin)
+    cert = _with_margin_retries(lambda m: _one(block, kind, solver, m, pieces), margin)
+    if solver != "ipm" or cert.certified or cert.outcome == "not_certified":
+        return cert
+    fallback = _with_margin_retries(lambda m: _one(block, kind, "clarabel", m, pieces), margin)
+    fallback.details = dict(fallback.details, ipm_attempt=cert.status)
+    fallback.solve_time_s += cert.solve_time_s
+    return fallback
 
 
 def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability", "hinf", "h2"),
@@ -744,11 +757,16 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
         cert = mine[0] if len(mine) == 1 else _combined(kind, mine)
         # lean: every block's answer came from its lean SDP; lean_attempt: how the lean SDP
         # ended in the blocks where the full one decided
+        # (ipm_attempt: how the built-in IPM ended in the blocks where Clarabel decided)
         fell_back = [c.details["lean_attempt"] for c in mine if "lean_attempt" in c.details]
-        cert.details = {k: v for k, v in cert.details.items() if k != "lean_attempt"}
+        ipm_failed = [c.details["ipm_attempt"] for c in mine if "ipm_attempt" in c.details]
+        cert.details = {k: v for k, v in cert.details.items()
+                        if k not in ("lean_attempt", "ipm_attempt")}
         cert.details.update(wall_time_s=time.perf_counter() - t0,
                             lean=all(c.details.get("lean", False) for c in mine))
         if fell_back:
             cert.details["lean_attempt"] = "; ".join(fell_back)
+        if ipm_failed:
+            cert.details["ipm_attempt"] = "; ".join(ipm_failed)
         out[kind] = cert
     return out

@@ -23,8 +23,10 @@ COST_PRESETS: dict[str, str] = {
 }
 #: where the MPC's state comes from
 MPC_ESTIMATORS: tuple[str, ...] = ("kalman", "full_state")
-#: SDP solvers of the LMI certificates (through cvxpy)
-LMI_SOLVERS: tuple[str, ...] = ("clarabel", "scs")
+#: SDP solvers of the LMI certificates (through cvxpy): ``ipm`` the built-in
+#: normal-equations interior-point method (:mod:`elevdesign.certify.normal_ipm`; Clarabel
+#: where it cannot decide), Clarabel, SCS
+LMI_SOLVERS: tuple[str, ...] = ("ipm", "clarabel", "scs")
 #: linear controllers ``elevdesign certify`` can certify (``robust``: synthesise the gain)
 CERTIFIED_CONTROLLERS: tuple[str, ...] = ("passive", "pd", "skyhook", "lqr", "robust")
 #: performance channels of the certificates, with their meaning

@@ -244,7 +244,7 @@ def render_certificate(r: CertifyReport) -> str:
     lines += ["", f"Lyapunov function: {r.lyapunov} ({form}); strict "
               "LMIs with margin 1e-6 (scaled units); a certificate is reported only if the "
               "solver says optimal and the eigenvalues of the returned matrices confirm it."
-              + _lean_sentence(r), ""]
+              + _lean_sentence(r) + _ipm_sentence(r), ""]
     if r.synthesis:
         s = r.synthesis
         lines += ["## Robust gain synthesis", "",
@@ -322,10 +322,32 @@ def _lean_sentence(r: CertifyReport) -> str:
         out += (f" Answered by the lean SDP ({', '.join(lean)}): Pi's positivity not posed "
                 "(with more than one clock piece, at the first knot only) but checked on the "
                 "returned matrices at every knot and corner of the load (and tolerance) box "
-                "(exact: Pi is affine in each) -- and, but for H2, faster solver settings.")
+                "(exact: Pi is affine in each) -- and, where Clarabel solved them, but for H2, "
+                "faster solver settings.")
     if full:
         out += (f" The lean SDP did not end proven for {', '.join(full)} (in at least one "
                 "block): the full one (every knot, the solver's defaults) decided.")
+    return out
+
+
+def _ipm_sentence(r: CertifyReport) -> str:
+    """Which SDPs the built-in normal-equations IPM answered, and where Clarabel decided
+    instead (empty when the IPM was not asked)."""
+    if r.solver != "ipm":
+        return ""
+    used = [k for k, c in r.certificates.items() if "ipm" in c.solver.split(" + ")]
+    passed = {k: c.details["ipm_attempt"] for k, c in r.certificates.items()
+              if "ipm_attempt" in c.details}
+    out = (" Solver `ipm`: the built-in normal-equations interior-point method "
+           "(elevdesign.certify.normal_ipm) for the sampled loop's SDPs; its points pass the "
+           "same eigenvalue check as any solver's, and how near the SDP's optimum they are is "
+           "estimated, not proven (a bound it proves may be a little looser or tighter than "
+           "Clarabel's); the continuous-time and regional SDPs are Clarabel's.")
+    if used:
+        out += f" It answered {', '.join(used)}."
+    if passed:
+        out += (" Where it decided nothing, Clarabel did: "
+                + "; ".join(f"{k} ({v})" for k, v in passed.items()) + ".")
     return out
 
 
