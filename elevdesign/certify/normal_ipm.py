@@ -6,9 +6,10 @@ LMI entry reads a few unknowns: 1.5 % of the PD's H-infinity y block is nonzero)
 interior-point step needs the Schur complement ``M = G' H G`` (``H`` the block-diagonal
 Nesterov-Todd scaling); formed from the sparse ``G`` and the dense blocks of ``H``, it costs
 about ``nnz(G) x unknowns`` flops -- 4e7 for that block -- and one dense Cholesky
-factorisation, against the 1e10 of a sparse LDL factorisation of the whole KKT matrix, whose
-fill-in from the dense PSD blocks is what Clarabel pays (0.34 s per step on the PD's y block;
-this solver 0.03 s).
+factorisation of order ``unknowns``, where Clarabel factorises the whole KKT matrix with the
+fill-in of the dense PSD blocks: 0.34 s per step on the PD's y block, this solver 0.18 s
+(most of it numpy overhead, the Kronecker matrices and the Cholesky factorisation), and 21
+steps against 23.
 
 The method (textbook, e.g. L. Vandenberghe, "The CVXOPT linear and quadratic cone program
 solvers", 2010, sections 4-5; M. J. Todd, K. C. Toh, R. H. Tutuncu, "On the Nesterov-Todd
@@ -21,13 +22,15 @@ the off-diagonal entries times sqrt(2)); infeasible start from the least-norm po
 Nesterov-Todd scaling recomputed at every step, Mehrotra's predictor-corrector with the
 second-order correction, separate primal and dual step lengths (0.99 of the way to the
 boundary). Stops as Clarabel does by default: primal and dual residuals below ``tol``
-relative to the data, duality gap below ``tol`` (absolute or relative). A primal
-infeasibility certificate is reported when the dual iterate ``z`` (in the cone) has
-``h' z < 0`` and ``|G' z| <= tol |h' z|``.
+relative to the data, duality gap below ``tol`` (absolute or relative). On the certificates'
+SDPs the dual residual stalls first (see ``almost_gap`` in :func:`solve_cone_program`): the
+best primal-feasible iterate is then returned as ``AlmostSolved``. A primal infeasibility
+certificate is reported when the dual iterate ``z`` (in the cone) has ``h' z < 0`` and
+``|G' z| <= tol |h' z|``.
 
 Nothing here is trusted by the certificates: every matrix they prove is checked again from the
 returned Lyapunov matrices (eigenvalues, :mod:`.sampled`), and a result this solver cannot
-give (no convergence, an infeasibility it cannot prove) sends the caller to Clarabel.
+give (no convergence, a point the check refuses) sends the caller to Clarabel.
 """
 
 from __future__ import annotations
@@ -150,9 +153,8 @@ class _PSDBlock:
         self.R = Ls @ Vt.T / np.sqrt(lam)
         self.Rinv = (np.sqrt(lam)[:, None] * Vt) @ solve_triangular(Ls, np.eye(self.n),
                                                                     lower=True)
-        Q = self.Rinv.T @ self.Rinv                       # (W'W)^-1 : y -> Q y Q
-        self.H = self.kron(Q)
-        self.Q = Q
+        # (W'W)^-1 : y -> Q y Q, with Q = R^-T R^-1, as a matrix on svec
+        self.H = self.kron(self.Rinv.T @ self.Rinv)
 
 
 def _cone_blocks(prog: ConeProgram) -> list[_PSDBlock]:
@@ -404,6 +406,7 @@ def solve_cvxpy_problem(prob: Any, **options: Any) -> tuple[str, dict[str, Any]]
     data, chain, inverse = prob.get_problem_data(cp.CLARABEL)
     dims = data["dims"]
     if dims.zero or dims.soc or dims.exp or getattr(dims, "p3d", None) or \
+            getattr(dims, "pnd", None) or \
             (data.get("P") is not None and data["P"].nnz):
         return "ipm: unsupported cones", {"ipm": "unsupported cones"}
     prog = ConeProgram(np.asarray(data["c"], float), sp.csr_matrix(data["A"]),

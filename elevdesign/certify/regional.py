@@ -280,7 +280,8 @@ def regional_certificate(sys: SampledSystem, level: float | None, force_limit: f
     force_limit : float
         The motors' force limit in the scaled command units of ``sys.K``.
     solver : str
-        SDP solver (``"clarabel"`` or ``"scs"``).
+        SDP solver (``"clarabel"`` or ``"scs"``; ``"ipm"`` solves these
+        SDPs with Clarabel: the built-in method stalls far from their optimum).
     margin : float
         Strictness margin of the flow and jump conditions (scaled units).
     pieces : int
@@ -329,7 +330,8 @@ def regional_certificates(sys: SampledSystem, levels: Sequence[float | None],
     force_limit : float
         The motors' force limit in the scaled command units of ``sys.K``.
     solver : str
-        SDP solver (``"clarabel"`` or ``"scs"``).
+        SDP solver (``"clarabel"`` or ``"scs"``; ``"ipm"`` solves these
+        SDPs with Clarabel: the built-in method stalls far from their optimum).
     margin : float
         Strictness margin of the flow and jump conditions (scaled units).
     pieces : int

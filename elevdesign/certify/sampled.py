@@ -652,7 +652,9 @@ def sampled_certificate(sys: SampledSystem, kind: str, solver: str = "clarabel",
     kind : str
         One of :data:`KINDS`: ``"stability"``, ``"hinf"``, ``"h2"`` or ``"saturated"``.
     solver : str
-        SDP solver (``"clarabel"`` or ``"scs"``).
+        SDP solver: ``"ipm"`` (the built-in normal-equations method of
+        :mod:`.normal_ipm` at every margin, then Clarabel's path if it gave no certificate
+        or proof; the default of ``elevdesign certify``), ``"clarabel"`` or ``"scs"``.
     margin : float
         Strictness margin of every condition (scaled units).
     pieces : int
@@ -721,7 +723,9 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
     kinds : sequence of str
         Any of :data:`KINDS` (``"saturated"``: the L2 gain with the command saturated).
     solver : str
-        SDP solver (``"clarabel"`` or ``"scs"``).
+        SDP solver: ``"ipm"`` (the built-in normal-equations method of
+        :mod:`.normal_ipm` at every margin, then Clarabel's path if it gave no certificate
+        or proof; the default of ``elevdesign certify``), ``"clarabel"`` or ``"scs"``.
     margin : float
         Strictness margin of every condition (scaled units).
     pieces : int
