@@ -11,7 +11,7 @@ For each: wall time, outcome and bound per solver, and the time ratio SCS / Clar
 Sampled loop (the default of ``elevdesign certify``): the same PD with the sensors' delay,
 clock-dependent Lyapunov matrix, each certificate's x and y SDPs on 2 worker processes as
 ``certify`` runs them (wall time: the target's measure; and each block's solver time),
-Clarabel and SCS; and the
+Clarabel and SCS, the global saturation certificate of the sky-hook; and the
 regional certificates of the saturated loop (L2 gain at 1.2 x the linear bound, stability).
 Target: each linear certificate under 10 s, a saturation certificate under 60 s, on 2 cores.
 """
@@ -120,6 +120,8 @@ def _sampled(problem, act, desc, pd, loads, sections: set[str]) -> None:
                   f"({c.status[:60]}){bound}")
         print(f"  {name:9s} time ratio to Clarabel: ipm {_ratio(times, 'ipm')}, SCS "
               f"{_ratio(times, 'scs')} (target: under 10 s)")
+    if "sampled" in sections:
+        _global_saturated(problem, act, desc, T)
     if "regional" not in sections:
         return
     # the saturated loop at the 300 N limit: regional certificates (the PD has no global
@@ -139,6 +141,24 @@ def _sampled(problem, act, desc, pd, loads, sections: set[str]) -> None:
                   f"({c.status[:50]}){got}")
         print(f"  {name:18s} time ratio to Clarabel: ipm {_ratio(times, 'ipm')}, SCS "
               f"{_ratio(times, 'scs')} (target: under 60 s)")
+
+
+def _global_saturated(problem, act, desc, T: float) -> None:
+    """The global saturation certificate (sector condition of the dead zone: the L2 gain for
+    any rail input and any force limit) of the sky-hook, which has one (the PD has not: its
+    compensation is positive feedback), both blocks on 2 workers."""
+    sky = controller_for(problem, "skyhook", desc)
+    sd = sampled_system(problem, desc, sky, act, T, 1)
+    times = {}
+    for solver in SDP_SOLVERS:
+        t1 = time.perf_counter()
+        c = sampled_certificates(sd, ("saturated",), solver=solver, workers=2)["saturated"]
+        times[solver] = time.perf_counter() - t1
+        bound = "" if c.bound is None else f", bound {c.bound:.5g}"
+        print(f"  saturated (global, sky-hook) {solver:8s}: {times[solver]:6.2f} s wall on 2 "
+              f"workers, {c.outcome} ({c.status[:50]}){bound}")
+    print(f"  saturated (global, sky-hook) time ratio to Clarabel: ipm {_ratio(times, 'ipm')}, "
+          f"SCS {_ratio(times, 'scs')} (target: under 60 s)")
 
 
 def _ratio(times: dict[str, float], solver: str) -> str:
