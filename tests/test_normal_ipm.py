@@ -38,11 +38,11 @@ def test_svec_maps_scaling_and_symmetric_kronecker_are_exact():
     assert np.allclose(b.kron(A) @ b.vec(X), b.vec(A @ X @ A.T), atol=1e-12)
     S = A @ A.T + np.eye(n)
     Z = Y @ Y.T + np.eye(n)
-    b.scaling(b.vec(S), b.vec(Z))
-    assert np.allclose(b.Rinv @ S @ b.Rinv.T, np.diag(b.lam), atol=1e-12)
-    assert np.allclose(b.R.T @ Z @ b.R, np.diag(b.lam), atol=1e-12)
+    w = b.scaling(b.vec(S), b.vec(Z))
+    assert np.allclose(w.Rinv @ S @ w.Rinv.T, np.diag(w.lam), atol=1e-12)
+    assert np.allclose(w.R.T @ Z @ w.R, np.diag(w.lam), atol=1e-12)
     # the eigenvalues of the scaled point are those of (S Z)^(1/2)
-    assert np.sort(b.lam ** 2) == pytest.approx(np.sort(np.linalg.eigvals(S @ Z).real),
+    assert np.sort(w.lam ** 2) == pytest.approx(np.sort(np.linalg.eigvals(S @ Z).real),
                                                 rel=1e-10)
 
 

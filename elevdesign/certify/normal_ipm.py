@@ -119,7 +119,8 @@ class IPMResult:
 
 
 class _PSDBlock:
-    """One PSD block: its rows of ``G``, svec <-> matrix maps, and the scaling at an iterate."""
+    """One PSD block: its rows of ``G``, svec <-> matrix maps, and the scaling at an iterate
+    (:meth:`scaling`, returned, not stored)."""
 
     def __init__(self, n: int, rows: slice, G: sp.csr_matrix) -> None:
         self.n, self.rows = n, rows
@@ -144,17 +145,25 @@ class _PSDBlock:
         H = Q[np.ix_(i, i)] * Q[np.ix_(j, j)] + Q[np.ix_(i, j)] * Q[np.ix_(j, i)]
         return 0.5 * np.outer(self.scale, self.scale) * H
 
-    def scaling(self, s: np.ndarray, z: np.ndarray) -> None:
+    def scaling(self, s: np.ndarray, z: np.ndarray) -> _BlockScaling:
         """Nesterov-Todd scaling ``R`` at ``(s, z)``: ``R^-1 s R^-T = R' z R = diag(lam)``."""
         Ls = np.linalg.cholesky(self.mat(s))
         Lz = np.linalg.cholesky(self.mat(z))
         _U, lam, Vt = np.linalg.svd(Lz.T @ Ls)
-        self.lam = lam
-        self.R = Ls @ Vt.T / np.sqrt(lam)
-        self.Rinv = (np.sqrt(lam)[:, None] * Vt) @ solve_triangular(Ls, np.eye(self.n),
-                                                                    lower=True)
+        Rinv = (np.sqrt(lam)[:, None] * Vt) @ solve_triangular(Ls, np.eye(self.n), lower=True)
         # (W'W)^-1 : y -> Q y Q, with Q = R^-T R^-1, as a matrix on svec
-        self.H = self.kron(self.Rinv.T @ self.Rinv)
+        return _BlockScaling(lam, Ls @ Vt.T / np.sqrt(lam), Rinv, self.kron(Rinv.T @ Rinv))
+
+
+@dataclass(frozen=True)
+class _BlockScaling:
+    """One PSD block's Nesterov-Todd scaling at an iterate: ``R^-1 s R^-T = R' z R =
+    diag(lam)``, and ``H`` the map ``(W'W)^-1`` on svec."""
+
+    lam: np.ndarray
+    R: np.ndarray
+    Rinv: np.ndarray
+    H: np.ndarray
 
 
 def _cone_blocks(prog: ConeProgram) -> list[_PSDBlock]:
@@ -164,6 +173,12 @@ def _cone_blocks(prog: ConeProgram) -> list[_PSDBlock]:
         out.append(_PSDBlock(n, slice(r, r + d), prog.G))
         r += d
     return out
+
+
+def _orthant_step(lam: np.ndarray, dbar: np.ndarray) -> float:
+    """Largest ``a`` with ``lam + a dbar >= 0`` (``a`` up to 1e30)."""
+    neg = dbar < 0
+    return float((-lam[neg] / dbar[neg]).min()) if neg.any() else 1e30
 
 
 def _max_step(lam: np.ndarray, dbar: np.ndarray) -> float:
@@ -263,7 +278,7 @@ def solve_cone_program(prog: ConeProgram, tol: float = 1e-8, max_iterations: int
             return stopped("NumericalError", x, s, z, it - 1, pres, dres, gap)
         # predictor (affine scaling)
         rc_l = -sc.lam_l * sc.lam_l
-        rc_b = [-np.diag(b.lam ** 2) for b in blocks]
+        rc_b = [-np.diag(w.lam ** 2) for w in sc.scalings]
         dx, ds, dz, dsl, dzl, dsb, dzb = sc.newton(rp, rd, rc_l, rc_b)
         ap, ad = sc.steps(dsl, dzl, dsb, dzb)
         ap, ad = min(1.0, ap), min(1.0, ad)
@@ -295,12 +310,11 @@ class _Scaling:
         sl, zl = s[:nl], z[:nl]
         self.lam_l = np.sqrt(sl * zl)
         self.dl = np.sqrt(sl / zl)                     # W = diag(dl) on the orthant
-        for b in blocks:
-            b.scaling(s[b.rows], z[b.rows])
+        self.scalings = [b.scaling(s[b.rows], z[b.rows]) for b in blocks]
         n = G.shape[1]
         M = (Gl.T @ sp.diags(zl / sl) @ Gl).toarray() if nl else np.zeros((n, n))
-        for b in blocks:
-            GH = np.asarray(b.GT @ b.H)                # (n, d): G_b' H_b
+        for b, w in zip(blocks, self.scalings, strict=True):
+            GH = np.asarray(b.GT @ w.H)                # (n, d): G_b' H_b
             M += np.asarray(b.GT @ GH.T)               # G_b' H_b G_b (H_b symmetric)
         M = 0.5 * (M + M.T)
         self.fac = cho_factor(M + 1e-14 * max(float(np.abs(np.diag(M)).max()), 1.0)
@@ -308,15 +322,15 @@ class _Scaling:
 
     def scaled(self, v: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
         """``W^-T v`` (s-space to the scaled space): the orthant's part, each block's matrix."""
-        return v[:self.nl] / self.dl, [b.Rinv @ b.mat(v[b.rows]) @ b.Rinv.T
-                                       for b in self.blocks]
+        return v[:self.nl] / self.dl, [w.Rinv @ b.mat(v[b.rows]) @ w.Rinv.T
+                                       for b, w in zip(self.blocks, self.scalings, strict=True)]
 
     def unscaled_dual(self, vl: np.ndarray, vb: list[np.ndarray]) -> np.ndarray:
         """``W^-1 v`` (the scaled space to z-space), as one vector."""
         out = np.empty(self.m)
         out[:self.nl] = vl / self.dl
-        for b, V in zip(self.blocks, vb, strict=True):
-            out[b.rows] = b.vec(b.Rinv.T @ V @ b.Rinv)
+        for b, w, V in zip(self.blocks, self.scalings, vb, strict=True):
+            out[b.rows] = b.vec(w.Rinv.T @ V @ w.Rinv)
         return out
 
     def newton(self, rp: np.ndarray, rd: np.ndarray, rc_l: np.ndarray,
@@ -328,19 +342,21 @@ class _Scaling:
         residual is refined on the operators (not on ``M``), and ``ds = rp - G dx``
         exactly. Returns ``dx, ds, dz`` and the scaled ``ds, dz`` (orthant, blocks)."""
         q_l = rc_l / self.lam_l
-        q_b = [rc / (0.5 * (b.lam[:, None] + b.lam[None, :]))
-               for rc, b in zip(rc_b, self.blocks, strict=True)]
+        q_b = [rc / (0.5 * (w.lam[:, None] + w.lam[None, :]))
+               for rc, w in zip(rc_b, self.scalings, strict=True)]
         rpl, rpb = self.scaled(rp)
         rs_l, rs_b = rpl - q_l, [R - q for R, q in zip(rpb, q_b, strict=True)]
         rhs = rd + self.GT @ self.unscaled_dual(rs_l, rs_b)
         dx = cho_solve(self.fac, rhs)
-        for _ in range(4):
-            e = rhs - self.GT @ self.unscaled_dual(*self.scaled(self.G @ dx))
+        for refinements in range(5):                   # up to 4 refinement steps
+            Gdx = self.G @ dx
+            gl, gb = self.scaled(Gdx)                  # W^-T G dx, of the dx returned
+            if refinements == 4:
+                break
+            e = rhs - self.GT @ self.unscaled_dual(gl, gb)
             if np.linalg.norm(e) <= 1e-13 * np.linalg.norm(rhs):
                 break
             dx = dx + cho_solve(self.fac, e)
-        Gdx = self.G @ dx
-        gl, gb = self.scaled(Gdx)
         dzl_bar = gl - rs_l
         dzbar = [g - r for g, r in zip(gb, rs_b, strict=True)]
         dsl_bar = q_l - dzl_bar
@@ -351,15 +367,10 @@ class _Scaling:
     def steps(self, dsl_bar: np.ndarray, dzl_bar: np.ndarray, dsbar: list[np.ndarray],
               dzbar: list[np.ndarray]) -> tuple[float, float]:
         """The largest primal and dual steps that stay in the cone."""
-        ap = ad = 1e30
-        for d, which in ((dsl_bar, 0), (dzl_bar, 1)):
-            neg = d < 0
-            if neg.any():
-                a = float((-self.lam_l[neg] / d[neg]).min())
-                ap, ad = (min(ap, a), ad) if which == 0 else (ap, min(ad, a))
-        for b, dsb, dzb in zip(self.blocks, dsbar, dzbar, strict=True):
-            ap = min(ap, _max_step(b.lam, dsb))
-            ad = min(ad, _max_step(b.lam, dzb))
+        ap = min([_orthant_step(self.lam_l, dsl_bar)]
+                 + [_max_step(w.lam, d) for w, d in zip(self.scalings, dsbar, strict=True)])
+        ad = min([_orthant_step(self.lam_l, dzl_bar)]
+                 + [_max_step(w.lam, d) for w, d in zip(self.scalings, dzbar, strict=True)])
         return ap, ad
 
 

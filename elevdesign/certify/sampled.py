@@ -760,17 +760,13 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
         mine = [c for (k, _b), c in zip(jobs, parts, strict=True) if k == kind]
         cert = mine[0] if len(mine) == 1 else _combined(kind, mine)
         # lean: every block's answer came from its lean SDP; lean_attempt: how the lean SDP
-        # ended in the blocks where the full one decided
-        # (ipm_attempt: how the built-in IPM ended in the blocks where Clarabel decided)
-        fell_back = [c.details["lean_attempt"] for c in mine if "lean_attempt" in c.details]
-        ipm_failed = [c.details["ipm_attempt"] for c in mine if "ipm_attempt" in c.details]
-        cert.details = {k: v for k, v in cert.details.items()
-                        if k not in ("lean_attempt", "ipm_attempt")}
+        # ended in the blocks where the full one decided; ipm_attempt: how the built-in IPM
+        # ended in the blocks where Clarabel decided (every block's, not the binding one's)
+        attempts = {key: [c.details[key] for c in mine if key in c.details]
+                    for key in ("lean_attempt", "ipm_attempt")}
+        cert.details = {k: v for k, v in cert.details.items() if k not in attempts}
         cert.details.update(wall_time_s=time.perf_counter() - t0,
                             lean=all(c.details.get("lean", False) for c in mine))
-        if fell_back:
-            cert.details["lean_attempt"] = "; ".join(fell_back)
-        if ipm_failed:
-            cert.details["ipm_attempt"] = "; ".join(ipm_failed)
+        cert.details.update({key: "; ".join(found) for key, found in attempts.items() if found})
         out[kind] = cert
     return out
