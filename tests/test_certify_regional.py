@@ -82,6 +82,35 @@ def test_regional_certificate_of_an_unstable_plant_respects_its_region_of_attrac
     assert linear_region < gain.details["energy_bound"] < escape
 
 
+def test_regional_energy_at_a_very_high_level_approaches_the_stability_energy():
+    # At level gamma the supply rate is |w|^2 - |z / gamma|^2 (the output scaled by the
+    # level): as gamma grows the SDP tends to the stability one, so the energy must too.
+    # Posed with mu = gamma^2 instead, Clarabel stopped "optimal" far from the optimum
+    # (measured at 1000 x the linear bound: 0.0144 against 0.214).
+    sys = _unstable(1)
+    linear = sampled_certificate(sys, "hinf", pieces=4)
+    stab = regional_certificate(sys, None, U0, pieces=4)
+    high = regional_certificate(sys, 1000.0 * linear.bound, U0, pieces=4)
+    assert high.certified and high.bound <= 1000.0 * linear.bound * (1 + 1e-6)
+    assert high.details["energy_bound"] >= 0.95 * stab.details["energy_bound"]  # 1.004
+
+
+def test_regional_search_with_the_builtin_interior_point_method():
+    # The same search with the normal-equations IPM: its points pass the same a-posteriori
+    # check; its energy near Clarabel's (measured 0.2265 against 0.2141: its alternation
+    # goes one decade further), the held equilibrium (x*, -u0, 0, -u0) still outside
+    sys = _unstable(1)
+    ref = regional_certificate(sys, None, U0, pieces=4)
+    ipm = regional_certificate(sys, None, U0, pieces=4, solver="ipm")
+    assert ipm.certified and ipm.solver == "ipm"
+    assert all(step["solver"] == "ipm" for step in ipm.details["iterations"])
+    energy = ipm.details["energy_bound"]
+    assert 0.9 * ref.details["energy_bound"] <= energy <= 1.2 * ref.details["energy_bound"]
+    Pi = ipm.matrices["lyapunov_end"][0]
+    chi_star = np.r_[U0 / A_OPEN, -U0, 0.0, -U0]
+    assert np.sqrt(energy / (chi_star @ Pi @ chi_star)) < 1.0
+
+
 def test_regional_level_below_the_linear_bound_is_not_certified():
     sys = _unstable(0)
     linear = sampled_certificate(sys, "hinf", pieces=4)

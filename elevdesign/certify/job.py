@@ -270,8 +270,9 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     output : str
         Performance channel, one of :data:`~elevdesign.problem.choices.CERTIFIED_OUTPUTS`.
     solver : str
-        ``"ipm"`` (the built-in normal-equations interior-point method, Clarabel where it
-        cannot decide and for the regional searches), ``"clarabel"`` or ``"scs"``.
+        ``"ipm"`` (the built-in normal-equations interior-point method for the sampled and
+        regional SDPs, Clarabel where it cannot decide and for the continuous-time ones),
+        ``"clarabel"`` or ``"scs"``.
     lyapunov : str
         ``"affine"`` (parameter-dependent) or ``"common"``.
     n_truth : int
@@ -343,8 +344,9 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     act = actuator_model(problem)
     desc = load_descriptor(problem, act)
     synthesis: dict[str, Any] = {}
-    # the built-in IPM is for the sampled loop's SDPs; the continuous ones, the synthesis and
-    # the regional searches are Clarabel's (see elevdesign.certify.normal_ipm)
+    # the built-in IPM is for the sampled loop's SDPs and the regional searches (Clarabel where
+    # it decides nothing); the continuous ones and the synthesis are Clarabel's (see
+    # elevdesign.certify.normal_ipm)
     clarabel_if_ipm = "clarabel" if solver == "ipm" else solver
     if controller == "robust":
         pd = controller_for(problem, "pd", desc)

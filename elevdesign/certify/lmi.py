@@ -357,10 +357,10 @@ def _solve(prob: cp.Problem, solver: str, fast: bool = False, use_ipm: bool = Fa
            ) -> tuple[str, float, dict[str, Any]]:
     """Solve ``prob``: its status (cvxpy's), the time it took and solver facts.
 
-    ``solver="ipm"``: with ``use_ipm`` (the sampled-loop certificates, whose callers fall back
-    to Clarabel themselves), the normal-equations interior-point method of
-    :mod:`.normal_ipm`; without it, Clarabel: on the continuous-time and regional SDPs that
-    method's points were sometimes far from the optimum (see
+    ``solver="ipm"``: with ``use_ipm`` (the sampled-loop and regional certificates, whose
+    callers fall back to Clarabel themselves), the normal-equations interior-point method of
+    :mod:`.normal_ipm`; without it, Clarabel: on the continuous-time SDPs that method's
+    points were sometimes far from the optimum (see
     :func:`.normal_ipm.solve_cone_program`)."""
     t0 = time.perf_counter()
     with warnings.catch_warnings():        # the status says it; no stray console warning

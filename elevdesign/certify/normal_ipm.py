@@ -213,9 +213,10 @@ def solve_cone_program(prog: ConeProgram, tol: float = 1e-8, max_iterations: int
         primal point for the caller's own check. How near the SDP's optimum it is, is *not*
         proven: the dual iterate is not feasible enough for its objective to bound the
         optimum. Measured on the sampled-loop H-infinity / H2 SDPs: the car's PD below
-        Clarabel's objective (0.02-4 %), a two-state tolerance box 4.7e-4 above; on the
-        regional steps 2.8x above, and on the continuous-time SDPs sometimes looser,
-        sometimes where Clarabel fails: those use Clarabel.
+        Clarabel's objective (0.02-4 %), a two-state tolerance box 4.7e-4 above; the PD's
+        regional steps (with the level in the output, :mod:`.regional`) within 0.1 % of
+        Clarabel's; on the continuous-time SDPs sometimes looser, sometimes where Clarabel
+        fails: those use Clarabel.
 
     Returns
     -------

@@ -27,6 +27,11 @@ below that solve's multiplier with ``G`` free while the energy grows by ``tolera
 ``T`` free at the best ``G``. Every solve is checked a posteriori and is a certificate on its
 own; the best is kept. A local method: the energy found is a certified lower bound on the
 largest one, not the largest.
+
+The SDPs are posed with the output divided by the level (supply rate ``|w|^2 - |z /
+gamma|^2``, ``mu = 1``): the same inequalities divided by ``gamma^2``, with ``Pi``, ``T`` and
+``c`` of order one. Posed with ``mu = gamma^2`` the solvers stopped far from the optimum
+(Clarabel "optimal" at 4.8x the optimal ``c`` on the bundled PD's first step).
 """
 
 from __future__ import annotations
@@ -82,6 +87,8 @@ class RegionalStep:
         The level ``gamma`` its matrices prove (mm/mm).
     solve_time_s : float
         Wall time, s.
+    solver : str
+        The solver of the last attempt (``"ipm"``: :mod:`.normal_ipm`).
     """
 
     fixed: str
@@ -89,6 +96,7 @@ class RegionalStep:
     energy: float | None
     level: float | None
     solve_time_s: float
+    solver: str = "clarabel"
 
 
 @dataclass
@@ -124,10 +132,12 @@ def _g_rows(h: _Hybrid, G: Any) -> Any:
 
 
 def _proven(h: _Hybrid, knots: list[Knot], T: np.ndarray, G: np.ndarray, mu: float,
-            u0: float) -> tuple[float, float, float, float] | None:
+            u0: float, gain_scale: float = 1.0) -> tuple[float, float, float, float] | None:
     """``(level, energy, worst eigenvalue, condition number)`` the matrices prove, or None:
     positive ``Pi``, the flow and jump conditions (the smallest level they prove, from
-    ``mu`` up), and the smallest ``c`` of the containment (``g B^-1 g'``, exact)."""
+    ``mu`` up), and the smallest ``c`` of the containment (``g B^-1 g'``, exact).
+    ``gain_scale``: the output rows of ``h`` are the loop's divided by it (the level
+    returned is the loop's: ``gain_scale sqrt(mu)``)."""
     for P in knots:
         for s, k in _box_corners(h.sys):
             if np.linalg.eigvalsh(_sym(_at(P, s, k))).min() <= 0:
@@ -150,15 +160,18 @@ def _proven(h: _Hybrid, knots: list[Knot], T: np.ndarray, G: np.ndarray, mu: flo
         for j in range(h.nu):
             c = max(c, float(g[j] @ np.linalg.solve(B, g[j])))
     energy = float("inf") if c <= 1e-300 else u0 ** 2 / (mu * c)
-    return float(np.sqrt(mu)), energy, worst, cond
+    return float(gain_scale * np.sqrt(mu)), energy, worst, cond
 
 
 def _solve_step(h: _Hybrid, mu: float, u0: float, pieces: int, margin: float, solver: str,
                 T_fixed: np.ndarray | None, G_fixed: np.ndarray | None,
-                positivity: bool = True) -> tuple[str, float, _Point | None]:
+                positivity: bool = True, gain_scale: float = 1.0
+                ) -> tuple[str, float, _Point | None]:
     """One SDP at level ``mu``: ``T`` or ``G`` fixed, the other free; minimise ``c``.
     ``positivity`` False: no ``Pi >= margin I`` constraint (:func:`_proven` checks it at
-    every knot and corner, exactly; see :func:`.sampled._positivity`)."""
+    every knot and corner, exactly; see :func:`.sampled._positivity`). ``solver="ipm"``:
+    the built-in interior-point method (:mod:`.normal_ipm`). ``gain_scale``: see
+    :func:`_proven`."""
     sys = h.sys
     knots = [tuple(cp.Variable((h.nchi, h.nchi), symmetric=True)
                    for _ in range(2 + sys.n_tol)) for _ in range(pieces + 1)]
@@ -168,13 +181,13 @@ def _solve_step(h: _Hybrid, mu: float, u0: float, pieces: int, margin: float, so
     cons = [M + margin * np.eye(M.shape[0]) << 0 for M in _conditions(h, knots, mu, (T, G))]
     cons += _positivity(h, knots, margin) if positivity else []
     cons += [B >> 0 for B in _containment(h, knots[-1], _g_rows(h, G), c)]
-    status, elapsed, _info = _solve(cp.Problem(cp.Minimize(c), cons), solver)
+    status, elapsed, _info = _solve(cp.Problem(cp.Minimize(c), cons), solver, use_ipm=True)
     if status != "optimal":
         return status, elapsed, None
     values = [tuple(np.asarray(P.value) for P in knot) for knot in knots]
     Tv = np.asarray(T.value if isinstance(T, cp.Variable) else T, float).reshape(h.nu)
     Gv = np.asarray(G.value if isinstance(G, cp.Variable) else G, float).reshape(h.nu, h.n)
-    got = _proven(h, values, Tv, Gv, mu, u0)
+    got = _proven(h, values, Tv, Gv, mu, u0, gain_scale)
     if got is None:
         return f"{status}, but the a-posteriori check failed", elapsed, None
     level, energy, worst, cond = got
@@ -185,12 +198,15 @@ def _regional_block(sys: SampledSystem, level: float | None, u0: float, solver: 
                     margin: float, pieces: int, max_solves: int, tolerance: float
                     ) -> Certificate:
     kind = "regional" if level is not None else "regional_stability"
-    if solver == "ipm":     # Clarabel: on these SDPs the built-in method stalls far from the
-        solver = "clarabel"  # optimum (the PD's first y step: c 2.8x Clarabel's)
     if level is None:                   # no output: the supply rate |w|^2 alone (scale-free)
         sys = replace(sys, C=np.zeros((0, sys.n)))
-    h = _Hybrid(sys, "saturated")
-    mu = 1.0 if level is None else float(level) ** 2
+    # the level in the output (z / level, supply |w|^2 - |z / level|^2): the same
+    # inequalities divided by level^2, but Pi and c of order one -- posed with mu = level^2,
+    # Clarabel stopped "optimal" at 4.8x the optimal c (the PD's first step: energy 48 scaled
+    # against 118) and the interior-point method stalled
+    output_scale = 1.0 if level is None else float(level)
+    h = _Hybrid(replace(sys, C=sys.C / output_scale), "saturated")
+    mu = 1.0
     details: dict[str, Any] = {"lyapunov": f"clock-dependent ({pieces} pieces), affine in load",
                                "level_requested": level, "force_limit_scaled": u0}
     bad = _unstable_at(sys)
@@ -205,20 +221,26 @@ def _regional_block(sys: SampledSystem, level: float | None, u0: float, solver: 
 
     def attempt(fixed: str, T: np.ndarray | None, G: np.ndarray | None) -> _Point | None:
         nonlocal best, total
-        status, elapsed, point = "", 0.0, None
+        status, elapsed, point, used = "", 0.0, None, solver
         # first without the positivity of Pi (left to the check: 151 -> 109 s for the
         # bundled PD's gain search, energy 0.0417 -> 0.0480 mm^2 s); any outcome but a
         # checked point or a proof of infeasibility: with it (with the first knot's only,
-        # Clarabel once crashed on an infeasible step), then with a larger margin
-        for factor, positive in ((1.0, False), (1.0, True), (10.0, True)):
-            status, t, point = _solve_step(h, mu, u0, pieces, margin * factor, solver, T, G,
-                                           positivity=positive)
+        # Clarabel once crashed on an infeasible step), then with a larger margin. The
+        # interior-point method once, first; Clarabel's attempts where it decides nothing
+        tries = [(1.0, False, "clarabel"), (1.0, True, "clarabel"), (10.0, True, "clarabel")]
+        if solver == "ipm":
+            tries.insert(0, (1.0, False, "ipm"))
+        else:
+            tries = [(f, p, solver) for f, p, _s in tries]
+        for factor, positive, used in tries:
+            status, t, point = _solve_step(h, mu, u0, pieces, margin * factor, used, T, G,
+                                           positivity=positive, gain_scale=output_scale)
             elapsed += t
             if point is not None or status.startswith("infeasible"):
                 break
         total += elapsed
         history.append(RegionalStep(fixed, status, None if point is None else point.energy,
-                                    None if point is None else point.level, elapsed))
+                                    None if point is None else point.level, elapsed, used))
         if point is not None and (best is None or point.energy > best.energy):
             best = point
         return point
@@ -229,9 +251,9 @@ def _regional_block(sys: SampledSystem, level: float | None, u0: float, solver: 
         # 2. G free at fixed multipliers, a decade below the first solve's and down by
         #    decades while the energy grows (the first solve's own multiplier -- a huge one,
         #    any will do at G = 0 -- gives the linear region back; a small one, no room)
-        scale, previous = float(np.max(first.T)), first.energy
+        t_scale, previous = float(np.max(first.T)), first.energy
         for f in (0.1, 0.01, 1e-3, 1e-4)[:max(max_solves - 2, 1)]:
-            point = attempt("T", np.full(h.nu, scale * f), None)
+            point = attempt("T", np.full(h.nu, t_scale * f), None)
             energy = -np.inf if point is None else point.energy
             if energy == np.inf or energy < previous * (1 + tolerance):
                 break
@@ -250,10 +272,14 @@ def _regional_block(sys: SampledSystem, level: float | None, u0: float, solver: 
                            if outcome == "not_certified" else _TRY.get(solver, ""),
                            details=details)
     details.update(energy_bound=best.energy, sector_multiplier=best.T.tolist(),
-                   sector_gain=best.G.tolist(), solves=len(history))
+                   sector_gain=best.G.tolist(), solves=len(history), output_scale=output_scale)
+    # the matrices of the inequalities as posed: output divided by ``output_scale`` (Pi and
+    # T of the loop's inequality at mu = level^2 are these times level^2)
     matrices = {"lyapunov_end": best.knots[-1], "sector_gain": best.G,
                 "sector_multiplier": best.T}
-    return Certificate(kind, "certified", best.level if level is not None else 0.0, solver,
+    used = sorted({step.solver for step in history if step.energy is not None})
+    return Certificate(kind, "certified", best.level if level is not None else 0.0,
+                       " + ".join(used),
                        history[-1].status
                        if history[-1].energy is not None else "optimal", total, margin,
                        best.worst, best.cond, details=details, matrices=matrices)
@@ -280,8 +306,9 @@ def regional_certificate(sys: SampledSystem, level: float | None, force_limit: f
     force_limit : float
         The motors' force limit in the scaled command units of ``sys.K``.
     solver : str
-        SDP solver (``"clarabel"`` or ``"scs"``; ``"ipm"`` solves these
-        SDPs with Clarabel: the built-in method stalls far from their optimum).
+        SDP solver: ``"clarabel"``, ``"scs"`` or ``"ipm"`` (the built-in interior-point
+        method of :mod:`.normal_ipm` first at each step, Clarabel where it gives no checked
+        point or infeasibility proof).
     margin : float
         Strictness margin of the flow and jump conditions (scaled units).
     pieces : int
@@ -330,8 +357,9 @@ def regional_certificates(sys: SampledSystem, levels: Sequence[float | None],
     force_limit : float
         The motors' force limit in the scaled command units of ``sys.K``.
     solver : str
-        SDP solver (``"clarabel"`` or ``"scs"``; ``"ipm"`` solves these
-        SDPs with Clarabel: the built-in method stalls far from their optimum).
+        SDP solver: ``"clarabel"``, ``"scs"`` or ``"ipm"`` (the built-in interior-point
+        method of :mod:`.normal_ipm` first at each step, Clarabel where it gives no checked
+        point or infeasibility proof).
     margin : float
         Strictness margin of the flow and jump conditions (scaled units).
     pieces : int
@@ -395,7 +423,8 @@ def _combined_regional(parts: list[Certificate]) -> Certificate:
         return parts[0]
     energies = [p.details["energy_bound"] for p in parts]
     weakest = int(np.argmin(energies))
-    return Certificate(parts[0].kind, "certified", max(p.bound for p in parts), parts[0].solver,
+    solvers = sorted({name for p in parts for name in p.solver.split(" + ")})
+    return Certificate(parts[0].kind, "certified", max(p.bound for p in parts), " + ".join(solvers),
                        parts[weakest].status, sum(p.solve_time_s for p in parts),
                        parts[0].margin, max(p.check_max_eigenvalue for p in parts),
                        max(p.lmi_condition_number for p in parts),

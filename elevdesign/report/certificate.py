@@ -339,10 +339,12 @@ def _ipm_sentence(r: CertifyReport) -> str:
     passed = {k: c.details["ipm_attempt"] for k, c in r.certificates.items()
               if "ipm_attempt" in c.details}
     out = (" Solver `ipm`: the built-in normal-equations interior-point method "
-           "(elevdesign.certify.normal_ipm) for the sampled loop's SDPs; its points pass the "
-           "same eigenvalue check as any solver's, and how near the SDP's optimum they are is "
-           "estimated, not proven (a bound it proves may be a little looser or tighter than "
-           "Clarabel's); the continuous-time and regional SDPs are Clarabel's.")
+           "(elevdesign.certify.normal_ipm) for the sampled loop's SDPs, linear and regional "
+           "(each regional step tried with it first, with Clarabel where it gave no checked "
+           "point); its points pass the same eigenvalue check as any solver's, and how near "
+           "the SDP's optimum they are is estimated, not proven (a bound it proves may be a "
+           "little looser or tighter than Clarabel's); the continuous-time SDPs and the "
+           "robust-gain synthesis are Clarabel's.")
     if used:
         out += f" It answered {', '.join(used)}."
     if passed:
