@@ -11,7 +11,9 @@ import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from elevdesign.certify.normal_ipm import (
+    STALL_WINDOW,
     ConeProgram,
+    _primal_stalled,
     _PSDBlock,
     solve_cone_program,
     solve_cvxpy_problem,
@@ -110,6 +112,21 @@ def test_an_infeasible_lmi_is_proven_infeasible():
     assert np.linalg.norm(data["A"].T @ res.z) <= 1e-8
     assert res.z[:dims.nonneg].min() >= 0
     assert solve_cvxpy_problem(prob)[0] == "infeasible"
+
+
+def test_a_primal_residual_that_stops_falling_ends_the_iteration():
+    # (pres, dres, gap, ap, ad) per step: above the tolerance and down by less than 10 %
+    # over the window -> stalled (the PD's infeasible global sector SDP: 0.49 -> 0.45 over
+    # 80 steps); falling faster, feasible, or too few steps -> not
+    def hist(pres):
+        return [(p, 1.0, 1.0, 0.1, 0.1) for p in pres]
+
+    flat = np.linspace(0.50, 0.46, STALL_WINDOW + 1)
+    assert _primal_stalled(hist(flat), 1e-8)
+    assert not _primal_stalled(hist(flat[1:]), 1e-8)                     # too short
+    assert not _primal_stalled(hist(np.linspace(0.50, 0.44, STALL_WINDOW + 1)), 1e-8)
+    assert not _primal_stalled(hist(np.r_[flat[:-1], 1e-9]), 1e-8)        # feasible now
+    assert not _primal_stalled(hist(np.full(STALL_WINDOW + 1, 1e-12)), 1e-8)
 
 
 def test_cones_it_does_not_handle_are_refused():

@@ -293,13 +293,30 @@ def solve_cone_program(prog: ConeProgram, tol: float = 1e-8, max_iterations: int
         ap, ad = sc.steps(dsl, dzl, dsb, dzb)
         ap, ad = min(1.0, step_fraction * ap), min(1.0, step_fraction * ad)
         history.append((pres, dres, gap, ap, ad))
-        if max(ap, ad) < 1e-8:
+        if max(ap, ad) < 1e-8 or _primal_stalled(history, tol):
             return stopped("InsufficientProgress", x, s, z, it, pres, dres, gap)
         x, s, z = x + ap * dx, s + ap * ds, z + ad * dz
     rp = h - G @ x - s
     rd = -c - GT @ z
     return stopped("MaxIterations", x, s, z, it, float(np.linalg.norm(rp)) / nh,
                    float(np.linalg.norm(rd)) / nc, float(s @ z))
+
+
+#: iterations over which the primal residual must fall by :data:`STALL_FACTOR` while it
+#: is above the tolerance (else ``InsufficientProgress``)
+STALL_WINDOW = 20
+STALL_FACTOR = 0.9
+
+
+def _primal_stalled(history: list[tuple[float, ...]], tol: float) -> bool:
+    """The primal residual above ``tol`` and down by less than 10 % over the last
+    :data:`STALL_WINDOW` iterations: the mark of an infeasible SDP whose Farkas certificate
+    the method does not reach (the car's PD, global sector condition: residual 0.49 -> 0.45
+    over 80 iterations, the gap growing to 1e20; the feasible SDPs of the certificates
+    reach a feasible point within 8-20 iterations)."""
+    if len(history) <= STALL_WINDOW or history[-1][0] <= tol:
+        return False
+    return history[-1][0] > STALL_FACTOR * history[-1 - STALL_WINDOW][0]
 
 
 class _Scaling:

@@ -714,7 +714,10 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
                          progress: Callable[[str], None] | None = None
                          ) -> dict[str, Certificate]:
     """Several certificates of one sampled loop, each block's SDP on its own worker process
-    (``workers > 1``; the same numbers as one process).
+    (``workers > 1``; the same numbers as one process with Clarabel; with the built-in IPM
+    to about 1e-6 relative: a worker's BLAS runs one thread, the main process's several, and
+    their sums round differently -- the bundled PD's H-infinity bound 24.8487937 on 2
+    workers, 24.8488047 in one process).
 
     Parameters
     ----------
@@ -750,7 +753,7 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
     args = [(kind, block, solver, margin, int(pieces)) for kind, block in jobs]
     from ..process_pool import map_in_pool
 
-    # the largest SDPs first, so that two workers end together (the same results)
+    # the largest SDPs first, so that two workers end together
     order = sorted(range(len(jobs)), key=lambda i: _expected_cost(*jobs[i]), reverse=True)
     solved = map_in_pool(_solve_job, [args[i] for i in order], workers,
                          lambda k, n: say(f"sampled certificate: {k} of {n} SDPs solved"))
