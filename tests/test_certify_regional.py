@@ -52,17 +52,30 @@ def _escape_energy(delay: int) -> float:
     return best
 
 
+@pytest.fixture(scope="module")
+def one_sample_delay():
+    """The one-mass loop with one sample of delay, its linear H-infinity certificate and its
+    regional stability certificate (Clarabel), shared by the tests below."""
+    sys = _unstable(1)
+    return (sys, sampled_certificate(sys, "hinf", pieces=4),
+            regional_certificate(sys, None, U0, pieces=4))
+
+
 @pytest.mark.parametrize("delay", [pytest.param(0, marks=pytest.mark.slow), 1])  # ~18 s each
-def test_regional_certificate_of_an_unstable_plant_respects_its_region_of_attraction(delay):
+def test_regional_certificate_of_an_unstable_plant_respects_its_region_of_attraction(
+        delay, request):
     # The motor limit u0 holds the plant only while a |x| < u0: the held saturated command
     # -u0 makes x* = u0 / a an equilibrium (x+ - x* = phi (x - x*)), so no region certified
     # to return to rest may contain the state (x*, u_h = -u0, w_h = 0, buffer -u0). The global
     # sector certificate must fail (it includes the motor switched off); the regional one
     # must exclude that point, reach well towards it, and need less energy than any constant
     # rail input that makes the loop diverge.
-    sys = _unstable(delay)
+    if delay == 1:
+        sys, _linear, stab = request.getfixturevalue("one_sample_delay")
+    else:
+        sys = _unstable(delay)
+        stab = regional_certificate(sys, None, U0, pieces=4)
     assert not sampled_certificate(sys, "saturated", pieces=4).certified
-    stab = regional_certificate(sys, None, U0, pieces=4)
     assert stab.kind == "regional_stability" and stab.certified
     energy = stab.details["energy_bound"]
     Pi = stab.matrices["lyapunov_end"][0]         # W(T, zeta) = zeta' Pi zeta, E = 1
@@ -82,25 +95,23 @@ def test_regional_certificate_of_an_unstable_plant_respects_its_region_of_attrac
     assert linear_region < gain.details["energy_bound"] < escape
 
 
-def test_regional_energy_at_a_very_high_level_approaches_the_stability_energy():
+def test_regional_energy_at_a_very_high_level_approaches_the_stability_energy(
+        one_sample_delay):
     # At level gamma the supply rate is |w|^2 - |z / gamma|^2 (the output scaled by the
     # level): as gamma grows the SDP tends to the stability one, so the energy must too.
     # Posed with mu = gamma^2 instead, Clarabel stopped "optimal" far from the optimum
     # (measured at 1000 x the linear bound: 0.0144 against 0.214).
-    sys = _unstable(1)
-    linear = sampled_certificate(sys, "hinf", pieces=4)
-    stab = regional_certificate(sys, None, U0, pieces=4)
+    sys, linear, stab = one_sample_delay
     high = regional_certificate(sys, 1000.0 * linear.bound, U0, pieces=4)
     assert high.certified and high.bound <= 1000.0 * linear.bound * (1 + 1e-6)
     assert high.details["energy_bound"] >= 0.95 * stab.details["energy_bound"]  # 1.004
 
 
-def test_regional_search_with_the_builtin_interior_point_method():
+def test_regional_search_with_the_builtin_interior_point_method(one_sample_delay):
     # The same search with the normal-equations IPM: its points pass the same a-posteriori
     # check; its energy near Clarabel's (measured 0.2265 against 0.2141: its alternation
     # goes one decade further), the held equilibrium (x*, -u0, 0, -u0) still outside
-    sys = _unstable(1)
-    ref = regional_certificate(sys, None, U0, pieces=4)
+    sys, _linear, ref = one_sample_delay
     ipm = regional_certificate(sys, None, U0, pieces=4, solver="ipm")
     assert ipm.certified and ipm.solver == "ipm"
     assert all(step["solver"] == "ipm" for step in ipm.details["iterations"])
