@@ -96,7 +96,7 @@ class RegionalStep:
     energy: float | None
     level: float | None
     solve_time_s: float
-    solver: str = "clarabel"
+    solver: str
 
 
 @dataclass
@@ -227,11 +227,9 @@ def _regional_block(sys: SampledSystem, level: float | None, u0: float, solver: 
         # checked point or a proof of infeasibility: with it (with the first knot's only,
         # Clarabel once crashed on an infeasible step), then with a larger margin. The
         # interior-point method once, first; Clarabel's attempts where it decides nothing
-        tries = [(1.0, False, "clarabel"), (1.0, True, "clarabel"), (10.0, True, "clarabel")]
-        if solver == "ipm":
-            tries.insert(0, (1.0, False, "ipm"))
-        else:
-            tries = [(f, p, solver) for f, p, _s in tries]
+        after = "clarabel" if solver == "ipm" else solver
+        tries = ([(1.0, False, "ipm")] if solver == "ipm" else []) + [
+            (1.0, False, after), (1.0, True, after), (10.0, True, after)]
         for factor, positive, used in tries:
             status, t, point = _solve_step(h, mu, u0, pieces, margin * factor, used, T, G,
                                            positivity=positive, gain_scale=output_scale)
