@@ -99,6 +99,25 @@ def test_skyhook_comfort_certificate_bounds_the_truth_at_21_loads(paper, tmp_pat
     assert np.all(weighted >= 0.5 * raw)
 
 
+@pytest.mark.slow   # ~45 s: run with `pytest -m slow`
+@pytest.mark.parametrize("law,tightness", [("pd", 1.076), ("skyhook", 1.060)])
+def test_sampled_comfort_hinf_certificate_bounds_the_discrete_truth(law, tightness, tmp_path):
+    # The comfort channel of the loop as simulated (1 kHz, the sensors' delay), built-in
+    # IPM: certified above the discrete loop's true norm at 21 loads, within 15 % of it
+    # (measured tightness 1.076 for the PD -- a solver failure before FeasiblePoint -- and
+    # 1.060 for the sky-hook)
+    out = tmp_path / law
+    assert main(["certify", str(PAPER), "--controller", law, "--output", "comfort", "--loop",
+                 "sampled", "--certificates", "stability,hinf", "--out", str(out)]) == 0
+    data = json.loads((out / "certificate.json").read_text())
+    assert data["loop"] == "sampled" and data["certificates"]["hinf"]["outcome"] == "certified"
+    truth = np.asarray(data["truth_check"]["true_hinf"])
+    bound = data["certificates"]["hinf"]["bound"]
+    assert len(truth) >= 21 and np.all(np.isfinite(truth))
+    assert truth.max() * (1 - 1e-9) <= bound <= 1.15 * truth.max()
+    assert bound / truth.max() == pytest.approx(tightness, abs=0.01)
+
+
 @pytest.mark.parametrize("sets", [[], ["shoes.cr_x=2000", "shoes.cr_y=1500"]])
 def test_sampled_comfort_system_is_the_truths_discrete_loop(sets):
     # the hybrid system with the Wd rows in its flow and the truth's loop (the plant and the

@@ -61,6 +61,24 @@ def test_largest_eigenvalue_sdp_matches_its_closed_form():
         assert t.value == pytest.approx(np.linalg.eigvalsh(A).max(), rel=1e-7, abs=1e-8)
 
 
+def test_a_stopped_iteration_returns_its_best_primal_feasible_point():
+    # Stopped at the iteration limit with the AlmostSolved tests off: the least-objective
+    # primal-feasible iterate with s'z <= feasible_gap |c'x| comes back as FeasiblePoint --
+    # feasible (t I - A >= 0), so t >= lambda_max, and near it; with feasible_gap = 0, none
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(10, 10))
+    A = A + A.T
+    top = np.linalg.eigvalsh(A).max()
+    t = cp.Variable()
+    prob = cp.Problem(cp.Minimize(t), [t * np.eye(10) - A >> 0])
+    off = {"almost_gap": 0.0, "almost_estimate": 0.0, "max_iterations": 4}
+    status, info = solve_cvxpy_problem(prob, feasible_gap=1e-2, **off)
+    assert status == "optimal" and info["ipm"] == "FeasiblePoint"
+    assert np.linalg.eigvalsh(float(t.value) * np.eye(10) - A).min() >= -1e-9
+    assert top <= float(t.value) <= top * (1 + 1e-2)           # measured 3.0e-5 above
+    assert solve_cvxpy_problem(prob, feasible_gap=0.0, **off)[0] == "ipm: MaxIterations"
+
+
 def test_linear_programs_match_highs():
     rng = np.random.default_rng(2)
     for _ in range(5):

@@ -46,9 +46,10 @@ from scipy.linalg import LinAlgError, cho_factor, cho_solve, solve_triangular
 
 __all__ = ["ConeProgram", "IPMResult", "solve_cone_program", "solve_cvxpy_problem", "IPM_STATUSES"]
 
-#: outcomes, named as Clarabel names them (so cvxpy's Clarabel interface reads them)
-IPM_STATUSES = ("Solved", "AlmostSolved", "PrimalInfeasible", "MaxIterations",
-                "NumericalError", "InsufficientProgress")
+#: outcomes, named as Clarabel names them (so cvxpy's Clarabel interface reads them), and
+#: ``FeasiblePoint`` (see :func:`solve_cone_program`)
+IPM_STATUSES = ("Solved", "AlmostSolved", "FeasiblePoint", "PrimalInfeasible",
+                "MaxIterations", "NumericalError", "InsufficientProgress")
 
 _SQRT2 = np.sqrt(2.0)
 
@@ -190,7 +191,8 @@ def _max_step(lam: np.ndarray, dbar: np.ndarray) -> float:
 
 def solve_cone_program(prog: ConeProgram, tol: float = 1e-8, max_iterations: int = 100,
                        step_fraction: float = 0.99, almost_gap: float = 1e-6,
-                       almost_estimate: float = 1e-2) -> IPMResult:
+                       almost_estimate: float = 1e-2, feasible_gap: float = 1e-4
+                       ) -> IPMResult:
     """Solve a linear / semidefinite cone program (see the module's text).
 
     Parameters
@@ -217,6 +219,13 @@ def solve_cone_program(prog: ConeProgram, tol: float = 1e-8, max_iterations: int
         regional steps (with the level in the output, :mod:`.regional`) within 0.1 % of
         Clarabel's; on the continuous-time SDPs sometimes looser, sometimes where Clarabel
         fails: those use Clarabel.
+    feasible_gap : float
+        When the iteration cannot go on (a numerical failure, no progress, the iteration
+        limit) and no iterate met those tests, the primal-feasible iterate of least objective
+        with ``s' z`` below ``feasible_gap |c' x|`` is returned as ``FeasiblePoint`` -- again
+        for the caller's check, with less said about its optimality (the car PD's sampled
+        comfort H-infinity SDP: the NT scaling's factorisation failed at step 19 with
+        ``s' z = 7e-6 |c' x|`` and the dual objective 15 % below the primal).
 
     Returns
     -------
@@ -250,10 +259,13 @@ def solve_cone_program(prog: ConeProgram, tol: float = 1e-8, max_iterations: int
 
     it = 0
     best = None          # the primal-feasible iterate of least objective
+    feasible = None      # ... by the looser test of ``feasible_gap``
 
     def stopped(status: str, *state) -> IPMResult:
         if best is not None:
             return result("AlmostSolved", *best[1:])
+        if feasible is not None:
+            return result("FeasiblePoint", *feasible[1:])
         return result(status, *state)
 
     for it in range(1, max_iterations + 1):
@@ -269,6 +281,9 @@ def solve_cone_program(prog: ConeProgram, tol: float = 1e-8, max_iterations: int
         if pres <= tol and (best is None or pobj < best[0]) and (
                 gap <= almost_gap * abs(pobj) or abs(pobj - dobj) <= almost_estimate * abs(pobj)):
             best = (pobj, x, s, z, it - 1, pres, dres, gap)
+        if pres <= tol and gap <= feasible_gap * abs(pobj) and (
+                feasible is None or pobj < feasible[0]):
+            feasible = (pobj, x, s, z, it - 1, pres, dres, gap)
         hz = float(h @ z)
         if hz < 0 and float(np.linalg.norm(GT @ z)) <= tol * -hz * nc:
             return result("PrimalInfeasible", x, s, z / -hz, it - 1, pres, dres, gap)
@@ -423,7 +438,8 @@ def solve_cvxpy_problem(prob: Any, **options: Any) -> tuple[str, dict[str, Any]]
     Returns
     -------
     status : str
-        ``"optimal"`` (``Solved`` or ``AlmostSolved``: the variables hold the point),
+        ``"optimal"`` (``Solved``, ``AlmostSolved`` or ``FeasiblePoint``: the variables hold
+        the point),
         ``"infeasible"`` (a certificate of primal infeasibility was found), or ``"ipm: "``
         and the solver's status (``unsupported cones`` when not solved).
     info : dict
@@ -447,7 +463,7 @@ def solve_cvxpy_problem(prob: Any, **options: Any) -> tuple[str, dict[str, Any]]
             "ipm_dual_residual": res.dual_residual}
     if res.status == "PrimalInfeasible":
         return "infeasible", info
-    if res.status not in ("Solved", "AlmostSolved"):
+    if res.status not in ("Solved", "AlmostSolved", "FeasiblePoint"):
         return f"ipm: {res.status}", info
     solution = SimpleNamespace(x=res.x, z=res.z, s=res.s, status="Solved",
                                obj_val=res.primal_objective, solve_time=res.solve_time_s,
