@@ -116,6 +116,8 @@ def test_sampled_comfort_hinf_certificate_bounds_the_discrete_truth(law, tightne
     assert len(truth) >= 21 and np.all(np.isfinite(truth))
     assert truth.max() * (1 - 1e-9) <= bound <= 1.15 * truth.max()
     assert bound / truth.max() == pytest.approx(tightness, abs=0.01)
+    # the report names the SDPs the IPM answered, not the H2 left out
+    assert "It answered stability, hinf." in (out / "CERTIFICATE.md").read_text()
 
 
 @pytest.mark.parametrize("sets", [[], ["shoes.cr_x=2000", "shoes.cr_y=1500"]])

@@ -24,9 +24,12 @@ second-order correction, separate primal and dual step lengths (0.99 of the way 
 boundary). Stops as Clarabel does by default: primal and dual residuals below ``tol``
 relative to the data, duality gap below ``tol`` (absolute or relative). On the certificates'
 SDPs the dual residual stalls first (see ``almost_gap`` in :func:`solve_cone_program`): the
-best primal-feasible iterate is then returned as ``AlmostSolved``. A primal infeasibility
+best primal-feasible iterate is then returned as ``AlmostSolved`` (or, when the iteration
+cannot go on before that, ``FeasiblePoint``: see ``feasible_gap``). A primal infeasibility
 certificate is reported when the dual iterate ``z`` (in the cone) has ``h' z < 0`` and
-``|G' z| <= tol |h' z|``.
+``|G' z| <= tol |h' z|``; an iteration whose primal residual stops falling (less than 10 %
+in 20 steps) ends ``InsufficientProgress`` -- an infeasible SDP whose Farkas certificate
+it does not reach.
 
 Nothing here is trusted by the certificates: every matrix they prove is checked again from the
 returned Lyapunov matrices (eigenvalues, :mod:`.sampled`), and a result this solver cannot

@@ -335,7 +335,8 @@ def _ipm_sentence(r: CertifyReport) -> str:
     instead (empty when the IPM was not asked)."""
     if r.solver != "ipm":
         return ""
-    used = [k for k, c in r.certificates.items() if "ipm" in c.solver.split(" + ")]
+    used = [k for k, c in r.certificates.items()
+            if "ipm" in c.solver.split(" + ") and c.outcome != "not_requested"]
     passed = {k: c.details["ipm_attempt"] for k, c in r.certificates.items()
               if "ipm_attempt" in c.details}
     out = (" Solver `ipm`: the built-in normal-equations interior-point method "
@@ -350,6 +351,14 @@ def _ipm_sentence(r: CertifyReport) -> str:
     if passed:
         out += (" Where it decided nothing, Clarabel did: "
                 + "; ".join(f"{k} ({v})" for k, v in passed.items()) + ".")
+    stopped = [k for k, c in r.certificates.items()
+               if c.certified and c.details.get("ipm") == "FeasiblePoint"]
+    if stopped:
+        out += (f" For {', '.join(stopped)} (the block that sets the bound) it could not go on "
+                "before its acceptance tests held; the bound comes from its least-objective "
+                "primal-feasible iterate with complementarity below 1e-4 of the objective "
+                "(`FeasiblePoint`): sound by the same check, its distance from the SDP's "
+                "optimum less well estimated than for the others.")
     return out
 
 
