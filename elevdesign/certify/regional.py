@@ -264,10 +264,11 @@ def _regional_block(sys: SampledSystem, level: float | None, u0: float, solver: 
     if best is None:
         first = history[0].status if history else "no solve"
         outcome = "not_certified" if first.startswith("infeasible") else "solver_failure"
-        return Certificate(kind, outcome, None, solver, first, total, margin,
+        decided = history[0].solver if history else solver     # who proved or failed
+        return Certificate(kind, outcome, None, decided, first, total, margin,
                            what_to_try=("a higher level (--regional-level-factor): at this one "
                                         "even the linear region gives no certificate")
-                           if outcome == "not_certified" else _TRY.get(solver, ""),
+                           if outcome == "not_certified" else _TRY.get(decided, ""),
                            details=details)
     details.update(energy_bound=best.energy, sector_multiplier=best.T.tolist(),
                    sector_gain=best.G.tolist(), solves=len(history), output_scale=output_scale)
