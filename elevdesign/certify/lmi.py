@@ -43,7 +43,7 @@ from __future__ import annotations
 import itertools
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -647,6 +647,18 @@ def split_blocks(sys: AffineSystem) -> list[AffineSystem]:
     return blocks
 
 
+def joined_solvers(labels: Iterable[str]) -> str:
+    """One solver label from several (each a solver or already ``"a + b"``): every solver
+    once, in the order it first appears, joined by ``" + "`` (``"ipm + clarabel"``).
+
+    Parameters
+    ----------
+    labels : iterable of str
+        The parts' ``Certificate.solver`` (or the solvers of a search's steps).
+    """
+    return " + ".join(dict.fromkeys(name for label in labels for name in label.split(" + ")))
+
+
 def first_failure(parts: list[Certificate]) -> Certificate | None:
     """The first block that is not certified (not-certified before solver failure), with
     the blocks' count and their summed solve time; None if every block is certified.
@@ -681,8 +693,8 @@ def _combined(kind: str, parts: list[Certificate]) -> Certificate:
         bound = 0.0
     # the details (solver bound, iterations, ...) of the block that sets the bound; the
     # solvers that answered, in block order ("ipm + clarabel" where the IPM decided one)
-    solver = " + ".join(dict.fromkeys(p.solver for p in parts))
-    return Certificate(kind, "certified", bound, solver, parts[binding].status,
+    return Certificate(kind, "certified", bound, joined_solvers(p.solver for p in parts),
+                       parts[binding].status,
                        sum(p.solve_time_s for p in parts), parts[0].margin,
                        max(p.check_max_eigenvalue for p in parts),
                        max(p.lmi_condition_number for p in parts),

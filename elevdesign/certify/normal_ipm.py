@@ -281,12 +281,14 @@ def solve_cone_program(prog: ConeProgram, tol: float = 1e-8, max_iterations: int
         if pres <= tol and (not c.any() or (dres <= tol and (gap <= tol or relgap <= tol
                                                              or abs(pobj - dobj) <= tol))):
             return result("Solved", x, s, z, it - 1, pres, dres, gap)   # (c = 0: feasible)
-        if pres <= tol and (best is None or pobj < best[0]) and (
-                gap <= almost_gap * abs(pobj) or abs(pobj - dobj) <= almost_estimate * abs(pobj)):
-            best = (pobj, x, s, z, it - 1, pres, dres, gap)
-        if pres <= tol and gap <= feasible_gap * abs(pobj) and (
-                feasible is None or pobj < feasible[0]):
-            feasible = (pobj, x, s, z, it - 1, pres, dres, gap)
+        if pres <= tol:                 # primal feasible: a candidate for stopped()
+            state = (pobj, x, s, z, it - 1, pres, dres, gap)
+            if (best is None or pobj < best[0]) and (
+                    gap <= almost_gap * abs(pobj)
+                    or abs(pobj - dobj) <= almost_estimate * abs(pobj)):
+                best = state
+            if gap <= feasible_gap * abs(pobj) and (feasible is None or pobj < feasible[0]):
+                feasible = state
         hz = float(h @ z)
         if hz < 0 and float(np.linalg.norm(GT @ z)) <= tol * -hz * nc:
             return result("PrimalInfeasible", x, s, z / -hz, it - 1, pres, dres, gap)

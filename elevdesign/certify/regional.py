@@ -44,17 +44,16 @@ from typing import Any
 import cvxpy as cp
 import numpy as np
 
-from .lmi import _TRY, Certificate, _solve, _sym, first_failure, smallest_proven_level
+from .lmi import _TRY, Certificate, _solve, first_failure, joined_solvers
 from .sampled import (
     DEFAULT_PIECES,
     Knot,
     SampledSystem,
     _at,
     _bernstein,
-    _box_corners,
+    _bound_of,
     _conditions,
     _Hybrid,
-    _numeric_worst,
     _positivity,
     _unstable_at,
     split_sampled,
@@ -112,15 +111,20 @@ class _Point:
     cond: float
 
 
-def _containment(h: _Hybrid, last: Knot, g: Any, c: Any) -> list[Any]:
-    """Matrices that must be PSD: ``[B_i, g_j'; g_j, c]`` for every Bernstein coefficient
-    ``B_i`` of ``M(s)' Pi(T, s, k) M(s)`` and every input ``j`` (``g``: the rows of
-    ``K - G`` over ``chi``)."""
+def _end_blocks(h: _Hybrid, last: Knot) -> list[Any]:
+    """The Bernstein coefficients ``B_i`` of ``M(s)' Pi(T, s, k) M(s)`` (cvxpy expressions
+    or arrays, as ``last`` is)."""
     def f(s1: float, s2: float, s3: float, kP: tuple, _kA: tuple) -> Any:
         return h.M(s1).T @ _at(last, s2, kP) @ h.M(s3)
+    return _bernstein(f, h.sys.n_tol, 1)
+
+
+def _containment(h: _Hybrid, last: Knot, g: Any, c: Any) -> list[Any]:
+    """Matrices that must be PSD: ``[B_i, g_j'; g_j, c]`` for every coefficient ``B_i`` of
+    :func:`_end_blocks` and every input ``j`` (``g``: the rows of ``K - G`` over ``chi``)."""
     corner = cp.reshape(c, (1, 1), order="C")
     return [cp.bmat([[B, g[j:j + 1, :].T], [g[j:j + 1, :], corner]])
-            for B in _bernstein(f, h.sys.n_tol, 1) for j in range(h.nu)]
+            for B in _end_blocks(h, last) for j in range(h.nu)]
 
 
 def _g_rows(h: _Hybrid, G: Any) -> Any:
@@ -135,32 +139,22 @@ def _proven(h: _Hybrid, knots: list[Knot], T: np.ndarray, G: np.ndarray, mu: flo
             u0: float, gain_scale: float = 1.0) -> tuple[float, float, float, float] | None:
     """``(level, energy, worst eigenvalue, condition number)`` the matrices prove, or None:
     positive ``Pi``, the flow and jump conditions (the smallest level they prove, from
-    ``mu`` up), and the smallest ``c`` of the containment (``g B^-1 g'``, exact).
-    ``gain_scale``: the output rows of ``h`` are the loop's divided by it (the level
-    returned is the loop's: ``gain_scale sqrt(mu)``)."""
-    for P in knots:
-        for s, k in _box_corners(h.sys):
-            if np.linalg.eigvalsh(_sym(_at(P, s, k))).min() <= 0:
-                return None
-    worst, cond = _numeric_worst(h, knots, mu, (T, G))
-    if worst >= 0:
-        mu = smallest_proven_level(lambda m: _numeric_worst(h, knots, m, (T, G))[0], mu)
-        if mu is None:
-            return None
-        worst, cond = _numeric_worst(h, knots, mu, (T, G))
+    ``mu`` up: :func:`.sampled._bound_of`), and the smallest ``c`` of the containment
+    (``g B^-1 g'``, exact). ``gain_scale``: the output rows of ``h`` are the loop's divided
+    by it (the level returned is the loop's: ``gain_scale sqrt(mu)``)."""
+    root_mu, worst, cond = _bound_of(h, knots, "saturated", mu, (T, G))
+    if root_mu is None:
+        return None
+    mu = root_mu ** 2
     g = _g_rows(h, G)
-
-    def f(s1: float, s2: float, s3: float, kP: tuple, _kA: tuple) -> Any:
-        return h.M(s1).T @ _at(knots[-1], s2, kP) @ h.M(s3)
     c = 0.0
-    for B in _bernstein(f, h.sys.n_tol, 1):
-        B = _sym(B)
+    for B in _end_blocks(h, knots[-1]):
         if np.linalg.eigvalsh(B).min() <= 0:
             return None
         for j in range(h.nu):
             c = max(c, float(g[j] @ np.linalg.solve(B, g[j])))
     energy = float("inf") if c <= 1e-300 else u0 ** 2 / (mu * c)
-    return float(gain_scale * np.sqrt(mu)), energy, worst, cond
+    return float(gain_scale * root_mu), energy, worst, cond
 
 
 def _solve_step(h: _Hybrid, mu: float, u0: float, pieces: int, margin: float, solver: str,
@@ -276,9 +270,9 @@ def _regional_block(sys: SampledSystem, level: float | None, u0: float, solver: 
     # T of the loop's inequality at mu = level^2 are these times level^2)
     matrices = {"lyapunov_end": best.knots[-1], "sector_gain": best.G,
                 "sector_multiplier": best.T}
-    used = sorted({step.solver for step in history if step.energy is not None})
     return Certificate(kind, "certified", best.level if level is not None else 0.0,
-                       " + ".join(used),
+                       joined_solvers(step.solver for step in history
+                                      if step.energy is not None),
                        history[-1].status
                        if history[-1].energy is not None else "optimal", total, margin,
                        best.worst, best.cond, details=details, matrices=matrices)
@@ -422,8 +416,8 @@ def _combined_regional(parts: list[Certificate]) -> Certificate:
         return parts[0]
     energies = [p.details["energy_bound"] for p in parts]
     weakest = int(np.argmin(energies))
-    solvers = sorted({name for p in parts for name in p.solver.split(" + ")})
-    return Certificate(parts[0].kind, "certified", max(p.bound for p in parts), " + ".join(solvers),
+    return Certificate(parts[0].kind, "certified", max(p.bound for p in parts),
+                       joined_solvers(p.solver for p in parts),
                        parts[weakest].status, sum(p.solve_time_s for p in parts),
                        parts[0].margin, max(p.check_max_eigenvalue for p in parts),
                        max(p.lmi_condition_number for p in parts),
