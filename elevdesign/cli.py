@@ -130,7 +130,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_problem_args(cer)
     cer.add_argument("--controller", required=True,
                      choices=CERTIFIED_CONTROLLERS,
-                     help="linear controller to certify (robust: synthesise the robust gain)")
+                     help="linear controller to certify (robust: synthesise the robust gain; "
+                          "lqg_comfort, mpc_comfort: the comfort LQG and the comfort MPC's "
+                          "unconstrained law on the car's sensors, sampled loop only; their "
+                          "SDPs do not yet end in useful time on the bundled car: "
+                          "docs/CERTIFICATES.md)")
     cer.add_argument("--output", default="displacement", choices=CERTIFIED_OUTPUTS,
                      help="performance channel from the rails (default displacement; "
                           "comfort: the Wd-weighted floor acceleration, the A95 signals)")

@@ -25,6 +25,7 @@ from ..model.descriptor import load_descriptor
 from ..problem.choices import CERTIFIED_CONTROLLERS, CERTIFIED_OUTPUTS
 from ..problem.specs import Problem
 from ..sim.excitation import pulse_energy_mm2_s
+from .dynamic_loop import DYNAMIC_CONTROLLERS, dynamic_law, dynamic_sampled_system, dynamic_true_norms
 from .lmi import Certificate, h2_certificate, hinf_certificate, stability_certificate
 from .regional import regional_certificates
 from .regional_truth import ENERGY_MULTIPLES, regional_truth
@@ -37,7 +38,12 @@ from .robust_loop import (
     tolerance_closed_loops,
     true_norms,
 )
-from .sampled import DEFAULT_PIECES, SATURATED_RAIL_FEEDTHROUGH, sampled_certificates
+from .sampled import (
+    DEFAULT_PIECES,
+    SATURATED_DYNAMIC_LAW,
+    SATURATED_RAIL_FEEDTHROUGH,
+    sampled_certificates,
+)
 from .sampled_loop import (
     SAMPLED_OUTPUTS,
     delay_samples_of,
@@ -95,12 +101,20 @@ class CertifyReport:
     saturated_truth: dict[str, Any] | None = None
     regional_truth: dict[str, Any] | None = None
     roller_damping: dict[str, float] | None = None
+    law: dict[str, Any] | None = None
 
     @property
     def truth_method(self) -> str:
         """How the truth check computes the true norms."""
         peak = ("; H-infinity: the larger of it and a refined frequency sweep (both lower "
                 "bounds of the true norm)")
+        if self.law is not None:
+            return ("python-control norm(method='scipy') of the discrete loop of the law "
+                    f"({self.law['states']} states) and the centre-of-mass plant (exact ZOH of "
+                    f"command and rails at {self.sample_time_s:g} s, motor lag, the sensors "
+                    f"{self.delay_samples} sample(s) old in a buffer) at each load" + peak
+                    + "; H2: sqrt(trace(C P C')) with python-control's dlyap (its norm "
+                    "refuses a Gramian with a round-off negative eigenvalue)")
         if self.loop == "sampled":
             return ("python-control norm(method='scipy') of the discrete loop built from the "
                     "centre-of-mass plant (exact ZOH of command and rails at "
@@ -220,6 +234,7 @@ class CertifyReport:
             "sample_time_s": self.sample_time_s, "delay_samples": self.delay_samples,
             "clock_pieces": self.clock_pieces, "saturated_truth": self.saturated_truth,
             "regional_truth": self.regional_truth, "roller_damping": self.roller_damping,
+            "dynamic_law": self.law,
             "ke_tolerance": self.ke_tolerance, "ce_tolerance": self.ce_tolerance,
             "envelope_kg": [self.load_min_kg, self.load_max_kg],
             "enclosure": {"kind": "exact two-vertex segment in body-fixed coordinates",
@@ -321,12 +336,18 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         raise ModelError(f"controller {controller!r}: choose one of {', '.join(CERTIFIED_CONTROLLERS)}")
     if output not in CERTIFIED_OUTPUTS:
         raise ModelError(f"output {output!r}: choose one of {', '.join(CERTIFIED_OUTPUTS)}")
+    dynamic = controller in DYNAMIC_CONTROLLERS
     if loop is None:
         # comfort: its sampled certificate exists but its SDPs are slow and end inaccurate
         # on the bundled car (docs/CERTIFICATES.md), so the continuous loop is its default
-        loop = "sampled" if output == "displacement" else "continuous"
+        loop = "sampled" if output == "displacement" or dynamic else "continuous"
     if loop not in LOOPS:
         raise ModelError(f"loop {loop!r}: choose one of {', '.join(LOOPS)}")
+    if dynamic and loop != "sampled":
+        raise ModelError(f"controller {controller!r} is a discrete law (a Kalman filter, its "
+                         "own Wd filter): it has no continuous-time form; use loop 'sampled'")
+    if dynamic and saturated:
+        raise ModelError(SATURATED_DYNAMIC_LAW)
     if not (np.isfinite(regional_level_factor) and regional_level_factor > 1.0):
         raise ModelError(f"regional level factor {regional_level_factor!r}: must be a number "
                          "above 1 (the level is this times the linear loop's bound)")
@@ -364,12 +385,22 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
                      "force_bound_note": "Lyapunov-level bound on |u| for any rail input of "
                                          "that energy, at load fractions 0, .25, .5, .75, 1",
                      "pd_true_worst_hinf": float(pd_true.max())}
-    else:
+    elif not dynamic:
         law = controller_for(problem, controller, desc)
     loads = problem.load.envelope(n_truth)
     T = problem.actuator.sample_time_s
     delay = delay_samples_of(sensor_model(problem).delay_s, T)
-    if loop == "sampled":
+    if dynamic:
+        lin = dynamic_law(problem, controller)
+        sd = dynamic_sampled_system(problem, desc, lin, act, T, delay, output, ke_tolerance,
+                                    ce_tolerance)
+        certs = sampled_certificates(sd, tuple(reversed(wanted)), solver, pieces=clock_pieces,
+                                     workers=workers, progress=progress)
+        certs = {k: certs[k] if k in certs else not_requested(k, solver) for k in LINEAR_KINDS}
+
+        def truth(kf: float, cf: float) -> tuple[np.ndarray, np.ndarray]:
+            return dynamic_true_norms(problem, lin, loads, act, T, delay, kf, cf, output)
+    elif loop == "sampled":
         sd = sampled_system(problem, desc, law, act, T, delay, output, ke_tolerance,
                             ce_tolerance)
         if saturated and sd.has_rail_feedthrough:
@@ -413,7 +444,7 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         synthesis["robust_true_worst_hinf"] = float(t_inf.max())
         synthesis["change_vs_pd_pct"] = float(100 * (t_inf.max() / synthesis["pd_true_worst_hinf"]
                                                      - 1))
-    gain = None if law.state_gain is None else law.state_gain.tolist()
+    gain = None if dynamic or law.state_gain is None else law.state_gain.tolist()
     return CertifyReport(
         problem=problem.name, source=problem.source, controller=controller, output=output,
         solver=solver, ke_tolerance=ke_tolerance,
@@ -428,7 +459,9 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         sample_time_s=T if loop == "sampled" else None,
         delay_samples=delay if loop == "sampled" else 0,
         clock_pieces=clock_pieces if loop == "sampled" else None, saturated_truth=sat_truth,
-        regional_truth=reg_truth, roller_damping=_roller_damping(desc, law))
+        regional_truth=reg_truth,
+        roller_damping=_roller_damping(desc, None if dynamic else law),
+        law=_law_summary(controller, lin) if dynamic else None)
 
 
 def not_requested(kind: str, solver: str) -> Certificate:
@@ -445,13 +478,22 @@ def not_requested(kind: str, solver: str) -> Certificate:
                        "left out (--certificates)", 0.0, 0.0)
 
 
-def _roller_damping(desc: Any, law: LinearController) -> dict[str, float] | None:
+def _roller_damping(desc: Any, law: LinearController | None) -> dict[str, float] | None:
     """What tyre damping (cr > 0) puts in the loop: the rate shift ``H`` and the law's rail
-    feed-through ``L`` (None without roller damping)."""
+    feed-through ``L`` (None without roller damping; a dynamic law, None: it reads none)."""
     if not desc.has_rail_rate:
         return None
     return {"rail_rate_shift_max_1_s": float(np.abs(desc.rail_rate_shift).max()),
-            "law_rail_feedthrough_max_N_per_m": float(np.abs(law.rail_feedthrough(desc)).max())}
+            "law_rail_feedthrough_max_N_per_m":
+                0.0 if law is None else float(np.abs(law.rail_feedthrough(desc)).max())}
+
+
+def _law_summary(controller: str, lin: Any) -> dict[str, Any]:
+    """What a dynamic law is: its meaning, states, sensors and commands."""
+    return {"meaning": DYNAMIC_CONTROLLERS[controller], "states": int(lin.Ac.shape[0]),
+            "sensors": list(lin.measurement_names), "commands": list(lin.force_names),
+            "spectral_radius": float(np.abs(np.linalg.eigvals(lin.Ac)).max())
+            if lin.Ac.size else 0.0}
 
 
 def _saturated(problem: Problem, law: LinearController, desc: Any, loads: np.ndarray,

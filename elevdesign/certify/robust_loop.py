@@ -121,7 +121,8 @@ def controller_for(problem: Problem, kind: str, desc: LoadDescriptor) -> LinearC
     problem : Problem
         The study (a validated problem file).
     kind : str
-        One of :data:`~elevdesign.problem.choices.CERTIFIED_CONTROLLERS` except ``"robust"``.
+        One of :data:`~elevdesign.problem.choices.CERTIFIED_CONTROLLERS` except ``"robust"``
+        and the dynamic laws (:data:`~elevdesign.certify.dynamic_loop.DYNAMIC_CONTROLLERS`).
     desc : LoadDescriptor
         The car in body-fixed coordinates, affine in the load.
     """
@@ -142,6 +143,9 @@ def controller_for(problem: Problem, kind: str, desc: LoadDescriptor) -> LinearC
         lqr = lqr_controller(problem, plant)
         T = desc.transform(plant, actuator_model(problem))
         return LinearController("lqr", state_gain=lqr.gain @ np.linalg.inv(T))
+    if kind in CERTIFIED_CONTROLLERS:
+        raise ModelError(f"controller {kind!r} is a dynamic law on the car's sensors (no static "
+                         "gain): see elevdesign.certify.dynamic_loop.dynamic_law")
     raise ModelError(f"controller {kind!r}: choose one of {', '.join(CERTIFIED_CONTROLLERS)}")
 
 

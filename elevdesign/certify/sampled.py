@@ -55,8 +55,9 @@ from scipy.linalg import expm
 from ..errors import ModelError
 from .lmi import _TRY, Certificate, _combined, _solve, _sym, _with_margin_retries, smallest_proven_level
 
-__all__ = ["SampledSystem", "sampled_certificate", "sampled_certificates", "split_sampled", "KINDS",
-           "DEFAULT_PIECES", "delayed_feedback", "delayed_input"]
+__all__ = ["SampledSystem", "SampledLaw", "sampled_certificate", "sampled_certificates",
+           "split_sampled", "KINDS", "DEFAULT_PIECES", "delayed_feedback", "delayed_input",
+           "LAW_COUPLING_DUST"]
 
 #: the certificates: robust stability, H-infinity and H2 of the linear loop, and the L2 gain
 #: of the loop with the force command saturated (global sector condition of the dead zone)
@@ -68,8 +69,60 @@ SATURATED_RAIL_FEEDTHROUGH = (
     "with roller damping cr > 0) are not built: their sector conditions and the simulator "
     "truth take the command as K x; certify the linear loop (no --saturated), or set cr = 0")
 
+#: why the saturated certificates refuse a dynamic law
+SATURATED_DYNAMIC_LAW = (
+    "the saturated certificates of a dynamic law (the comfort LQG, an MPC's linear law) are "
+    "not built: their sector condition takes the new command as K x; certify its linear loop "
+    "(no --saturated)")
+
 #: clock pieces of the Lyapunov matrix over one sample interval
 DEFAULT_PIECES = 1
+
+
+@dataclass(frozen=True)
+class SampledLaw:
+    """A dynamic discrete law on the car's sensors (the comfort LQG, an MPC's unconstrained
+    first move: :func:`elevdesign.control.linear_map.linear_controller`), scaled::
+
+        xi_(k+1) = Ac xi_k + Bc y_k,   new command = K x_k + Cc xi_k + Dc y_k,
+        y_k = Cy x(t_k) + Ya r'(t_k),
+
+    ``r = x[rate_rows]`` the rates whose derivatives the accelerometers read at the sample
+    (taken before the new command, with the held command and rail). ``r'`` is not affine in
+    the load (``M(s)^-1``); the certificate carries it as a jump variable bound by its own
+    equations ``E_rr(s) r' = A_r(s) x + B_u,r u_h + B_w,r w_h`` (rows ``rate_rows`` of the
+    flow; ``E`` has no other entry in them) through Finsler's lemma with a multiplier
+    affine in ``s``, so every condition stays polynomial in ``s``.
+
+    Attributes
+    ----------
+    Ac, Bc, Cc, Dc : numpy.ndarray
+        The controller (states scaled; commands in the system's scaled units).
+    Cy : numpy.ndarray
+        (ny, n) measurement rows on the scaled state.
+    Ya : numpy.ndarray
+        (ny, len(rate_rows)) measurement rows on the scaled rates' derivatives.
+    rate_rows : tuple of int
+        The state rows ``r``.
+    """
+
+    Ac: np.ndarray
+    Bc: np.ndarray
+    Cc: np.ndarray
+    Dc: np.ndarray
+    Cy: np.ndarray
+    Ya: np.ndarray
+    rate_rows: tuple[int, ...]
+
+    @property
+    def nc(self) -> int:
+        """Controller states."""
+        return self.Ac.shape[0]
+
+    @property
+    def na(self) -> int:
+        """Rate derivatives the sensors read (0: none, no equality constraint)."""
+        return len(self.rate_rows) if np.any(self.Ya) else 0
 
 
 @dataclass(frozen=True)
@@ -97,6 +150,17 @@ class SampledSystem:
     A_tol: tuple[np.ndarray, ...] = ()
     L: np.ndarray | None = None
     B_tol: tuple[np.ndarray, ...] = ()
+    law: SampledLaw | None = None
+
+    def __post_init__(self) -> None:
+        if self.law is None:
+            return
+        r = list(self.law.rate_rows)
+        others = np.setdiff1d(np.arange(self.n), r)
+        if (np.any(self.E0[np.ix_(r, others)]) or np.any(self.E1[np.ix_(r, others)])
+                or self.has_rail_feedthrough):
+            raise ModelError("a dynamic law's rate rows must be a block of E of their own, "
+                             "and the law may not read the rail directly")
 
     @property
     def has_rail_feedthrough(self) -> bool:
@@ -168,6 +232,8 @@ class SampledSystem:
         k : sequence of float
             Tolerance parameters (default: all 0).
         """
+        if self.law is not None:
+            return _hybrid_loop(self, s, k)
         E = self.E(s)
         Ac = np.linalg.solve(E, self.A_at(s, k))
         Bc = np.linalg.solve(E, np.hstack([self.B_u, self.B_w_at(k)]))
@@ -240,31 +306,42 @@ def delayed_input(Bw: np.ndarray, Bu: np.ndarray, L: np.ndarray | None,
 
 
 class _Hybrid:
-    """Index bookkeeping and the (numeric) maps of the hybrid system for one ``kind``."""
+    """Index bookkeeping and the (numeric) maps of the hybrid system for one ``kind``.
+
+    ``chi = (x, u_h, w_h, p_1 .. p_d, xi)`` (``xi``: a dynamic law's states, held during the
+    flow); the jump variables ``v = (chi-, w_new, psi, a)`` (``a``: the rates' derivatives a
+    dynamic law's accelerometers read, bound by :meth:`equality`)."""
 
     def __init__(self, sys: SampledSystem, kind: str) -> None:
         self.sys, self.kind = sys, kind
         self.n, self.nu = sys.n, sys.B_u.shape[1]
         self.nw = sys.B_w.shape[1] if kind in ("hinf", "h2", "saturated") else 0
         self.d = sys.delay_samples
-        self.nchi = self.n + self.nu + self.nw + self.d * self.nu
+        law = sys.law
+        self.nc = 0 if law is None else law.nc
+        self.nchi = self.n + self.nu + self.nw + self.d * self.nu + self.nc
         self.nz = sys.C.shape[0] if kind in ("hinf", "h2", "saturated") else 0
         self.w_new = self.nw if kind in ("hinf", "saturated") else 0
         # saturated: the dead zone psi = K x - sat(K x) of the new command, a jump variable
         self.npsi = self.nu if kind == "saturated" else 0
         if self.npsi and sys.has_rail_feedthrough:
             raise ModelError(SATURATED_RAIL_FEEDTHROUGH)
-        self.nv = self.nchi + self.w_new + self.npsi     # jump variables: chi-, rail, psi
-        self.ipsi = slice(self.nchi + self.w_new, self.nv)
+        if self.npsi and law is not None:
+            raise ModelError(SATURATED_DYNAMIC_LAW)
+        self.na = 0 if law is None else law.na
+        self.ipsi = slice(self.nchi + self.w_new, self.nchi + self.w_new + self.npsi)
+        self.ia = slice(self.ipsi.stop, self.ipsi.stop + self.na)
+        self.nv = self.ia.stop                 # jump variables: chi-, rail, psi, a
         self.iu = slice(self.n, self.n + self.nu)
         self.iw = slice(self.n + self.nu, self.n + self.nu + self.nw)
-        self.ip = slice(self.n + self.nu + self.nw, self.nchi)
+        self.ip = slice(self.n + self.nu + self.nw, self.nchi - self.nc)
+        self.ixi = slice(self.nchi - self.nc, self.nchi)
 
     @property
     def newest(self) -> slice:
         """Where the newest command goes at a jump: the held command (no delay) or the last
         entry of the buffer."""
-        return self.iu if self.d == 0 else slice(self.nchi - self.nu, self.nchi)
+        return self.iu if self.d == 0 else slice(self.ip.stop - self.nu, self.ip.stop)
 
     def M(self, s: float) -> np.ndarray:
         """``zeta = M(s) chi``."""
@@ -282,7 +359,7 @@ class _Hybrid:
         return R
 
     def before(self, s: float) -> np.ndarray:
-        """``zeta- = L(s) v`` at a jump (``v = (chi-, w_new)``)."""
+        """``zeta- = L(s) v`` at a jump."""
         L = np.zeros((self.nchi, self.nv))
         L[:, :self.nchi] = self.M(s)
         return L
@@ -306,12 +383,37 @@ class _Hybrid:
             L[self.iw, self.nchi:self.nchi + self.w_new] = np.eye(self.nw)
             if self.sys.has_rail_feedthrough:
                 L[newest, self.nchi:self.nchi + self.w_new] = self.sys.L
+        law = self.sys.law
+        if law is not None:                     # y = Cy x + Ya a; xi+ and the command read it
+            Y = np.zeros((law.Cy.shape[0], self.nv))
+            Y[:, :n] = law.Cy
+            if self.na:
+                Y[:, self.ia] = law.Ya
+            L[newest] += law.Dc @ Y
+            L[newest, self.ixi] += law.Cc
+            L[self.ixi] = law.Bc @ Y
+            L[self.ixi, self.ixi] += law.Ac
         # h2: no new rail sample after the impulse (w_h <- 0)
         return L
 
+    def equality(self, s: float, k: Sequence[float]) -> np.ndarray:
+        """``N(s, k) v = 0`` at a jump: ``E_rr(s) a = A_r(s, k) x + B_u,r u_h + B_w,r(k)
+        w_h``, the rates' derivatives before the new command (``(0, nv)`` without them)."""
+        N = np.zeros((self.na, self.nv))
+        if not self.na:
+            return N
+        r = list(self.sys.law.rate_rows)
+        N[:, self.ia] = self.sys.E(s)[np.ix_(r, r)]
+        N[:, :self.n] = -self.sys.A_at(s, k)[r]
+        N[:, self.iu] = -self.sys.B_u[r]
+        if self.nw:
+            N[:, self.iw] = -self.sys.B_w_at(k)[r]
+        return N
+
     def impulse(self) -> np.ndarray:
         """``chi_0 = B0 e`` (nchi, nw) just after a unit rail sample ``e`` from rest (H2):
-        the held rail and, where the law reads the rail, the newest command."""
+        the held rail and, where the law reads the rail, the newest command (a dynamic law
+        measured the car before the sample: nothing)."""
         B0 = np.zeros((self.nchi, self.nw))
         B0[self.iw] = np.eye(self.nw)
         if self.sys.has_rail_feedthrough:
@@ -323,6 +425,24 @@ class _Hybrid:
         Z = np.zeros((self.nz, self.nv))
         Z[:, :self.n] = self.sys.C
         return Z
+
+
+def _hybrid_loop(sys: SampledSystem, s: float, k: Sequence[float] = ()
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`SampledSystem.loop_matrices` of a dynamic law: the jump (the rates'
+    derivatives solved from their equations) then the flow over one period, by matrix
+    exponential, on ``chi`` at the samples (before the jump)."""
+    h = _Hybrid(sys, "hinf")
+    Minv = np.linalg.inv(h.M(s))
+    J = h.after(s)[:, :h.nchi + h.w_new]             # v without a (no psi: linear law)
+    if h.na:
+        N = h.equality(s, k)
+        a_of = -np.linalg.solve(N[:, h.ia], N[:, :h.nchi + h.w_new])   # a = a_of (chi, w)
+        J = J + h.after(s)[:, h.ia] @ a_of
+    J = Minv @ J
+    F = expm(Minv @ h.rate(s, k) * sys.sample_time_s)
+    Phi, Gamma = F @ J[:, :h.nchi], F @ J[:, h.nchi:]
+    return Phi, Gamma, h.z_rows()[:, :h.nchi]
 
 
 def _quad(L1: np.ndarray, P: Any, L2: np.ndarray) -> Any:
@@ -381,12 +501,16 @@ def _flow(h: _Hybrid, knots: list[Knot], j: int, end: int) -> list[Any]:
 Sector = tuple[Any, Any]
 
 
-def _jump(h: _Hybrid, first: Knot, last: Knot, mu: Any, sector: Sector | None = None
-          ) -> list[Any]:
+def _jump(h: _Hybrid, first: Knot, last: Knot, mu: Any, sector: Sector | None = None,
+          multiplier: Any = None) -> list[Any]:
     """Bernstein coefficients of the jump condition (``|z|^2 = v' Z' Z v`` added as the
     constant matrix it is, not by a Schur complement: a smaller PSD block; saturated: minus
     the S-procedure term ``2 psi' T (psi - G x)`` of the dead zone's sector condition,
-    ``sector = (T, G)``, ``T >= 0`` the diagonal)."""
+    ``sector = (T, G)``, ``T >= 0`` the diagonal; a dynamic law's accelerometers: plus
+    Finsler's ``He(Y(s) N(s, k))`` with the equality :meth:`_Hybrid.equality` and the
+    multiplier ``Y(s) = Y0 + s Y1``, ``multiplier = (Y0, Y1)`` (each (nv, na)), which makes
+    the condition hold on the subspace ``N v = 0`` where the sampled rates' derivatives are
+    what the car's equations say)."""
     Z = h.z_rows()
     ZZ = Z.T @ Z
     if h.npsi:
@@ -398,7 +522,7 @@ def _jump(h: _Hybrid, first: Knot, last: Knot, mu: Any, sector: Sector | None = 
         T = cp.diag(t_diag) if isinstance(t_diag, cp.Expression) else np.diag(t_diag)
         sector_term = 2 * (Spsi.T @ T @ (Spsi - G @ Sx))
 
-    def f(s1: float, s2: float, s3: float, kP: tuple, _kA: tuple) -> Any:
+    def f(s1: float, s2: float, s3: float, kP: tuple, kA: tuple) -> Any:
         core = (_quad(h.after(s1), _at(first, s2, kP), h.after(s3))
                 - _quad(h.before(s1), _at(last, s2, kP), h.before(s3)))
         if h.w_new:
@@ -407,18 +531,24 @@ def _jump(h: _Hybrid, first: Knot, last: Knot, mu: Any, sector: Sector | None = 
             core = core - mu * (sel.T @ sel)
         if h.npsi:
             core = core - sector_term
+        if h.na:
+            Y = multiplier[0] + s1 * multiplier[1] if s1 else multiplier[0]
+            YN = Y @ h.equality(s3, kA)
+            core = core + YN + YN.T
         return core + ZZ if h.nz else core
-    return _bernstein(f, h.sys.n_tol, 1)
+    # the equality reads A(s, k): a second copy of the tolerance parameters
+    return _bernstein(f, h.sys.n_tol, 2 if h.na and h.sys.n_tol else 1)
 
 
-def _conditions(h: _Hybrid, knots: list[Knot], mu: Any, sector: Sector | None = None
-                ) -> list[Any]:
-    """Every matrix that must be negative definite (flow and jump Bernstein coefficients)."""
+def _conditions(h: _Hybrid, knots: list[Knot], mu: Any, sector: Sector | None = None,
+                multiplier: Any = None) -> list[Any]:
+    """Every matrix that must be negative definite (flow and jump Bernstein coefficients;
+    ``multiplier``: Finsler's ``Y`` of a dynamic law's accelerometers, :func:`_jump`)."""
     out = []
     for j in range(len(knots) - 1):
         for end in (0, 1):
             out += _flow(h, knots, j, end)
-    out += _jump(h, knots[0], knots[-1], mu, sector)
+    out += _jump(h, knots[0], knots[-1], mu, sector, multiplier)
     return out
 
 
@@ -453,9 +583,10 @@ def _unstable_at(sys: SampledSystem, samples: int = 21) -> tuple[float, tuple] |
 
 
 def _numeric_worst(h: _Hybrid, knots: list[Knot], mu: float | None,
-                   sector: Sector | None = None) -> tuple[float, float]:
+                   sector: Sector | None = None, multiplier: Any = None
+                   ) -> tuple[float, float]:
     worst, cond = -np.inf, 1.0
-    for M in _conditions(h, knots, mu, sector):
+    for M in _conditions(h, knots, mu, sector, multiplier):
         ev = np.linalg.eigvalsh(M)
         worst = max(worst, float(ev.max()))
         cond = max(cond, float(np.abs(ev).max() / max(np.abs(ev).min(), 1e-300)))
@@ -463,7 +594,7 @@ def _numeric_worst(h: _Hybrid, knots: list[Knot], mu: float | None,
 
 
 def _bound_of(h: _Hybrid, knots: list[Knot], kind: str,
-              mu: float | None, sector: Sector | None = None
+              mu: float | None, sector: Sector | None = None, multiplier: Any = None
               ) -> tuple[float | None, float, float]:
     """The bound the returned matrices prove (None: they prove nothing), largest eigenvalue
     of the conditions, their condition number."""
@@ -471,7 +602,7 @@ def _bound_of(h: _Hybrid, knots: list[Knot], kind: str,
         for s, k in _box_corners(h.sys):
             if np.linalg.eigvalsh(_sym(_at(P, s, k))).min() <= 0:
                 return None, float("inf"), float("nan")
-    worst, cond = _numeric_worst(h, knots, mu, sector)
+    worst, cond = _numeric_worst(h, knots, mu, sector, multiplier)
     if kind not in ("hinf", "saturated"):
         if worst >= 0:
             return None, worst, cond
@@ -482,10 +613,11 @@ def _bound_of(h: _Hybrid, knots: list[Knot], kind: str,
             return float(np.sqrt(trace)), worst, cond
         return 0.0, worst, cond
     if worst >= 0:              # mu a hair short: the smallest mu these matrices prove
-        mu = smallest_proven_level(lambda m: _numeric_worst(h, knots, m, sector)[0], mu)
+        mu = smallest_proven_level(
+            lambda m: _numeric_worst(h, knots, m, sector, multiplier)[0], mu)
         if mu is None:
             return None, worst, cond
-        worst, cond = _numeric_worst(h, knots, mu, sector)
+        worst, cond = _numeric_worst(h, knots, mu, sector, multiplier)
     return float(np.sqrt(mu)), worst, cond
 
 
@@ -545,8 +677,10 @@ def _attempt(h: _Hybrid, solver: str, margin: float, pieces: int, details: dict[
     mu = cp.Variable(nonneg=True) if kind in ("hinf", "saturated") else None
     nu = cp.Variable(nonneg=True) if kind == "h2" else None
     sector = cp.Variable(h.npsi, nonneg=True) if h.npsi else None
+    Y = (cp.Variable((h.nv, h.na)), cp.Variable((h.nv, h.na))) if h.na else None
     cons = [M + margin * np.eye(M.shape[0]) << 0
-            for M in _conditions(h, knots, mu, None if sector is None else (sector, sys.K))]
+            for M in _conditions(h, knots, mu, None if sector is None else (sector, sys.K),
+                                 Y)]
     positive = knots
     if lean:    # none with one clock piece; with more, the first knot's (without it Clarabel
         positive = knots[:1] if pieces > 1 else []   # crashed on the tests' two-state loop)
@@ -572,8 +706,10 @@ def _attempt(h: _Hybrid, solver: str, margin: float, pieces: int, details: dict[
                            what_to_try=_TRY.get(solver, ""), details=details)
     values = [tuple(np.asarray(P.value) for P in knot) for knot in knots]
     sector_v = None if sector is None else np.asarray(sector.value, float)
-    bound, worst, cond = _bound_of(h, values, kind, None if mu is None else float(mu.value),
-                                   None if sector_v is None else (sector_v, sys.K))
+    Y_v = None if Y is None else tuple(np.asarray(y.value, float) for y in Y)
+    mu_v = None if mu is None else float(mu.value)
+    bound, worst, cond = _bound_of(h, values, kind, mu_v,
+                                   None if sector_v is None else (sector_v, sys.K), Y_v)
     if sector_v is not None:
         details["sector_multiplier"] = sector_v.tolist()
     if bound is None:
@@ -583,24 +719,44 @@ def _attempt(h: _Hybrid, solver: str, margin: float, pieces: int, details: dict[
                            what_to_try=_TRY.get(solver, ""), details=details)
     if mu is not None:
         details["solver_bound"] = float(np.sqrt(max(float(mu.value), 0.0)))
+    # what a check of a larger system built from this block needs (_checked_whole)
+    matrices = {"knots": values, "multiplier": Y_v, "mu": None if bound is None or kind !=
+                "hinf" else bound ** 2} if sys.law is not None else {}
     return Certificate(kind, "certified", bound, solver, status, elapsed, margin, worst, cond,
-                       data_cond, details=details)
+                       data_cond, details=details, matrices=matrices)
 
 
-def split_sampled(sys: SampledSystem) -> list[SampledSystem]:
-    """The sampled loop as independent subsystems (states, commands and rails no matrix
-    couples; exact zeros only), e.g. the x and y families of a symmetric car.
+#: a dynamic law's entries below this fraction of the geometric mean of their row's and
+#: column's largest do not join its subsystems: the Riccati solutions' round-off couples the
+#: comfort LQG's x and y families at ~5e-8 of that. The certificate is then checked on the
+#: whole loop (:func:`_checked_whole`), so nothing dropped is assumed away
+LAW_COUPLING_DUST = 1e-6
 
-    Parameters
-    ----------
-    sys : SampledSystem
-        The loop.
-    """
+#: one subsystem: indices of its states, commands, rails, outputs, law states, measurements
+_Block = tuple[np.ndarray, ...]
+
+
+def _significant(M: np.ndarray) -> np.ndarray:
+    """Entries of a law matrix above :data:`LAW_COUPLING_DUST` of their row's and column's
+    scale."""
+    if M.size == 0:
+        return np.zeros(M.shape, bool)
+    a = np.abs(M)
+    scale = np.sqrt(np.outer(a.max(axis=1), a.max(axis=0)))
+    return a > LAW_COUPLING_DUST * scale
+
+
+def _split_indices(sys: SampledSystem) -> tuple[list[_Block], float]:
+    """The subsystems no matrix couples (exact zeros; a dynamic law's entries: above
+    :data:`LAW_COUPLING_DUST`) and the largest law entry dropped, relative to its scale."""
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
 
     n, nu, nw = sys.n, sys.B_u.shape[1], sys.B_w.shape[1]
-    link = np.zeros((n + nu + nw, n + nu + nw), bool)
+    law = sys.law
+    nc, ny = (0, 0) if law is None else (law.nc, law.Cy.shape[0])
+    ic, iy = n + nu + nw, n + nu + nw + nc
+    link = np.zeros((iy + ny, iy + ny), bool)
     blk = (sys.E0 != 0) | (sys.E1 != 0)
     for A in (sys.A, *sys.A_tol):
         blk |= A != 0
@@ -609,35 +765,137 @@ def split_sampled(sys: SampledSystem) -> list[SampledSystem]:
     link[:n, :n] = blk
     link[:n, n:n + nu] = sys.B_u != 0
     link[n:n + nu, :n] = sys.K != 0
-    link[:n, n + nu:] = sys.B_w != 0
+    link[:n, n + nu:ic] = sys.B_w != 0
     for B in sys.B_tol:
-        link[:n, n + nu:] |= B != 0
+        link[:n, n + nu:ic] |= B != 0
     if sys.L is not None:
-        link[n:n + nu, n + nu:] = sys.L != 0
+        link[n:n + nu, n + nu:ic] = sys.L != 0
     for row in sys.C != 0:                         # an output joins the states it reads
         for a, b in itertools.pairwise(np.flatnonzero(row)):
             link[a, b] = True
+    law_blocks = []
+    if law is not None:
+        link[iy:, :n] = law.Cy != 0
+        rr = np.asarray(law.rate_rows, int)
+        for j in range(ny):
+            link[iy + j, rr[law.Ya[j] != 0]] = True
+        law_blocks = [(law.Ac, slice(ic, iy), slice(ic, iy)),
+                      (law.Bc, slice(ic, iy), slice(iy, None)),
+                      (law.Cc, slice(n, n + nu), slice(ic, iy)),
+                      (law.Dc, slice(n, n + nu), slice(iy, None))]
+        for M, rows, cols in law_blocks:
+            link[rows, cols] |= _significant(M)
     link |= link.T
     count, labels = connected_components(csr_matrix(link), directed=False)
-    if count == 1:
-        return [sys]
+    dropped = 0.0           # the largest law entry between two subsystems, relative
+    for M, rows, cols in law_blocks:
+        across = (labels[rows][:, None] != labels[cols][None, :]) & (M != 0)
+        if np.any(across):
+            a = np.abs(M)
+            rel = a / np.sqrt(np.outer(a.max(axis=1), a.max(axis=0)))
+            dropped = max(dropped, float(rel[across].max()))
     out = []
     for b in range(count):
         st = np.flatnonzero(labels[:n] == b)
-        us = np.flatnonzero(labels[n:n + nu] == b)
-        ws = np.flatnonzero(labels[n + nu:] == b)
-        zs = [i for i, row in enumerate(sys.C != 0) if np.any(row[st])]
         if st.size == 0:
             continue
-        ix = np.ix_(st, st)
-        out.append(SampledSystem(
-            sys.E0[ix], sys.E1[ix], sys.A[ix], sys.B_u[np.ix_(st, us)],
-            sys.B_w[np.ix_(st, ws)], sys.K[np.ix_(us, st)], sys.C[np.ix_(zs, st)],
-            sys.sample_time_s, sys.delay_samples,
-            None if sys.A1 is None else sys.A1[ix], tuple(A[ix] for A in sys.A_tol),
-            None if sys.L is None else sys.L[np.ix_(us, ws)],
-            tuple(B[np.ix_(st, ws)] for B in sys.B_tol)))
-    return out
+        out.append((st, np.flatnonzero(labels[n:n + nu] == b),
+                    np.flatnonzero(labels[n + nu:ic] == b),
+                    np.asarray([i for i, row in enumerate(sys.C != 0) if np.any(row[st])], int),
+                    np.flatnonzero(labels[ic:iy] == b), np.flatnonzero(labels[iy:] == b)))
+    return out, dropped
+
+
+def _subsystem(sys: SampledSystem, block: _Block) -> SampledSystem:
+    st, us, ws, zs, cs, ys = block
+    ix = np.ix_(st, st)
+    law = None
+    if sys.law is not None:
+        lw = sys.law
+        mine = [i for i, r in enumerate(lw.rate_rows) if r in set(st.tolist())]
+        where = {int(r): i for i, r in enumerate(st)}
+        law = SampledLaw(lw.Ac[np.ix_(cs, cs)], lw.Bc[np.ix_(cs, ys)], lw.Cc[np.ix_(us, cs)],
+                         lw.Dc[np.ix_(us, ys)], lw.Cy[np.ix_(ys, st)],
+                         lw.Ya[np.ix_(ys, mine)],
+                         tuple(where[int(lw.rate_rows[i])] for i in mine))
+    return SampledSystem(
+        sys.E0[ix], sys.E1[ix], sys.A[ix], sys.B_u[np.ix_(st, us)],
+        sys.B_w[np.ix_(st, ws)], sys.K[np.ix_(us, st)], sys.C[np.ix_(zs, st)],
+        sys.sample_time_s, sys.delay_samples,
+        None if sys.A1 is None else sys.A1[ix], tuple(A[ix] for A in sys.A_tol),
+        None if sys.L is None else sys.L[np.ix_(us, ws)],
+        tuple(B[np.ix_(st, ws)] for B in sys.B_tol), law)
+
+
+def split_sampled(sys: SampledSystem) -> list[SampledSystem]:
+    """The sampled loop as independent subsystems (states, commands and rails no matrix
+    couples; exact zeros only, and a dynamic law's entries above
+    :data:`LAW_COUPLING_DUST` of their scale), e.g. the x and y families of a symmetric car.
+
+    Parameters
+    ----------
+    sys : SampledSystem
+        The loop.
+    """
+    blocks, _dropped = _split_indices(sys)
+    if len(blocks) == 1:
+        return [sys]
+    return [_subsystem(sys, b) for b in blocks]
+
+
+def _for_kind(sys: SampledSystem, kind: str) -> SampledSystem:
+    """The system a kind's SDP sees (stability: no rails, no output)."""
+    if kind != "stability":
+        return sys
+    return replace(sys, B_w=np.zeros((sys.n, 0)), C=np.zeros((0, sys.n)), L=None, B_tol=())
+
+
+def _checked_whole(sys: SampledSystem, kind: str, blocks: list[_Block], parts: list[Certificate],
+                   combined: Certificate, dropped: float) -> Certificate:
+    """The blocks' certificates of a dynamic law split at :data:`LAW_COUPLING_DUST`, checked
+    on the whole loop: the block-diagonal Lyapunov matrices and multipliers in the whole
+    loop's conditions (the law's dropped cross terms included), the bound the check proves
+    (H-infinity: from the largest block level up)."""
+    h = _Hybrid(_for_kind(sys, kind), kind)
+    n, nu = h.n, h.nu
+    n_knots = len(parts[0].matrices["knots"])
+    n_comp = len(parts[0].matrices["knots"][0])
+    knots = [[np.zeros((h.nchi, h.nchi)) for _ in range(n_comp)] for _ in range(n_knots)]
+    Y = (np.zeros((h.nv, h.na)), np.zeros((h.nv, h.na))) if h.na else None
+    for (st, us, ws, _zs, cs, _ys), part, sub in zip(blocks, parts,
+                                                      [_subsystem(sys, b) for b in blocks],
+                                                      strict=True):
+        ws = ws if h.nw else np.zeros(0, int)
+        chi = np.concatenate([st, n + us, n + nu + ws]
+                             + [h.ip.start + i * nu + us for i in range(h.d)]
+                             + [h.ixi.start + cs])
+        for j, knot in enumerate(part.matrices["knots"]):
+            for c, P in enumerate(knot):
+                knots[j][c][np.ix_(chi, chi)] = P
+        if Y is not None:
+            hb = _Hybrid(_for_kind(sub, kind), kind)
+            rr_full = {int(r): i for i, r in enumerate(sys.law.rate_rows)}
+            a_idx = np.asarray([rr_full[int(st[r])] for r in sub.law.rate_rows], int)
+            v = np.concatenate([chi, h.nchi + ws if h.w_new else np.zeros(0, int),
+                                h.ia.start + a_idx])
+            rows = np.r_[np.arange(hb.nchi + hb.w_new), np.arange(hb.ia.start, hb.ia.stop)]
+            for whole, mine in zip(Y, part.matrices["multiplier"], strict=True):
+                whole[np.ix_(v, a_idx)] = mine[rows]
+    mu = max(p.matrices["mu"] for p in parts) if kind == "hinf" else None
+    bound, worst, cond = _bound_of(h, [tuple(k) for k in knots], kind, mu, None, Y)
+    details = dict(combined.details, whole_loop_check={
+        "max_eigenvalue": worst, "law_coupling_dropped_relative": dropped,
+        "blocks_bound": combined.bound})
+    if bound is None:
+        return Certificate(kind, "solver_failure", None, combined.solver,
+                           "the blocks' certificates fail on the whole loop (the law's cross "
+                           f"terms up to {dropped:.1e} of their scale; largest eigenvalue "
+                           f"{worst:.3g})", combined.solve_time_s, combined.margin, worst, cond,
+                           combined.data_condition_number,
+                           what_to_try="certify without splitting (split=False; slow)",
+                           details=details)
+    return replace(combined, bound=max(bound, combined.bound) if kind != "stability" else 0.0,
+                   check_max_eigenvalue=worst, lmi_condition_number=cond, details=details)
 
 
 def sampled_certificate(sys: SampledSystem, kind: str, solver: str = "clarabel",
@@ -676,13 +934,7 @@ def _jobs(sys: SampledSystem, kinds: Sequence[str], split: bool
         if kind not in KINDS:
             raise ValueError(f"kind {kind!r}: choose one of {', '.join(KINDS)}")
     blocks = split_sampled(sys) if split else [sys]
-    out = []
-    for kind in kinds:
-        for b in blocks:
-            out.append((kind, replace(b, B_w=np.zeros((b.n, 0)), C=np.zeros((0, b.n)),
-                                      L=None, B_tol=())
-                        if kind == "stability" else b))
-    return out
+    return [(kind, _for_kind(b, kind)) for kind in kinds for b in blocks]
 
 
 def _expected_cost(kind: str, block: SampledSystem) -> float:
@@ -755,6 +1007,10 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
 
     # the largest SDPs first, so that two workers end together
     order = sorted(range(len(jobs)), key=lambda i: _expected_cost(*jobs[i]), reverse=True)
+    largest = _Hybrid(jobs[order[0]][1], jobs[order[0]][0]).nchi
+    say(f"sampled certificate: {len(jobs)} SDPs on {max(1, int(workers))} worker(s), the "
+        f"largest on {largest} states" + (" (a dynamic law: minutes per SDP)"
+                                          if sys.law is not None else ""))
     solved = map_in_pool(_solve_job, [args[i] for i in order], workers,
                          lambda k, n: say(f"sampled certificate: {k} of {n} SDPs solved"))
     parts = [cert for _i, cert in sorted(zip(order, solved, strict=True), key=lambda t: t[0])]
@@ -762,6 +1018,10 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
     for kind in kinds:
         mine = [c for (k, _b), c in zip(jobs, parts, strict=True) if k == kind]
         cert = mine[0] if len(mine) == 1 else _combined(kind, mine)
+        if split and cert.certified and len(mine) > 1:
+            blocks, dropped = _split_indices(sys)
+            if dropped:
+                cert = _checked_whole(sys, kind, blocks, mine, cert, dropped)
         # lean: every block's answer came from its lean SDP; lean_attempt: how the lean SDP
         # ended in the blocks where the full one decided; ipm_attempt: how the built-in IPM
         # ended in the blocks where Clarabel decided (every block's, not the binding one's)

@@ -28,7 +28,8 @@ MPC_ESTIMATORS: tuple[str, ...] = ("kalman", "full_state")
 #: where it cannot decide), Clarabel, SCS
 LMI_SOLVERS: tuple[str, ...] = ("ipm", "clarabel", "scs")
 #: linear controllers ``elevdesign certify`` can certify (``robust``: synthesise the gain)
-CERTIFIED_CONTROLLERS: tuple[str, ...] = ("passive", "pd", "skyhook", "lqr", "robust")
+CERTIFIED_CONTROLLERS: tuple[str, ...] = ("passive", "pd", "skyhook", "lqr", "robust",
+                                          "lqg_comfort", "mpc_comfort")
 #: performance channels of the certificates, with their meaning
 CERTIFIED_OUTPUTS: dict[str, str] = {
     "displacement": "car displacement at the four shoes, x and y (mm per mm of rail)",

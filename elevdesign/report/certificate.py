@@ -237,8 +237,11 @@ def render_certificate(r: CertifyReport) -> str:
         lc = "--" if c.lmi_condition_number is None else f"{c.lmi_condition_number:.3g}"
         lines.append(f"| {key} | {c.outcome} | {c.status} | {c.solve_time_s:.2f} | {ev} | {lc} | "
                      f"{c.data_condition_number:.3g} |")
+    if r.law is not None:
+        lines += _law_lines(r)
     form = ("W = zeta' Pi(tau, s) zeta, zeta = (E x, held command, held rails, command "
-            "buffer), Pi piecewise linear in the clock tau and affine in the load s; every "
+            "buffer" + (", the law's states" if r.law is not None else "")
+            + "), Pi piecewise linear in the clock tau and affine in the load s; every "
             "condition imposed on its Bernstein coefficients in s, so it holds at every load"
             if r.loop == "sampled" else "V = (E x)' P(s) (E x)")
     lines += ["", f"Lyapunov function: {r.lyapunov} ({form}); strict "
@@ -264,6 +267,33 @@ def render_certificate(r: CertifyReport) -> str:
                   + ". The gain is in certificate.json "
                   "(`gain_N_per_state`, on the body-fixed state).", ""]
     return "\n".join(lines) + "\n"
+
+
+def _law_lines(r: CertifyReport) -> list[str]:
+    """The dynamic law: what it is, and how its accelerometers and its x-y round-off are
+    carried."""
+    law = r.law
+    whole = [(k, c.details["whole_loop_check"]) for k, c in r.certificates.items()
+             if "whole_loop_check" in c.details]
+    out = ["", "## The law", "",
+           f"{law['meaning'][0].upper()}{law['meaning'][1:]}: a discrete linear system of "
+           f"{law['states']} states (spectral radius {law['spectral_radius']:.6f}) reading "
+           f"{len(law['sensors'])} sensors ({', '.join(law['sensors'])}) and commanding "
+           f"{', '.join(law['commands'])}. The accelerometers read the car's acceleration at "
+           "the sample, which depends on the load through M(s)^-1: the certificate carries "
+           "the rates' derivatives as jump variables bound by the car's own equations "
+           "(Finsler's lemma, a constant multiplier), so every condition stays polynomial "
+           "in the load and holds at every load. The sensors' delay is carried as a delay "
+           "of the command (the same loop for a linear law); the truth check delays the "
+           "measurements instead."]
+    if whole:
+        dropped = max(w["law_coupling_dropped_relative"] for _k, w in whole)
+        out.append(f"The law's x-y cross terms are round-off of its Riccati solutions (at most "
+                   f"{dropped:.1e} of their row and column scale): the x and y families were "
+                   "certified apart and the result checked on the whole loop with those "
+                   "terms in (largest eigenvalue "
+                   + ", ".join(f"{k} {w['max_eigenvalue']:.3g}" for k, w in whole) + ").")
+    return out + [""]
 
 
 def write_certificate(report: CertifyReport, out_dir: str | os.PathLike[str]) -> list[Path]:
