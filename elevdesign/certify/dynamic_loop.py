@@ -35,6 +35,7 @@ from ..model.actuator import ActuatorModel, actuated_plant
 from ..model.descriptor import LoadDescriptor, shoe_scaled_parameters
 from ..model.discretize import discretize_zoh
 from ..model.plant import Plant, build_plant, build_plants
+from ..model.signals import at_shoe, signal
 from ..problem.specs import Problem
 from .robust_loop import _FORCE_SCALE_N, _NQ, _RAIL_MM, LinearController, _scales, _through_wd
 from .sampled import SampledLaw, SampledSystem
@@ -98,9 +99,9 @@ def sensor_rows(desc: LoadDescriptor, names: tuple[str, ...]) -> tuple[np.ndarra
     n = desc.n_states
     Cy, Ya = np.zeros((len(names), n)), np.zeros((len(names), _NQ))
     for j, name in enumerate(names):
-        if name.startswith("acc_") and name.endswith("_m_s2") and \
-                f"car_{name[4:-5]}_m" in desc.signals:
-            Ya[j] = desc.signals[f"car_{name[4:-5]}_m"][0, :_NQ]
+        sig = signal(name)
+        if sig.kind == "acc" and sig.shoe is not None:      # the car's, at a shoe point
+            Ya[j] = desc.signal_rows([at_shoe("car", sig.axis, sig.shoe).name])[0, :_NQ]
             continue
         Cy[j] = desc.signal_rows([name])[0]
         if np.any(desc.signal_feedthrough_rows([name])):
