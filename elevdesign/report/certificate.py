@@ -282,14 +282,16 @@ def _law_lines(r: CertifyReport) -> list[str]:
            f"{', '.join(law['commands'])}. The accelerometers read the car's acceleration at "
            "the sample, which depends on the load through M(s)^-1: the certificate carries "
            "the rates' derivatives as jump variables bound by the car's own equations "
-           "(Finsler's lemma, a constant multiplier), so every condition stays polynomial "
+           "(Finsler's lemma, a multiplier affine in the load), so every condition stays "
+           "polynomial "
            "in the load and holds at every load. The sensors' delay is carried as a delay "
            "of the command (the same loop for a linear law); the truth check delays the "
            "measurements instead."]
     if whole:
         dropped = max(w["law_coupling_dropped_relative"] for _k, w in whole)
-        out.append(f"The law's x-y cross terms are round-off of its Riccati solutions (at most "
-                   f"{dropped:.1e} of their row and column scale): the x and y families were "
+        out.append(f"The law's x-y cross terms are round-off (at most {dropped:.1e} of their "
+                   "row and column scale; the comfort LQG's come from its Riccati solutions): "
+                   "the x and y families were "
                    "certified apart and the result checked on the whole loop with those "
                    "terms in (largest eigenvalue "
                    + ", ".join(f"{k} {w['max_eigenvalue']:.3g}" for k, w in whole) + ").")
