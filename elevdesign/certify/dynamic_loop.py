@@ -31,15 +31,14 @@ from ..control.factory import actuator_model, lqg_controller, mpc_controller, wi
 from ..control.linear_map import LinearController as DynamicController
 from ..control.linear_map import linear_controller
 from ..errors import ModelError
-from ..model.actuator import ActuatorModel, actuated_plant
-from ..model.descriptor import LoadDescriptor, shoe_scaled_parameters
-from ..model.discretize import discretize_zoh
-from ..model.plant import Plant, build_plant, build_plants
+from ..model.actuator import ActuatorModel
+from ..model.descriptor import LoadDescriptor
+from ..model.plant import build_plant
 from ..model.signals import at_shoe, signal
 from ..problem.specs import Problem
-from .robust_loop import _FORCE_SCALE_N, _NQ, _RAIL_MM, LinearController, _scales, _through_wd
+from .robust_loop import _FORCE_SCALE_N, _NQ, LinearController, _scales
 from .sampled import SampledLaw, SampledSystem
-from .sampled_loop import _DISPLACEMENTS, discrete_hinf_norm, discrete_peak_gain, sampled_system
+from .sampled_loop import actuated_at, discrete_channel, discrete_loop_norms, sampled_system
 
 __all__ = ["DYNAMIC_CONTROLLERS", "dynamic_law", "dynamic_sampled_system",
            "dynamic_discrete_loop", "dynamic_true_norms", "sensor_rows", "discrete_h2_norm"]
@@ -119,7 +118,7 @@ def _check_sensor_rows(problem: Problem, desc: LoadDescriptor, lin: DynamicContr
     worst = 0.0
     rates = slice(_NQ, 2 * _NQ)
     for load in (desc.load_min_kg, desc.load_max_kg):
-        plant, model = _actuated(problem, load, actuator)
+        plant, model = actuated_at(problem, load, actuator)
         Cm, Dm = model.signal_matrices(list(lin.measurement_names))
         if np.any(Dm[:, model.rail_input_indices]):
             raise ModelError("a sensor of the law reads the rail directly: not certified")
@@ -248,21 +247,9 @@ def _loop(problem: Problem, lin: DynamicController, load_kg: float, actuator: Ac
           ce_factor: float = 1.0, output: str = "comfort"
           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`dynamic_discrete_loop` and the indices of the law's states in it."""
-    _plant, model = _actuated(problem, load_kg, actuator, ke_factor, ce_factor)
+    _plant, model = actuated_at(problem, load_kg, actuator, ke_factor, ce_factor)
     f, r = model.force_input_indices, model.rail_input_indices
-    if output == "comfort":
-        Ca, Da = model.signal_matrices(["acc_floor_x_m_s2", "acc_floor_y_m_s2"])
-        Acont, Bcont, Cz, _ = _through_wd(model.A, model.B, Ca, Da)
-        scale = 1.0
-    elif output == "displacement":
-        Acont, Bcont = model.A, model.B
-        Cz, _ = model.signal_matrices(list(_DISPLACEMENTS))
-        scale = 1e3
-    else:
-        raise ModelError(f"output {output!r}: choose displacement or comfort")
-    dt = discretize_zoh(Acont, Bcont, np.zeros((0, Acont.shape[0])),
-                        np.zeros((0, Bcont.shape[1])), sample_time_s)
-    Ad, Bf, Bw = dt.Ad, dt.Bd[:, f], dt.Bd[:, r] * _RAIL_MM
+    Ad, Bf, Bw, Cz = discrete_channel(model, sample_time_s, output)
     Cm, Dm = model.signal_matrices(list(lin.measurement_names))
     if np.any(Dm[:, r]):
         raise ModelError("a sensor of the law reads the rail directly: not certified")
@@ -288,17 +275,8 @@ def _loop(problem: Problem, lin: DynamicController, load_kg: float, actuator: Ac
     B = np.zeros((N, Bw.shape[1]))
     B[ix] = Bw
     C = np.zeros((Cz.shape[0], N))
-    C[:, ix] = scale * Cz
+    C[:, ix] = Cz
     return A, B, C, np.arange(ic.start, ic.stop)
-
-
-def _actuated(problem: Problem, load_kg: float, actuator: ActuatorModel, ke_factor: float = 1.0,
-              ce_factor: float = 1.0) -> tuple[Plant, Plant]:
-    """The centre-of-mass plant at one load (every shoe's ke/ce times the factors) and it
-    with the motors' lag."""
-    params = shoe_scaled_parameters(problem, float(load_kg), ke_factor, ce_factor)
-    plant = build_plants([params], actuator.locations, load_kg=[float(load_kg)])[0]
-    return plant, actuated_plant(plant, actuator)
 
 
 def dynamic_true_norms(problem: Problem, lin: DynamicController, loads_kg: np.ndarray,
@@ -328,23 +306,10 @@ def dynamic_true_norms(problem: Problem, lin: DynamicController, loads_kg: np.nd
     output : str
         ``"displacement"`` or ``"comfort"``.
     """
-    hinf, h2 = [], []
-    for load in loads_kg:
-        A, B, C = dynamic_discrete_loop(problem, lin, float(load), actuator, sample_time_s,
-                                        delay_samples, ke_factor, ce_factor, output)
-        if np.abs(np.linalg.eigvals(A)).max() >= 1.0:
-            hinf.append(np.inf)
-            h2.append(np.inf)
-            continue
-        N = A.shape[0]
-        p_out, m_in = C.shape[0], B.shape[1]
-        Cs = np.vstack([C, np.zeros((max(m_in - p_out, 0), N))])
-        Bs = np.hstack([B, np.zeros((N, max(p_out - m_in, 0)))])
-        D = np.zeros((Cs.shape[0], Bs.shape[1]))
-        hinf.append(max(discrete_hinf_norm(A, Bs, Cs, D, sample_time_s),
-                        discrete_peak_gain(A, B, C, sample_time_s)))
-        h2.append(discrete_h2_norm(A, B, C))
-    return np.asarray(hinf), np.asarray(h2)
+    loops = [dynamic_discrete_loop(problem, lin, float(load), actuator, sample_time_s,
+                                   delay_samples, ke_factor, ce_factor, output)
+             for load in loads_kg]
+    return discrete_loop_norms(loops, sample_time_s, h2_norm=discrete_h2_norm)
 
 
 def discrete_h2_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> float:

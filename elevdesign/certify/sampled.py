@@ -736,14 +736,14 @@ LAW_COUPLING_DUST = 1e-6
 _Block = tuple[np.ndarray, ...]
 
 
-def _significant(M: np.ndarray) -> np.ndarray:
-    """Entries of a law matrix above :data:`LAW_COUPLING_DUST` of their row's and column's
-    scale."""
-    if M.size == 0:
-        return np.zeros(M.shape, bool)
+def _relative(M: np.ndarray) -> np.ndarray:
+    """Each entry of a law matrix over the geometric mean of its row's and column's largest
+    (0 where both are zero)."""
     a = np.abs(M)
+    if a.size == 0:
+        return a
     scale = np.sqrt(np.outer(a.max(axis=1), a.max(axis=0)))
-    return a > LAW_COUPLING_DUST * scale
+    return np.divide(a, scale, out=np.zeros_like(a), where=scale > 0)
 
 
 def _split_indices(sys: SampledSystem) -> tuple[list[_Block], float]:
@@ -784,16 +784,14 @@ def _split_indices(sys: SampledSystem) -> tuple[list[_Block], float]:
                       (law.Cc, slice(n, n + nu), slice(ic, iy)),
                       (law.Dc, slice(n, n + nu), slice(iy, None))]
         for M, rows, cols in law_blocks:
-            link[rows, cols] |= _significant(M)
+            link[rows, cols] |= _relative(M) > LAW_COUPLING_DUST
     link |= link.T
     count, labels = connected_components(csr_matrix(link), directed=False)
     dropped = 0.0           # the largest law entry between two subsystems, relative
     for M, rows, cols in law_blocks:
         across = (labels[rows][:, None] != labels[cols][None, :]) & (M != 0)
         if np.any(across):
-            a = np.abs(M)
-            rel = a / np.sqrt(np.outer(a.max(axis=1), a.max(axis=0)))
-            dropped = max(dropped, float(rel[across].max()))
+            dropped = max(dropped, float(_relative(M)[across].max()))
     out = []
     for b in range(count):
         st = np.flatnonzero(labels[:n] == b)

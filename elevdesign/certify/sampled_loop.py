@@ -42,7 +42,8 @@ __all__ = ["sampled_system", "sampled_true_norms", "delay_samples_of", "discrete
            "discrete_peak_gain",
            "saturated_gains", "SaturatedTruth", "discrete_loop", "worst_sinusoid",
            "plant_and_gain", "loop_of", "with_wd_rows", "SAMPLED_OUTPUTS",
-           "worst_sinusoid_over_loads", "saturated_runs"]
+           "worst_sinusoid_over_loads", "saturated_runs", "discrete_channel", "actuated_at",
+           "discrete_loop_norms"]
 
 _DISPLACEMENTS = tuple(f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4))
 
@@ -202,26 +203,43 @@ def sampled_true_norms(problem: Problem, law: LinearController, desc: LoadDescri
     output : str
         One of :data:`SAMPLED_OUTPUTS`.
     """
+    loops = [discrete_loop(problem, law, desc, float(load), actuator, sample_time_s,
+                           delay_samples, ke_factor, ce_factor, output) for load in loads_kg]
+    return discrete_loop_norms(loops, sample_time_s)
+
+
+def discrete_loop_norms(loops: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+                        sample_time_s: float,
+                        h2_norm: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """H-infinity and H2 norms of discrete loops ``(A, B, C)`` (``inf`` where unstable):
+    H-infinity the larger of python-control's and :func:`discrete_peak_gain` (python-control's
+    value can sit a little below the peak on a stiff realisation: the Wd filter's 100 Hz
+    poles), H2 python-control's or ``h2_norm(A, B, C)``.
+
+    Parameters
+    ----------
+    loops : list of tuple of numpy.ndarray
+        The loops.
+    sample_time_s : float
+        Their sample time, s.
+    h2_norm : callable, optional
+        The H2 routine (default python-control's ``norm(..., 2, method="scipy")``).
+    """
     hinf, h2 = [], []
-    for load in loads_kg:
-        A, B, C = discrete_loop(problem, law, desc, float(load), actuator, sample_time_s,
-                                delay_samples, ke_factor, ce_factor, output)
+    for A, B, C in loops:
         N = A.shape[0]
         if np.abs(np.linalg.eigvals(A)).max() >= 1.0:
             hinf.append(np.inf)
             h2.append(np.inf)
             continue
         p_out, m_in = C.shape[0], B.shape[1]     # python-control's scipy routine: square
-        if p_out < m_in:
-            C = np.vstack([C, np.zeros((m_in - p_out, N))])
-        elif p_out > m_in:
-            B = np.hstack([B, np.zeros((N, p_out - m_in))])
-        D = np.zeros((C.shape[0], B.shape[1]))
-        # python-control's value can sit a little below the peak on a stiff realisation
-        # (the Wd filter's 100 Hz poles): the larger of it and a refined sweep
-        hinf.append(max(discrete_hinf_norm(A, B, C, D, sample_time_s),
-                        discrete_peak_gain(A, B, C, sample_time_s)))
-        h2.append(float(control.norm(control.ss(A, B, C, D, sample_time_s), 2,
+        Cs = np.vstack([C, np.zeros((max(m_in - p_out, 0), N))])
+        Bs = np.hstack([B, np.zeros((N, max(p_out - m_in, 0)))])
+        D = np.zeros((Cs.shape[0], Bs.shape[1]))
+        hinf.append(max(discrete_hinf_norm(A, Bs, Cs, D, sample_time_s),
+                        discrete_peak_gain(A, Bs, Cs, sample_time_s)))
+        h2.append(h2_norm(A, B, C) if h2_norm is not None else
+                  float(control.norm(control.ss(A, Bs, Cs, D, sample_time_s), 2,
                                      method="scipy")))
     return np.asarray(hinf), np.asarray(h2)
 
@@ -335,31 +353,71 @@ def loop_of(model: Any, Kx: np.ndarray, sample_time_s: float, delay_samples: int
     output : str
         One of :data:`SAMPLED_OUTPUTS`.
     """
-    f, r = model.force_input_indices, model.rail_input_indices
-    if output == "comfort":        # the continuous Wd filter of each floor acceleration
-        Ca, Da = model.signal_matrices(["acc_floor_x_m_s2", "acc_floor_y_m_s2"])
-        Ac, Bc, Cz, _ = _through_wd(model.A, model.B, Ca, Da)
-        Kx = np.hstack([Kx, np.zeros((Kx.shape[0], Ac.shape[0] - Kx.shape[1]))])
-        scale = 1.0
-    elif output == "displacement":
-        Ac, Bc = model.A, model.B
-        Cz, Dz = model.signal_matrices(list(_DISPLACEMENTS))
-        if np.any(Dz):
-            raise ModelError("a displacement output has direct feedthrough")
-        scale = 1e3
-    else:
-        raise ModelError(f"output {output!r}: choose one of {', '.join(SAMPLED_OUTPUTS)}")
-    dt = discretize_zoh(Ac, Bc, np.zeros((0, Ac.shape[0])), np.zeros((0, Bc.shape[1])),
-                        sample_time_s)
-    Ad, Bf, Bw = dt.Ad, dt.Bd[:, f], dt.Bd[:, r] * _RAIL_MM
+    Ad, Bf, Bw, Cz = discrete_channel(model, sample_time_s, output)
     n = Ad.shape[0]
+    Kx = np.hstack([Kx, np.zeros((Kx.shape[0], n - Kx.shape[1]))])   # the filter: unread
     A = delayed_feedback(Ad, Bf, Kx, delay_samples)
     N = A.shape[0]
     # the newest command reads this sample's rail (mm -> N)
     B = delayed_input(Bw, Bf, None if Lw is None else Lw * _RAIL_MM, delay_samples)
     C = np.zeros((Cz.shape[0], N))
-    C[:, :n] = scale * Cz
+    C[:, :n] = Cz
     return A, B, C
+
+
+def discrete_channel(model: Any, sample_time_s: float, output: str
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The actuated plant with an output channel, exact ZOH at the controller period:
+    ``(Ad, Bf, Bw, Cz)`` -- state ``x`` (with ``output="comfort"``, the continuous Wd filter
+    of each floor acceleration appended, discretised with the car), the force and rail inputs
+    (rails in mm), and the output rows (shoe-point displacements in mm, or the Wd-weighted
+    floor accelerations in m/s^2).
+
+    Parameters
+    ----------
+    model : Plant
+        The actuated centre-of-mass plant.
+    sample_time_s : float
+        Controller period, s.
+    output : str
+        One of :data:`SAMPLED_OUTPUTS`.
+    """
+    f, r = model.force_input_indices, model.rail_input_indices
+    if output == "comfort":        # the continuous Wd filter of each floor acceleration
+        Ca, Da = model.signal_matrices(["acc_floor_x_m_s2", "acc_floor_y_m_s2"])
+        Ac, Bc, Cz, _ = _through_wd(model.A, model.B, Ca, Da)
+    elif output == "displacement":
+        Ac, Bc = model.A, model.B
+        Cz, Dz = model.signal_matrices(list(_DISPLACEMENTS))
+        if np.any(Dz):
+            raise ModelError("a displacement output has direct feedthrough")
+        Cz = 1e3 * Cz
+    else:
+        raise ModelError(f"output {output!r}: choose one of {', '.join(SAMPLED_OUTPUTS)}")
+    dt = discretize_zoh(Ac, Bc, np.zeros((0, Ac.shape[0])), np.zeros((0, Bc.shape[1])),
+                        sample_time_s)
+    return dt.Ad, dt.Bd[:, f], dt.Bd[:, r] * _RAIL_MM, Cz
+
+
+def actuated_at(problem: Problem, load_kg: float, actuator: ActuatorModel,
+                ke_factor: float = 1.0, ce_factor: float = 1.0) -> tuple[Any, Any]:
+    """The centre-of-mass plant at one load (every shoe's ke/ce times the factors) and it
+    with the motors' lag.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study.
+    load_kg : float
+        Passenger load, kg.
+    actuator : ActuatorModel
+        The motors and their lag.
+    ke_factor, ce_factor : float
+        Every shoe spring / damper multiplied by this.
+    """
+    params = shoe_scaled_parameters(problem, float(load_kg), ke_factor, ce_factor)
+    plant = build_plants([params], actuator.locations, load_kg=[float(load_kg)])[0]
+    return plant, actuated_plant(plant, actuator)
 
 
 def plant_and_gain(problem: Problem, law: LinearController, desc: LoadDescriptor,
@@ -383,10 +441,9 @@ def plant_and_gain(problem: Problem, law: LinearController, desc: LoadDescriptor
     ke_factor, ce_factor : float
         Every shoe spring / damper multiplied by this.
     """
-    params = shoe_scaled_parameters(problem, float(load_kg), ke_factor, ce_factor)
-    plant = build_plants([params], actuator.locations, load_kg=[float(load_kg)])[0]
+    plant, model = actuated_at(problem, load_kg, actuator, ke_factor, ce_factor)
     Kx = -law.state_feedback(desc) @ desc.transform(plant, actuator)
-    return actuated_plant(plant, actuator), Kx
+    return model, Kx
 
 
 def worst_sinusoid(A: np.ndarray, B: np.ndarray, C: np.ndarray, sample_time_s: float,
