@@ -244,11 +244,26 @@ def _check_quasi_static_columns(problem: Problem, columns: list[str] | None,
                 quasi_static_ok=True)
 
 
+class _StderrLines:
+    """Progress lines on stderr, ``elevdesign <command>: ...`` (picklable: worker processes
+    report through it too)."""
+
+    def __init__(self, command: str) -> None:
+        self.command = command
+
+    def __call__(self, msg: str) -> None:
+        print(f"elevdesign {self.command}: {msg}", file=sys.stderr, flush=True)
+
+
+def _silent(_msg: str) -> None:
+    """No progress (``--quiet``)."""
+
+
 def _progress(args: argparse.Namespace) -> Callable[[str], None]:
     """Progress lines on stderr (``elevdesign <command>: ...``), or none with ``--quiet``."""
     if getattr(args, "quiet", False):
-        return lambda _msg: None
-    return lambda msg: print(f"elevdesign {args.command}: {msg}", file=sys.stderr, flush=True)
+        return _silent
+    return _StderrLines(args.command)
 
 
 def _progress_bar(args: argparse.Namespace) -> Callable[[int, int, str], None]:

@@ -273,3 +273,36 @@ def test_certificate_report_describes_the_law_and_the_whole_loop_check():
     assert "checked on the whole loop" in text
     assert "law's states" in report.truth_method or "2 states" in report.truth_method
     assert report.to_dict()["dynamic_law"]["states"] == 2
+
+
+def test_long_sdps_report_their_ipm_steps_and_a_dynamic_law_skips_clarabel(monkeypatch):
+    # progress of a long SDP: the built-in IPM's steps reach the job's progress callable
+    # (the first step at once, then at most one line per 20 s)
+    lines: list[str] = []
+    cert = sampled_certificates(_one_mass(), ("hinf",), "ipm", progress=lines.append)["hinf"]
+    assert cert.certified
+    steps = [m for m in lines if "IPM step" in m]
+    assert len(steps) == 1 and steps[0].startswith("hinf SDP on 6 states: IPM step 1 (")
+    # the CLI's progress reaches worker processes (it pickles); a lambda does not
+    from elevdesign.certify import sampled as sampled_mod
+    from elevdesign.cli import _progress
+
+    class Args:
+        command, quiet = "certify", False
+    assert sampled_mod._picklable(_progress(Args())) and not sampled_mod._picklable(lambda m: m)
+    # a dynamic law's block whose IPM attempts fail does not go on to Clarabel (measured to
+    # fail every dynamic-law SDP); a static law's block does
+    calls: list[str] = []
+
+    def failing(block, kind, solver, margin, pieces, on_step=None):
+        calls.append(solver)
+        return sampled_mod.Certificate(kind, "solver_failure", None, solver,
+                                       "ipm: NumericalError", 0.0, margin)
+    monkeypatch.setattr(sampled_mod, "_one", failing)
+    law_block = _one_mass()
+    out = sampled_mod._solve_job(("hinf", law_block, "ipm", 1e-6, 1, None))
+    assert set(calls) == {"ipm"} and "Clarabel not tried" in out.details["clarabel"]
+    calls.clear()
+    sampled_mod._solve_job(("hinf", dataclasses.replace(law_block, law=None), "ipm", 1e-6, 1,
+                            None))
+    assert "clarabel" in calls

@@ -275,7 +275,7 @@ def test_a_failed_lean_attempt_falls_back_to_the_full_sdp(monkeypatch):
     import elevdesign.certify.sampled as sampled
     real = sampled._solve
 
-    def crash_when_fast(prob, solver, fast=False, use_ipm=False):
+    def crash_when_fast(prob, solver, fast=False, use_ipm=False, on_step=None):
         if fast:
             return "solver error: made up", 0.25, {}
         return real(prob, solver)
@@ -285,7 +285,7 @@ def test_a_failed_lean_attempt_falls_back_to_the_full_sdp(monkeypatch):
     assert cert.details["lean_attempt"] == "solver error: made up"
     assert cert.solve_time_s >= 0.25
 
-    def infeasible_when_fast(prob, solver, fast=False, use_ipm=False):
+    def infeasible_when_fast(prob, solver, fast=False, use_ipm=False, on_step=None):
         return ("infeasible", 0.0, {}) if fast else pytest.fail("full SDP after a proof")
     monkeypatch.setattr(sampled, "_solve", infeasible_when_fast)
     cert = sampled_certificate(_first_order(1.0, 1.0, 1.5, 0.05), "hinf", pieces=2)

@@ -353,14 +353,16 @@ FAST_CLARABEL = {"iterative_refinement_enable": False,
                  "chordal_decomposition_merge_method": "none"}
 
 
-def _solve(prob: cp.Problem, solver: str, fast: bool = False, use_ipm: bool = False
+def _solve(prob: cp.Problem, solver: str, fast: bool = False, use_ipm: bool = False,
+           on_step: Callable[[int, float, float, float], None] | None = None
            ) -> tuple[str, float, dict[str, Any]]:
     """Solve ``prob``: its status (cvxpy's), the time it took and solver facts.
 
     ``solver="ipm"``: with ``use_ipm`` (the sampled-loop and regional certificates, whose
     callers fall back to Clarabel themselves), the normal-equations interior-point method of
-    :mod:`.normal_ipm`; without it, Clarabel: on the continuous-time SDPs that method's
-    points were sometimes far from the optimum (see
+    :mod:`.normal_ipm` (``on_step``: its per-step report,
+    :func:`.normal_ipm.solve_cone_program`); without it, Clarabel: on the continuous-time
+    SDPs that method's points were sometimes far from the optimum (see
     :func:`.normal_ipm.solve_cone_program`)."""
     t0 = time.perf_counter()
     with warnings.catch_warnings():        # the status says it; no stray console warning
@@ -368,7 +370,7 @@ def _solve(prob: cp.Problem, solver: str, fast: bool = False, use_ipm: bool = Fa
         if solver == "ipm" and use_ipm:
             from .normal_ipm import solve_cvxpy_problem
 
-            status, info = solve_cvxpy_problem(prob)
+            status, info = solve_cvxpy_problem(prob, on_step=on_step)
             return status, time.perf_counter() - t0, info
         return _solve_quiet(prob, "clarabel" if solver == "ipm" else solver, t0, fast)
 

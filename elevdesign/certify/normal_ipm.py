@@ -39,6 +39,7 @@ give (no convergence, a point the check refuses) sends the caller to Clarabel.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any
@@ -194,7 +195,8 @@ def _max_step(lam: np.ndarray, dbar: np.ndarray) -> float:
 
 def solve_cone_program(prog: ConeProgram, tol: float = 1e-8, max_iterations: int = 100,
                        step_fraction: float = 0.99, almost_gap: float = 1e-6,
-                       almost_estimate: float = 1e-2, feasible_gap: float = 1e-4
+                       almost_estimate: float = 1e-2, feasible_gap: float = 1e-4,
+                       on_step: Callable[[int, float, float, float], None] | None = None
                        ) -> IPMResult:
     """Solve a linear / semidefinite cone program (see the module's text).
 
@@ -229,6 +231,9 @@ def solve_cone_program(prog: ConeProgram, tol: float = 1e-8, max_iterations: int
         for the caller's check, with less said about its optimality (the car PD's sampled
         comfort H-infinity SDP: the NT scaling's factorisation failed at step 19 with
         ``s' z = 7e-6 |c' x|`` and the dual objective 15 % below the primal).
+    on_step : callable, optional
+        Called after every step with the step's number, the primal and dual residuals and
+        the relative gap between the objectives (the caller's progress report).
 
     Returns
     -------
@@ -316,6 +321,8 @@ def solve_cone_program(prog: ConeProgram, tol: float = 1e-8, max_iterations: int
         if max(ap, ad) < 1e-8 or _primal_stalled(history, tol):
             return stopped("InsufficientProgress", x, s, z, it, pres, dres, gap)
         x, s, z = x + ap * dx, s + ap * ds, z + ad * dz
+        if on_step is not None:
+            on_step(it, pres, dres, relgap)
     rp = h - G @ x - s
     rd = -c - GT @ z
     return stopped("MaxIterations", x, s, z, it, float(np.linalg.norm(rp)) / nh,

@@ -621,8 +621,8 @@ def _bound_of(h: _Hybrid, knots: list[Knot], kind: str,
     return float(np.sqrt(mu)), worst, cond
 
 
-def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
-         ) -> Certificate:
+def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int,
+         on_step: Callable[[int, float, float, float], None] | None = None) -> Certificate:
     details: dict[str, Any] = {"lyapunov": f"clock-dependent ({pieces} pieces), affine in load",
                                "delay_samples": sys.delay_samples,
                                "sample_time_s": sys.sample_time_s}
@@ -643,7 +643,8 @@ def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
                                         unstable_corner=list(corner)))
     h = _Hybrid(sys, kind)
     if solver == "ipm":     # the built-in method's lean SDP alone (Clarabel: _solve_job)
-        return _attempt(h, "ipm", margin, pieces, details, data_cond, lean=True)
+        return _attempt(h, "ipm", margin, pieces, details, data_cond, lean=True,
+                        on_step=on_step)
     if solver != "clarabel":
         return _attempt(h, solver, margin, pieces, details, data_cond, lean=False)
     lean = _attempt(h, solver, margin, pieces, details, data_cond, lean=True)
@@ -656,7 +657,9 @@ def _one(sys: SampledSystem, kind: str, solver: str, margin: float, pieces: int
 
 
 def _attempt(h: _Hybrid, solver: str, margin: float, pieces: int, details: dict[str, Any],
-             data_cond: float, lean: bool) -> Certificate:
+             data_cond: float, lean: bool,
+             on_step: Callable[[int, float, float, float], None] | None = None
+             ) -> Certificate:
     """One SDP of :func:`_one`. ``lean``: no positivity constraint on ``Pi`` with one clock
     piece (the default), the first knot's with more (the a-posteriori check of
     :func:`_bound_of` tests every knot at every corner of the load x tolerance box, which is
@@ -692,7 +695,8 @@ def _attempt(h: _Hybrid, solver: str, margin: float, pieces: int, details: dict[
     objective = mu if mu is not None else (nu if kind == "h2" else cp.Constant(0.0))
     prob = cp.Problem(cp.Minimize(objective), cons)
     # H2: the fast settings took more iterations and ended 1-3 % looser (measured)
-    status, elapsed, info = _solve(prob, solver, fast=lean and kind != "h2", use_ipm=True)
+    status, elapsed, info = _solve(prob, solver, fast=lean and kind != "h2", use_ipm=True,
+                                   on_step=on_step)
     details = dict(details, **info, lean=lean)
     if status == "infeasible":
         return Certificate(kind, "not_certified", None, solver, status, elapsed, margin,
@@ -942,20 +946,65 @@ def _expected_cost(kind: str, block: SampledSystem) -> float:
     return _Hybrid(block, kind).nchi ** 6 * (1.2 if kind == "h2" else 1.0)
 
 
-def _solve_job(args: tuple[str, SampledSystem, str, float, int]) -> Certificate:
+class _StepReport:
+    """The built-in IPM's per-step report of one SDP, through a job's ``progress``: at most
+    one line per :attr:`every_s` seconds (and the first step). Picklable when ``progress``
+    is, so a worker process reports through the same callable."""
+
+    def __init__(self, progress: Callable[[str], None], label: str, every_s: float = 20.0
+                 ) -> None:
+        self.progress, self.label, self.every_s = progress, label, every_s
+        self.t0 = self.last = None
+
+    def __call__(self, step: int, pres: float, dres: float, gap: float) -> None:
+        now = time.perf_counter()
+        if self.t0 is None:
+            self.t0 = now - 1e-9
+        if self.last is not None and now - self.last < self.every_s:
+            return
+        self.last = now
+        self.progress(f"{self.label}: IPM step {step} ({now - self.t0:.0f} s), primal "
+                      f"residual {pres:.1e}, dual {dres:.1e}, objectives' gap {gap:.1e}")
+
+
+#: why a dynamic law's block does not go on to Clarabel after the built-in IPM
+DYNAMIC_NO_CLARABEL = ("Clarabel not tried: it failed every dynamic-law SDP measured (the "
+                       "one-mass tests' laws in two state scalings, the bundled car's x "
+                       "block after 24 min)")
+
+
+def _solve_job(args: tuple[str, SampledSystem, str, float, int, Any]) -> Certificate:
     """One block's certificate, with the margin retries. ``solver="ipm"``: the built-in
     method at every margin first, Clarabel's lean-then-full path (with its own retries) only
     if none gave a certificate or a proof of infeasibility -- the sky-hook's sampled comfort
     channel needed the IPM's third margin, and Clarabel's two failed margins in between had
-    cost 10 min (``details.ipm_attempt``: how the IPM ended)."""
-    kind, block, solver, margin, pieces = args
-    cert = _with_margin_retries(lambda m: _one(block, kind, solver, m, pieces), margin)
+    cost 10 min (``details.ipm_attempt``: how the IPM ended) -- and never for a dynamic
+    law's block (:data:`DYNAMIC_NO_CLARABEL`). ``progress`` (the sixth entry, or None):
+    the IPM's steps, :class:`_StepReport`."""
+    kind, block, solver, margin, pieces, progress = args
+    on_step = None if progress is None else _StepReport(
+        progress, f"{kind} SDP on {_Hybrid(block, kind).nchi} states")
+    cert = _with_margin_retries(lambda m: _one(block, kind, solver, m, pieces, on_step),
+                                margin)
     if solver != "ipm" or cert.certified or cert.outcome == "not_certified":
+        return cert
+    if block.law is not None:
+        cert.details = dict(cert.details, clarabel=DYNAMIC_NO_CLARABEL)
         return cert
     fallback = _with_margin_retries(lambda m: _one(block, kind, "clarabel", m, pieces), margin)
     fallback.details = dict(fallback.details, ipm_attempt=cert.status)
     fallback.solve_time_s += cert.solve_time_s
     return fallback
+
+
+def _picklable(obj: Any) -> bool:
+    import pickle
+
+    try:
+        pickle.dumps(obj)
+    except Exception:          # lambdas, closures: no step reports from worker processes
+        return False
+    return True
 
 
 def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability", "hinf", "h2"),
@@ -989,7 +1038,9 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
     workers : int
         Processes for the SDPs (1: all here).
     progress : callable, optional
-        Called with a short message as each SDP finishes.
+        Called with a short message as each SDP finishes and, with the built-in IPM, every
+        20 s of a long SDP (from worker processes only if ``progress`` can be pickled: a
+        module-level function or an instance of a module-level class).
 
     Returns
     -------
@@ -1000,7 +1051,9 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
     say = progress or (lambda _msg: None)
     t0 = time.perf_counter()
     jobs = _jobs(sys, kinds, split)
-    args = [(kind, block, solver, margin, int(pieces)) for kind, block in jobs]
+    steps = progress if progress is not None and (workers <= 1 or _picklable(progress)) \
+        else None
+    args = [(kind, block, solver, margin, int(pieces), steps) for kind, block in jobs]
     from ..process_pool import map_in_pool
 
     # the largest SDPs first, so that two workers end together
