@@ -276,16 +276,23 @@ def test_certificate_report_describes_the_law_and_the_whole_loop_check():
 
 
 def test_long_sdps_report_their_ipm_steps_and_a_dynamic_law_skips_clarabel(monkeypatch):
-    # progress of a long SDP: the built-in IPM's steps reach the job's progress callable
-    # (the first step at once, then at most one line per 20 s)
-    lines: list[str] = []
-    cert = sampled_certificates(_one_mass(), ("hinf",), "ipm", progress=lines.append)["hinf"]
-    assert cert.certified
-    steps = [m for m in lines if "IPM step" in m]
-    assert len(steps) == 1 and steps[0].startswith("hinf SDP on 6 states: IPM step 1 (")
-    # the CLI's progress reaches worker processes (it pickles); a lambda does not
+    # progress of a long SDP: the built-in IPM's steps reach the job's progress callable, at
+    # most one line per STEP_REPORT_EVERY_S, none for a block that ends sooner
     from elevdesign.certify import sampled as sampled_mod
     from elevdesign.cli import _progress
+
+    lines: list[str] = []
+    cert = sampled_certificates(_one_mass(), ("hinf",), "ipm", progress=lines.append)["hinf"]
+    assert cert.certified and not [m for m in lines if "IPM step" in m]
+    monkeypatch.setattr(sampled_mod, "STEP_REPORT_EVERY_S", 0.0)
+    lines.clear()
+    again = sampled_certificates(_one_mass(), ("hinf",), "ipm", progress=lines.append)["hinf"]
+    steps = [m for m in lines if "IPM step" in m]
+    numbers = [int(m.split("IPM step ")[1].split()[0]) for m in steps]
+    assert again.bound == cert.bound and numbers == list(range(1, len(steps) + 1))
+    assert len(steps) >= again.details["iterations"] - 1
+    assert steps[0].startswith("hinf SDP on 6 states: IPM step 1 (0 s into the block)")
+    # the CLI's progress reaches worker processes (it pickles); a lambda does not
 
     class Args:
         command, quiet = "certify", False

@@ -180,7 +180,7 @@ def test_where_the_ipm_decides_nothing_clarabel_does(monkeypatch):
     import elevdesign.certify.normal_ipm as normal_ipm
 
     monkeypatch.setattr(normal_ipm, "solve_cvxpy_problem",
-                        lambda prob: ("ipm: MaxIterations", {"ipm": "MaxIterations"}))
+                        lambda prob, **_options: ("ipm: MaxIterations", {"ipm": "MaxIterations"}))
     cert = sampled_certificate(_first_order(1.0, 1.0, 1.5, 0.05), "hinf", solver="ipm")
     assert cert.certified and cert.solver == "clarabel"
     assert cert.details["ipm_attempt"] == "ipm: MaxIterations"

@@ -946,25 +946,28 @@ def _expected_cost(kind: str, block: SampledSystem) -> float:
     return _Hybrid(block, kind).nchi ** 6 * (1.2 if kind == "h2" else 1.0)
 
 
-class _StepReport:
-    """The built-in IPM's per-step report of one SDP, through a job's ``progress``: at most
-    one line per :attr:`every_s` seconds (and the first step). Picklable when ``progress``
-    is, so a worker process reports through the same callable."""
+#: seconds between two step reports of one block's SDPs (none for a block that ends sooner)
+STEP_REPORT_EVERY_S = 20.0
 
-    def __init__(self, progress: Callable[[str], None], label: str, every_s: float = 20.0
-                 ) -> None:
-        self.progress, self.label, self.every_s = progress, label, every_s
-        self.t0 = self.last = None
+
+class _StepReport:
+    """The built-in IPM's per-step report of one block's SDPs, through a job's ``progress``:
+    a line every :data:`STEP_REPORT_EVERY_S` seconds at most, the first that long after the
+    block started (a short SDP says nothing more than that it ended). Picklable when
+    ``progress`` is, so a worker process reports through the same callable."""
+
+    def __init__(self, progress: Callable[[str], None], label: str) -> None:
+        self.progress, self.label, self.every_s = progress, label, STEP_REPORT_EVERY_S
+        self.t0 = self.last = time.perf_counter()      # made where the job runs
 
     def __call__(self, step: int, pres: float, dres: float, gap: float) -> None:
         now = time.perf_counter()
-        if self.t0 is None:
-            self.t0 = now - 1e-9
-        if self.last is not None and now - self.last < self.every_s:
+        if now - self.last < self.every_s:
             return
         self.last = now
-        self.progress(f"{self.label}: IPM step {step} ({now - self.t0:.0f} s), primal "
-                      f"residual {pres:.1e}, dual {dres:.1e}, objectives' gap {gap:.1e}")
+        self.progress(f"{self.label}: IPM step {step} ({now - self.t0:.0f} s into the "
+                      f"block), primal residual {pres:.1e}, dual {dres:.1e}, objectives' "
+                      f"gap {gap:.1e}")
 
 
 #: why a dynamic law's block does not go on to Clarabel after the built-in IPM
@@ -990,6 +993,9 @@ def _solve_job(args: tuple[str, SampledSystem, str, float, int, Any]) -> Certifi
         return cert
     if block.law is not None:
         cert.details = dict(cert.details, clarabel=DYNAMIC_NO_CLARABEL)
+        cert.what_to_try = ("no solver here solves this dynamic law's SDP yet "
+                            "(docs/CERTIFICATES.md, 'Dynamic laws on the car's sensors'): "
+                            "the report's true norms at 21 loads are computed, not certified")
         return cert
     fallback = _with_margin_retries(lambda m: _one(block, kind, "clarabel", m, pieces), margin)
     fallback.details = dict(fallback.details, ipm_attempt=cert.status)
@@ -1039,8 +1045,9 @@ def sampled_certificates(sys: SampledSystem, kinds: Sequence[str] = ("stability"
         Processes for the SDPs (1: all here).
     progress : callable, optional
         Called with a short message as each SDP finishes and, with the built-in IPM, every
-        20 s of a long SDP (from worker processes only if ``progress`` can be pickled: a
-        module-level function or an instance of a module-level class).
+        :data:`STEP_REPORT_EVERY_S` of a long one (from worker processes only if
+        ``progress`` can be pickled: a module-level function or an instance of a
+        module-level class).
 
     Returns
     -------
