@@ -132,15 +132,18 @@ def build_parser() -> argparse.ArgumentParser:
                      choices=CERTIFIED_CONTROLLERS,
                      help="linear controller to certify (robust: synthesise the robust gain; "
                           "lqg_comfort, mpc_comfort: the comfort LQG and the comfort MPC's "
-                          "unconstrained law on the car's sensors, sampled loop only; their "
-                          "SDPs do not yet end in useful time on the bundled car: "
+                          "unconstrained law on the car's sensors, sampled loop only; on the "
+                          "bundled car their stability certifies (--certificates stability), "
+                          "their H-infinity / H2 SDPs do not yet end in useful time: "
                           "docs/CERTIFICATES.md)")
     cer.add_argument("--output", default="displacement", choices=CERTIFIED_OUTPUTS,
                      help="performance channel from the rails (default displacement; "
                           "comfort: the Wd-weighted floor acceleration, the A95 signals)")
     cer.add_argument("--certificates", default="stability,hinf,h2", metavar="KINDS",
                      help="comma-separated certificates to solve among stability, hinf, h2 "
-                          "(hinf always; default all three). The others are reported as not "
+                          "(hinf always, except for lqg_comfort / mpc_comfort, whose stability "
+                          "alone is what certifies on the bundled car; default all three). "
+                          "The others are reported as not "
                           "requested and do not count in the exit status (e.g. leave out h2 "
                           "on the acceleration and comfort channels, where it fails with "
                           "gravity)")

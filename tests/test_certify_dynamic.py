@@ -237,6 +237,24 @@ def test_dynamic_law_refusals(paper_lqg):
         run_certify(problem, "lqg_comfort", "displacement", saturated=True)
     with pytest.raises(ModelError, match="dynamic laws are"):
         dynamic_law(problem, "pd")
+    # stability alone: a dynamic law's choice only (a static law's truth check builds on hinf)
+    with pytest.raises(ModelError, match="except for the dynamic laws"):
+        run_certify(problem, "pd", "displacement", certificates=("stability",))
+
+
+@pytest.mark.slow   # ~3-4 min on 2 cores (two 45/49-state SDPs): run with `pytest -m slow`
+def test_comfort_lqg_sampled_loop_is_certified_stable_over_the_envelope(paper_lqg):
+    # what does solve on the bundled car: robust stability of the comfort LQG's sampled loop
+    # at every load (x and y blocks, then the whole-loop check with the law's round-off
+    # coupling in); the truth agrees (finite norms at 21 loads)
+    problem = paper_lqg[0]
+    report = run_certify(problem, "lqg_comfort", "comfort", certificates=("stability",),
+                         workers=2)
+    stab = report.certificates["stability"]
+    assert stab.certified, stab.status
+    assert stab.details["whole_loop_check"]["max_eigenvalue"] < 0
+    assert report.verdict()[0] and report.certificates["hinf"].outcome == "not_requested"
+    assert np.all(np.isfinite(report.true_hinf))
 
 
 def test_lqg_truth_h2_is_finite_where_python_control_says_inf(paper_lqg):
@@ -291,7 +309,8 @@ def test_long_sdps_report_their_ipm_steps_and_a_dynamic_law_skips_clarabel(monke
     numbers = [int(m.split("IPM step ")[1].split()[0]) for m in steps]
     assert again.bound == cert.bound and numbers == list(range(1, len(steps) + 1))
     assert len(steps) >= again.details["iterations"] - 1
-    assert steps[0].startswith("hinf SDP on 6 states: IPM step 1 (0 s into the block)")
+    assert steps[0].startswith("hinf SDP on 6 states: IPM step 1 (")   # (N s into the block)
+    assert " s into the block), primal residual " in steps[0]
     # the CLI's progress reaches worker processes (it pickles); a lambda does not
 
     class Args:

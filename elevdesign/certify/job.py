@@ -321,22 +321,26 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     progress : callable, optional
         Called with a short message as each SDP of the sampled certificate finishes.
     certificates : sequence of str
-        Which of :data:`LINEAR_KINDS` to solve (``"hinf"`` always; the others may be left
-        out, e.g. H2 where it is known to fail): the rest are reported as not requested and
-        do not count in the verdict.
+        Which of :data:`LINEAR_KINDS` to solve (``"hinf"`` always, except for a dynamic law,
+        which may ask for stability alone; the others may be left out, e.g. H2 where it is
+        known to fail): the rest are reported as not requested and do not count in the
+        verdict.
     """
     t0 = time.perf_counter()
     wanted = tuple(k for k in LINEAR_KINDS if k in set(certificates))
     unknown = sorted(set(certificates) - set(LINEAR_KINDS))
-    if unknown or "hinf" not in wanted:
+    dynamic = controller in DYNAMIC_CONTROLLERS
+    # a dynamic law may ask for stability alone: its H-infinity SDPs do not yet solve on the
+    # bundled car, its stability SDPs do (docs/CERTIFICATES.md)
+    if unknown or not wanted or ("hinf" not in wanted and not dynamic):
         raise ModelError(f"certificates {list(certificates)!r}: choose among "
                          f"{', '.join(LINEAR_KINDS)}, with hinf always (the truth check and "
-                         "the saturated certificates build on it)")
+                         "the saturated certificates build on it) except for the dynamic "
+                         f"laws ({', '.join(DYNAMIC_CONTROLLERS)}), which may ask for any")
     if controller not in CERTIFIED_CONTROLLERS:
         raise ModelError(f"controller {controller!r}: choose one of {', '.join(CERTIFIED_CONTROLLERS)}")
     if output not in CERTIFIED_OUTPUTS:
         raise ModelError(f"output {output!r}: choose one of {', '.join(CERTIFIED_OUTPUTS)}")
-    dynamic = controller in DYNAMIC_CONTROLLERS
     if loop is None:
         # comfort: its sampled certificate exists but its SDPs are slow and end inaccurate
         # on the bundled car (docs/CERTIFICATES.md), so the continuous loop is its default
