@@ -28,10 +28,12 @@ envelope rescaled; Clarabel (rescaled, fixed load, every knot positive) ``optima
 after 17 steps, 642 s. Pinning the Finsler multiplier's null directions (``Y0 += N0' W``,
 ``W`` skew, a kernel of dimension 1 for the x block's two accelerations) changed nothing
 (``NumericalError`` at step 30, as before). So neither the load dependence, nor Finsler's
-multiplier, nor the scaling alone is the obstacle: the hybrid formulation of a loop with 24
-law states held over the period is. A next formulation to try: the law and the command
-buffer at the discrete level only (the flow on the car's states), or the discrete
-bounded-real LMI above with a certified polynomial enclosure of ``Phi(s)``, ``G(s)``.
+multiplier, nor the scaling alone is the obstacle: the hybrid formulation's performance
+terms for a loop with 24 law states held over the period are (its stability SDPs solve in 3-4
+steps and certify; a fixed-level H-infinity feasibility SDP at 1.44x the truth stalls). A
+next formulation to try: the law and the command buffer at the discrete level only (the flow
+on the car's states), or the discrete bounded-real LMI above with a certified polynomial
+enclosure of ``Phi(s)``, ``G(s)``.
 """
 
 from __future__ import annotations
