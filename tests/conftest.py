@@ -64,6 +64,20 @@ def loop_map_error(plant, act, ctrl, x0, steps: int, sensors=None, delay_samples
     return err / np.abs(X).max()
 
 
+def stepped_under_random_rails(A, B, C, sample_time_s: float):
+    """A discrete loop ``X+ = A X + B w``, ``z = C X`` (rails in mm) stepped for 1 s under a
+    seeded random walk of the 8 rails: ``(t, w in m, z)``, for comparing with the simulator."""
+    import numpy as np
+
+    t = np.arange(0.0, 1.0, sample_time_s)
+    w = np.cumsum(np.random.default_rng(1).normal(size=(t.size, 8)), axis=0) * 1e-5
+    X, z = np.zeros(A.shape[0]), []
+    for k in range(t.size):
+        z.append(C @ X)
+        X = A @ X + B @ (w[k] * 1e3)
+    return t, w, np.asarray(z)
+
+
 def short_problem(seconds: float = 5.0, extra: tuple[str, ...] = ()):
     """The paper problem with a shorter simulation (fast tests)."""
     return load_problem(PAPER, [f"simulation.duration_s={seconds}", *extra])

@@ -37,7 +37,7 @@ from elevdesign.model.sensors import SensorModel
 from elevdesign.sim.closed_loop import simulate_closed_loop
 from elevdesign.sim.excitation import Excitation
 
-from .conftest import PAPER
+from .conftest import PAPER, stepped_under_random_rails
 
 T = 1e-3
 _POINTS = [f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4)]
@@ -192,12 +192,7 @@ def test_lqg_truth_loop_is_the_simulators(paper_lqg):
     big = dataclasses.replace(act, force_limit_N=1e9)
     load = 1100.0
     A, B, C = dynamic_discrete_loop(problem, lin, load, act, T, 1, output="displacement")
-    t = np.arange(0.0, 1.0, T)
-    w = np.cumsum(np.random.default_rng(1).normal(size=(t.size, 8)), axis=0) * 1e-5
-    X, z = np.zeros(A.shape[0]), []
-    for k in range(t.size):
-        z.append(C @ X)
-        X = A @ X + B @ (w[k] * 1e3)
+    t, w, z = stepped_under_random_rails(A, B, C, T)
     nominal = build_plant(problem, problem.load.nominal_kg, actuators=act.locations)
     ctrl = lqg_controller(problem, nominal, cost="comfort", actuator=big)
     plant = build_plant(problem, load, actuators=act.locations)
@@ -205,7 +200,7 @@ def test_lqg_truth_loop_is_the_simulators(paper_lqg):
                                sensors=SensorModel(delay_s=T), outputs=_POINTS)
     sim = res.outputs[0, 0, :, :8] * 1e3
     assert np.abs(sim).max() > 1e-3
-    assert np.abs(sim - np.asarray(z)).max() <= 1e-9 * np.abs(sim).max()
+    assert np.abs(sim - z).max() <= 1e-9 * np.abs(sim).max()
 
 
 @pytest.mark.parametrize("output", ["comfort", "displacement"])

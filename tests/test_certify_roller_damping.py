@@ -23,7 +23,7 @@ from elevdesign.model.sensors import SensorModel
 from elevdesign.sim.closed_loop import simulate_closed_loop
 from elevdesign.sim.excitation import Excitation
 
-from .conftest import PAPER
+from .conftest import PAPER, stepped_under_random_rails
 
 CR = ["shoes.cr_x=2000", "shoes.cr_y=1500"]
 _POINTS = [f"car_{ax}{i}_m" for ax in "xy" for i in (1, 2, 3, 4)]
@@ -67,17 +67,12 @@ def test_truth_loop_with_a_rail_feedthrough_is_the_simulators(damped):
     assert np.abs(law.rail_feedthrough(desc)).max() > 1e3          # a real feed-through
     T, load = problem.actuator.sample_time_s, 700.0
     A, B, C = discrete_loop(problem, law, desc, load, act, T, 1)
-    t = np.arange(0.0, 1.0, T)
-    w = np.cumsum(np.random.default_rng(1).normal(size=(t.size, 8)), axis=0) * 1e-5
-    X, z = np.zeros(A.shape[0]), []
-    for k in range(t.size):
-        z.append(C @ X)
-        X = A @ X + B @ (w[k] * 1e3)
+    t, w, z = stepped_under_random_rails(A, B, C, T)
     plant = build_plant(problem, load, actuators=act.locations)
     res = simulate_closed_loop([plant], [Excitation("r", t, w)], pd_controller(problem),
                                actuator=act, sensors=SensorModel(delay_s=T), outputs=_POINTS)
     sim = res.outputs[0, 0, :, :8] * 1e3
-    assert np.abs(sim - np.asarray(z)).max() <= 1e-10 * np.abs(sim).max()
+    assert np.abs(sim - z).max() <= 1e-10 * np.abs(sim).max()
     # the same law without its rail feed-through (state feedback alone) is another loop
     dropped = dataclasses.replace(law, state_gain=law.state_feedback(desc))
     A0, B0, C0 = discrete_loop(problem, dropped, desc, load, act, T, 1)
