@@ -27,6 +27,8 @@ from .problem.choices import (
     CERTIFIED_CONTROLLERS,
     CERTIFIED_OUTPUTS,
     COMPARED_CONTROLLERS,
+    DEFAULT_LOAD_INTERVALS,
+    DEFAULT_TAYLOR_DEGREE,
     LMI_SOLVERS,
     MONTECARLO_CONTROLLERS,
     OPT_IN_CONTROLLERS,
@@ -132,17 +134,16 @@ def build_parser() -> argparse.ArgumentParser:
                      choices=CERTIFIED_CONTROLLERS,
                      help="linear controller to certify (robust: synthesise the robust gain; "
                           "lqg_comfort, mpc_comfort: the comfort LQG and the comfort MPC's "
-                          "unconstrained law on the car's sensors, sampled loop only; on the "
-                          "bundled car their stability certifies (--certificates stability), "
-                          "their H-infinity / H2 SDPs do not yet end in useful time: "
-                          "docs/CERTIFICATES.md)")
+                          "unconstrained law on the car's sensors, sampled loop only; their "
+                          "H-infinity / H2 are certified load interval by load interval, tens "
+                          "of minutes on the bundled car: docs/CERTIFICATES.md)")
     cer.add_argument("--output", default="displacement", choices=CERTIFIED_OUTPUTS,
                      help="performance channel from the rails (default displacement; "
                           "comfort: the Wd-weighted floor acceleration, the A95 signals)")
     cer.add_argument("--certificates", default="stability,hinf,h2", metavar="KINDS",
                      help="comma-separated certificates to solve among stability, hinf, h2 "
-                          "(hinf always, except for lqg_comfort / mpc_comfort, whose stability "
-                          "alone is what certifies on the bundled car; default all three). "
+                          "(hinf always, except for lqg_comfort / mpc_comfort, which may ask "
+                          "for any, e.g. stability alone in minutes; default all three). "
                           "The others are reported as not "
                           "requested and do not count in the exit status (e.g. leave out h2 "
                           "on the acceleration and comfort channels, where it fails with "
@@ -167,6 +168,14 @@ def build_parser() -> argparse.ArgumentParser:
     cer.add_argument("--workers", type=int, choices=(1, 2), default=2,
                      help="processes for the sampled certificate's SDPs (default 2; 1: same "
                           "numbers)")
+    cer.add_argument("--load-intervals", type=int, default=DEFAULT_LOAD_INTERVALS, metavar="N",
+                     help="lqg_comfort / mpc_comfort: equal load intervals of their H-infinity "
+                          f"/ H2 certificates (default {DEFAULT_LOAD_INTERVALS}; each interval "
+                          "gets its own bound)")
+    cer.add_argument("--taylor-degree", type=int, default=DEFAULT_TAYLOR_DEGREE, metavar="Q",
+                     help="lqg_comfort / mpc_comfort: the degree of the loop's Taylor model in "
+                          f"the load on each interval (default {DEFAULT_TAYLOR_DEGREE}; 1-20; "
+                          "higher: a smaller remainder, larger SDPs)")
     cer.add_argument("--saturated", action="store_true",
                      help="also certify the loop with the force command saturated (sampled "
                           "loop): the L2 gain for any rail input (global sector), and the "
@@ -504,7 +513,9 @@ def _run(args: argparse.Namespace, argv: Sequence[str]) -> int:
                              saturated=args.saturated,
                              regional_level_factor=args.regional_level_factor,
                              certificates=tuple(k.strip() for k in args.certificates.split(",")
-                                                if k.strip()))
+                                                if k.strip()),
+                             load_intervals=args.load_intervals,
+                             taylor_degree=args.taylor_degree)
         for key, c in report.certificates.items():
             bound = f", bound {c.bound:.5g}" if c.certified and c.kind not in (
                 "stability", "regional_stability") else ""

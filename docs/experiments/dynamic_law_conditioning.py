@@ -48,25 +48,12 @@ import numpy as np
 from elevdesign import load_problem
 from elevdesign.certify import sampled
 from elevdesign.certify.dynamic_loop import dynamic_law, dynamic_sampled_system
+from elevdesign.certify.law_intervals import rail_peak_gains as peak_gains
 from elevdesign.certify.sampled_loop import discrete_loop_norms
 from elevdesign.control.factory import actuator_model
 from elevdesign.model.descriptor import load_descriptor
 
 PAPER = "problems/paper.toml"
-
-
-def peak_gains(Phi: np.ndarray, G: np.ndarray, T: float, points: int = 400) -> np.ndarray:
-    """Each state's largest gain from the rails over a log grid (0.01 Hz to Nyquist) and the
-    modes' own frequencies, floored at 1e-3 of the largest."""
-    modes = np.angle(np.linalg.eigvals(Phi))
-    theta = np.concatenate([2 * np.pi * T * np.logspace(-2, np.log10(0.5 / T), points),
-                            np.abs(modes[np.abs(modes) > 0])])
-    eye = np.eye(Phi.shape[0])
-    peak = np.zeros(Phi.shape[0])
-    for th in theta:
-        peak = np.maximum(peak, np.linalg.norm(np.linalg.solve(np.exp(1j * th) * eye - Phi, G),
-                                               axis=1))
-    return np.maximum(peak, 1e-3 * peak.max())
 
 
 def bounded_real(Phi: np.ndarray, G: np.ndarray, Cz: np.ndarray) -> tuple[str, float, float]:

@@ -26,6 +26,12 @@ from ..problem.choices import CERTIFIED_CONTROLLERS, CERTIFIED_OUTPUTS
 from ..problem.specs import Problem
 from ..sim.excitation import pulse_energy_mm2_s
 from .dynamic_loop import DYNAMIC_CONTROLLERS, dynamic_law, dynamic_sampled_system, dynamic_true_norms
+from .law_envelope import (
+    DEFAULT_LOAD_INTERVALS,
+    DEFAULT_TAYLOR_DEGREE,
+    INTERVAL_KINDS,
+    law_envelope_certificates,
+)
 from .lmi import Certificate, h2_certificate, hinf_certificate, stability_certificate
 from .regional import regional_certificates
 from .regional_truth import ENERGY_MULTIPLES, regional_truth
@@ -272,7 +278,9 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
                 clock_pieces: int = DEFAULT_PIECES, workers: int = 1, saturated: bool = False,
                 regional_level_factor: float = REGIONAL_LEVEL_FACTOR,
                 progress: Callable[[str], None] | None = None,
-                certificates: Sequence[str] = LINEAR_KINDS) -> CertifyReport:
+                certificates: Sequence[str] = LINEAR_KINDS,
+                load_intervals: int = DEFAULT_LOAD_INTERVALS,
+                taylor_degree: int = DEFAULT_TAYLOR_DEGREE) -> CertifyReport:
     """Certificates of one controller over the load envelope, with the truth check.
 
     Parameters
@@ -325,13 +333,17 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         which may ask for stability alone; the others may be left out, e.g. H2 where it is
         known to fail): the rest are reported as not requested and do not count in the
         verdict.
+    load_intervals, taylor_degree : int
+        A dynamic law's H-infinity and H2 certificates
+        (:func:`~elevdesign.certify.law_envelope.law_envelope_certificates`): equal load
+        intervals of the envelope and the Taylor polynomial's degree on each.
     """
     t0 = time.perf_counter()
     wanted = tuple(k for k in LINEAR_KINDS if k in set(certificates))
     unknown = sorted(set(certificates) - set(LINEAR_KINDS))
     dynamic = controller in DYNAMIC_CONTROLLERS
-    # a dynamic law may ask for stability alone: its H-infinity SDPs do not yet solve on the
-    # bundled car, its stability SDPs do (docs/CERTIFICATES.md)
+    # a dynamic law may ask for any (its stability alone takes minutes, its H-infinity and
+    # H2 interval certificates tens of minutes on the bundled car: docs/CERTIFICATES.md)
     if unknown or not wanted or ("hinf" not in wanted and not dynamic):
         raise ModelError(f"certificates {list(certificates)!r}: choose among "
                          f"{', '.join(LINEAR_KINDS)}, with hinf always (the truth check and "
@@ -352,6 +364,19 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
                          "own Wd filter): it has no continuous-time form; use loop 'sampled'")
     if dynamic and saturated:
         raise ModelError(SATURATED_DYNAMIC_LAW)
+    if dynamic and (ke_tolerance or ce_tolerance) and set(wanted) & set(INTERVAL_KINDS):
+        raise ModelError("ke/ce tolerances with a dynamic law's H-infinity or H2 certificate: "
+                         "not built (its interval certificate takes the nominal car); certify "
+                         "stability alone with tolerances (--certificates stability), or drop "
+                         "the tolerances")
+    if not dynamic and (load_intervals != DEFAULT_LOAD_INTERVALS
+                        or taylor_degree != DEFAULT_TAYLOR_DEGREE):
+        raise ModelError("load intervals and the Taylor degree are for the dynamic laws' "
+                         f"interval certificates ({', '.join(DYNAMIC_CONTROLLERS)}); a static "
+                         "law's certificate covers the envelope in one piece")
+    if int(load_intervals) < 1 or not 1 <= int(taylor_degree) <= 20:
+        raise ModelError(f"load intervals {load_intervals!r}, Taylor degree {taylor_degree!r}: "
+                         "at least 1 interval, a degree from 1 to 20")
     if not (np.isfinite(regional_level_factor) and regional_level_factor > 1.0):
         raise ModelError(f"regional level factor {regional_level_factor!r}: must be a number "
                          "above 1 (the level is this times the linear loop's bound)")
@@ -398,8 +423,16 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         lin = dynamic_law(problem, controller)
         sd = dynamic_sampled_system(problem, desc, lin, act, T, delay, output, ke_tolerance,
                                     ce_tolerance)
-        certs = sampled_certificates(sd, tuple(reversed(wanted)), solver, pieces=clock_pieces,
-                                     workers=workers, progress=progress)
+        # stability: the hybrid SDPs (they solve on the car); H-infinity and H2: the discrete
+        # loop interval by interval (the hybrid performance SDPs do not end, docs)
+        certs = {}
+        if "stability" in wanted:
+            certs.update(sampled_certificates(sd, ("stability",), solver, pieces=clock_pieces,
+                                              workers=workers, progress=progress))
+        performance = tuple(k for k in wanted if k in INTERVAL_KINDS)
+        if performance:
+            certs.update(law_envelope_certificates(sd, performance, load_intervals,
+                                                   taylor_degree, workers, progress))
         certs = {k: certs[k] if k in certs else not_requested(k, solver) for k in LINEAR_KINDS}
 
         def truth(kf: float, cf: float) -> tuple[np.ndarray, np.ndarray]:
@@ -452,8 +485,8 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     return CertifyReport(
         problem=problem.name, source=problem.source, controller=controller, output=output,
         solver=solver, ke_tolerance=ke_tolerance,
-        lyapunov=(f"clock-dependent ({clock_pieces} piece(s) per sample), affine in the load"
-                  if loop == "sampled" else lyapunov),
+        lyapunov=_lyapunov_text(loop, lyapunov, clock_pieces, dynamic, wanted,
+                                load_intervals, taylor_degree),
         ce_tolerance=ce_tolerance, load_min_kg=desc.load_min_kg,
         load_max_kg=desc.load_max_kg, enclosure_error=desc.enclosure_error,
         enclosure_loads=len(desc.check_loads_kg), certificates=certs,
@@ -466,6 +499,23 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         regional_truth=reg_truth,
         roller_damping=_roller_damping(desc, None if dynamic else law),
         law=_law_summary(controller, lin) if dynamic else None)
+
+
+def _lyapunov_text(loop: str, lyapunov: str, pieces: int, dynamic: bool,
+                   wanted: Sequence[str], intervals: int, degree: int) -> str:
+    """What Lyapunov function the run's certificates use."""
+    if loop != "sampled":
+        return lyapunov
+    hybrid = f"clock-dependent ({pieces} piece(s) per sample), affine in the load"
+    if not dynamic:
+        return hybrid
+    parts = []
+    if "stability" in wanted:
+        parts.append(f"stability: {hybrid}")
+    if set(wanted) & set(INTERVAL_KINDS):
+        parts.append(f"H-infinity / H2: discrete, affine in the load on each of {intervals} "
+                     f"load interval(s) (Taylor model of degree {degree})")
+    return "; ".join(parts)
 
 
 def not_requested(kind: str, solver: str) -> Certificate:

@@ -6,7 +6,8 @@ allowed values from here, so a new solver or controller is added once.
 
 from __future__ import annotations
 
-__all__ = ["COST_PRESETS", "QP_SOLVERS", "MPC_ESTIMATORS", "LMI_SOLVERS", "CERTIFIED_CONTROLLERS",
+__all__ = ["COST_PRESETS", "QP_SOLVERS", "MPC_ESTIMATORS", "LMI_SOLVERS",
+           "DEFAULT_LOAD_INTERVALS", "DEFAULT_TAYLOR_DEGREE", "CERTIFIED_CONTROLLERS",
            "CERTIFIED_OUTPUTS", "COMPARED_CONTROLLERS", "OPT_IN_CONTROLLERS", "PLACEMENTS",
            "PLACEMENT_CONTROLLERS",
            "AXIS_CHOICES", "ROLLER_MODELS",
@@ -27,6 +28,11 @@ MPC_ESTIMATORS: tuple[str, ...] = ("kalman", "full_state")
 #: normal-equations interior-point method (:mod:`elevdesign.certify.normal_ipm`; Clarabel
 #: where it cannot decide), Clarabel, SCS
 LMI_SOLVERS: tuple[str, ...] = ("ipm", "clarabel", "scs")
+#: a dynamic law's H-infinity / H2 interval certificates: equal load intervals of the
+#: envelope, and the degree of the loop's Taylor model in the load on each
+#: (:mod:`elevdesign.certify.law_envelope`)
+DEFAULT_LOAD_INTERVALS = 2
+DEFAULT_TAYLOR_DEGREE = 8
 #: linear controllers ``elevdesign certify`` can certify (``robust``: synthesise the gain)
 CERTIFIED_CONTROLLERS: tuple[str, ...] = ("passive", "pd", "skyhook", "lqr", "robust",
                                           "lqg_comfort", "mpc_comfort")

@@ -239,15 +239,28 @@ def render_certificate(r: CertifyReport) -> str:
                      f"{c.data_condition_number:.3g} |")
     if r.law is not None:
         lines += _law_lines(r)
+        lines += _interval_lines(r)
     form = ("W = zeta' Pi(tau, s) zeta, zeta = (E x, held command, held rails, command "
             "buffer" + (", the law's states" if r.law is not None else "")
             + "), Pi piecewise linear in the clock tau and affine in the load s; every "
             "condition imposed on its Bernstein coefficients in s, so it holds at every load"
             if r.loop == "sampled" else "V = (E x)' P(s) (E x)")
-    lines += ["", f"Lyapunov function: {r.lyapunov} ({form}); strict "
-              "LMIs with margin 1e-6 (scaled units); a certificate is reported only if the "
-              "solver says optimal and the eigenvalues of the returned matrices confirm it."
-              + _lean_sentence(r) + _ipm_sentence(r), ""]
+    hybrid = [k for k, c in r.certificates.items()
+              if c.outcome != "not_requested" and "intervals" not in c.details]
+    if hybrid:
+        lines += ["", f"Lyapunov function{' (' + ', '.join(hybrid) + ')' if r.law else ''}: "
+                  f"{r.lyapunov} ({form}); strict LMIs with margin 1e-6 (scaled units); a "
+                  "certificate is reported only if the solver says optimal and the "
+                  "eigenvalues of the returned matrices confirm it."
+                  + _lean_sentence(r) + _ipm_sentence(r), ""]
+    if any("intervals" in c.details for c in r.certificates.values()):
+        lines += ["", "Interval certificates: V = X' P(s) X on the discrete loop's state at the "
+                  "samples (scaled to each state's peak gain from the rails), P affine in the "
+                  "load on each interval; strict LMIs with margin 1e-7 and a decay of 1e-6 of "
+                  "V per sample; Clarabel's status is reported but the bound is the smallest "
+                  "level at which the eigenvalues of the recomputed Bernstein matrices prove "
+                  "it (the 'a-posteriori largest eigenvalue' is the worst over the intervals "
+                  "and the whole-loop checks).", ""]
     if r.synthesis:
         s = r.synthesis
         lines += ["## Robust gain synthesis", "",
@@ -269,6 +282,62 @@ def render_certificate(r: CertifyReport) -> str:
     return "\n".join(lines) + "\n"
 
 
+def interval_rows_kg(r: CertifyReport, kind: str) -> list[dict]:
+    """A dynamic law's interval certificate of ``kind``, each interval in kg with the worst
+    true norm of the truth loads inside it (empty for any other certificate)."""
+    cert = r.certificates.get(kind)
+    if cert is None or "intervals" not in cert.details:
+        return []
+    span = r.load_max_kg - r.load_min_kg
+    loads = np.asarray(r.truth_loads_kg)
+    truth = np.asarray(r.true_hinf if kind == "hinf" else r.true_h2)
+    out = []
+    for row in cert.details["intervals"]:
+        lo, hi = r.load_min_kg + row["lo"] * span, r.load_min_kg + row["hi"] * span
+        inside = (loads >= lo - 1e-9) & (loads <= hi + 1e-9)
+        worst = float(truth[inside].max()) if inside.any() else float("nan")
+        out.append(dict(row, lo_kg=lo, hi_kg=hi, worst_true=worst))
+    return out
+
+
+def _interval_lines(r: CertifyReport) -> list[str]:
+    """The dynamic law's H-infinity / H2 certificates, interval by interval."""
+    unit = "mm/mm" if r.output == "displacement" else "(m/s^2)/mm"
+    out: list[str] = []
+    for kind, name in (("hinf", "H-infinity"), ("h2", "H2")):
+        rows = interval_rows_kg(r, kind)
+        if not rows:
+            continue
+        d = r.certificates[kind].details
+        if not out:
+            out += ["## Interval certificates of the law's loop", "",
+                    "The discrete loop (what the simulator computes sample by sample) at every "
+                    "load of each interval: a Taylor model of the loop in the load "
+                    f"(degree {d['taylor_degree']}) whose remainder is bounded by Cauchy's "
+                    "estimate on a complex disc of loads, a Lyapunov matrix affine in the load "
+                    "on the interval, the conditions on their Bernstein coefficients "
+                    "(`elevdesign.certify.law_intervals`). Each interval's bound holds for "
+                    "every load in it; the envelope's is the largest.", ""]
+        out += [f"| {name}: load interval [kg] | bound [{unit}] | worst true inside | "
+                "tightness | blocks' bounds | remainder (largest block) | whole-loop check "
+                "| SDP time [s] |", "|---|---|---|---|---|---|---|---|"]
+        for row in rows:
+            b = row["bound"]
+            tight = (f"{b / row['worst_true']:.4f}" if np.isfinite(b) and row["worst_true"] > 0
+                     else "--")
+            whole = row.get("whole_loop_check")
+            check = "--" if whole is None else (
+                f"largest eigenvalue {whole['max_eigenvalue']:.3g}")
+            out.append(f"| {row['lo_kg']:.0f} - {row['hi_kg']:.0f} | "
+                       + (f"{b:.5g}" if np.isfinite(b) else "**none**")
+                       + f" | {row['worst_true']:.5g} | {tight} | "
+                       + ", ".join(f"{v:.5g}" for v in row["block_bounds"])
+                       + f" | {max(row['remainders']):.2g} | {check} | "
+                       + ", ".join(f"{t:.0f}" for t in row["solve_times_s"]) + " |")
+        out.append("")
+    return out
+
+
 def _law_lines(r: CertifyReport) -> list[str]:
     """The dynamic law: what it is, and how its accelerometers and its x-y round-off are
     carried."""
@@ -280,13 +349,13 @@ def _law_lines(r: CertifyReport) -> list[str]:
            f"{law['states']} states (spectral radius {law['spectral_radius']:.6f}) reading "
            f"{len(law['sensors'])} sensors ({', '.join(law['sensors'])}) and commanding "
            f"{', '.join(law['commands'])}. The accelerometers read the car's acceleration at "
-           "the sample, which depends on the load through M(s)^-1: the certificate carries "
-           "the rates' derivatives as jump variables bound by the car's own equations "
+           "the sample, which depends on the load through M(s)^-1: the stability certificate "
+           "carries the rates' derivatives as jump variables bound by the car's own equations "
            "(Finsler's lemma, a multiplier affine in the load), so every condition stays "
-           "polynomial "
-           "in the load and holds at every load. The sensors' delay is carried as a delay "
-           "of the command (the same loop for a linear law); the truth check delays the "
-           "measurements instead."]
+           "polynomial in the load and holds at every load; the H-infinity / H2 interval "
+           "certificates take that dependence into the loop's Taylor model. The sensors' "
+           "delay is carried as a delay of the command (the same loop for a linear law); the "
+           "truth check delays the measurements instead."]
     if whole:
         dropped = max(w["law_coupling_dropped_relative"] for _k, w in whole)
         out.append(f"The law's x-y cross terms are round-off (at most {dropped:.1e} of their "
@@ -314,8 +383,15 @@ def write_certificate(report: CertifyReport, out_dir: str | os.PathLike[str]) ->
     write_json_atomic(out / "certificate.json", report.to_dict())
     write_text_atomic(out / "CERTIFICATE.md", render_certificate(report))
     unit = "mm/mm" if report.output == "displacement" else "(m/s^2)/mm"
-    panels = [("H-infinity norm", report.true_hinf, report.certificates["hinf"].bound, unit),
-              ("H2 norm", report.true_h2, report.certificates["h2"].bound, unit)]
+    panels = []
+    for kind, label, truth in (("hinf", "H-infinity norm", report.true_hinf),
+                               ("h2", "H2 norm", report.true_h2)):
+        cert = report.certificates[kind]
+        steps = [(row["lo_kg"], row["hi_kg"], row["bound"])
+                 for row in interval_rows_kg(report, kind)]
+        note = "not requested" if cert.outcome == "not_requested" else "no certificate"
+        panels.append((label, truth, cert.bound, unit, "true norm (python-control)", steps,
+                       note))
     if report.saturated_truth:
         st = report.saturated_truth
         worst = np.max([row["gain_mm_per_mm"] for row in st["rows"]], axis=0)

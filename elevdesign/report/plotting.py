@@ -367,7 +367,9 @@ def plot_certificate(loads_kg: Sequence[float], panels: Sequence[tuple],
                      path: str | os.PathLike[str], title: str = "") -> None:
     """True norm against load (python-control) with the certified bound over the envelope.
 
-    ``panels``: ``(label, true values, bound or None, unit[, truth label])`` per norm.
+    ``panels``: ``(label, true values, bound or None, unit[, truth label[, steps[, note]]])``
+    per norm: ``steps`` the bound of each load interval ``(lo_kg, hi_kg, bound)`` (an
+    interval certificate; drawn as steps), ``note`` what to write where there is no bound.
 
     Parameters
     ----------
@@ -375,7 +377,8 @@ def plot_certificate(loads_kg: Sequence[float], panels: Sequence[tuple],
         Passenger loads, kg.
     panels : sequence of tuple
         (title, true norm at each load, certified bound or None, unit, and optionally what
-        the true values are -- default "true norm (python-control)") per panel.
+        the true values are -- default "true norm (python-control)" --, the bounds of load
+        intervals and the text for no bound -- default "no certificate") per panel.
     path : str or path-like
         File to write (atomically).
     title : str
@@ -385,12 +388,24 @@ def plot_certificate(loads_kg: Sequence[float], panels: Sequence[tuple],
     for ax, panel in zip(axes[0], panels, strict=True):
         label, values, bound, unit = panel[:4]
         truth = panel[4] if len(panel) > 4 else "true norm (python-control)"
+        steps = panel[5] if len(panel) > 5 else []
+        note = panel[6] if len(panel) > 6 else "no certificate"
         ax.plot(loads_kg, values, "o-", ms=4, label=truth)
+        finite = [(lo, hi, b) for lo, hi, b in steps if b is not None and np.isfinite(b)]
+        for i, (lo, hi, b) in enumerate(finite):
+            ax.plot([lo, hi], [b, b], color="C1", lw=3, zorder=3,
+                    label="certified bound of each load interval" if i == 0 else None)
+        for lo, _hi, _b in steps[1:]:
+            ax.axvline(lo, color="0.6", lw=0.8, ls=":")
         if bound is not None:
-            ax.axhline(bound, color="C3", lw=1.5, label=f"certified bound {bound:.4g}")
+            ax.axhline(bound, color="C3", lw=1.0 if finite else 1.5, ls="--" if finite else "-",
+                       zorder=4, label=f"certified bound {bound:.4g}"
+                       + (" (the envelope's)" if finite else ""))
         else:
-            ax.text(0.5, 0.9, "no certificate", transform=ax.transAxes, ha="center",
-                    color="C3")
+            ax.text(0.5, 0.9, note, transform=ax.transAxes, ha="center", color="C3")
+        tops = [v for v in (*values, bound) if v is not None and np.isfinite(v)]
+        if tops and max(tops) > 0:
+            ax.set_ylim(top=1.1 * max(tops))
         ax.set_xlabel("passenger load [kg]")
         ax.set_ylabel(f"{label} [{unit}]")
         ax.set_ylim(bottom=0)
