@@ -135,8 +135,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="linear controller to certify (robust: synthesise the robust gain; "
                           "lqg_comfort, mpc_comfort: the comfort LQG and the comfort MPC's "
                           "unconstrained law on the car's sensors, sampled loop only; their "
-                          "H-infinity / H2 are certified load interval by load interval, tens "
-                          "of minutes on the bundled car: docs/CERTIFICATES.md)")
+                          "H-infinity / H2 are certified load interval by load interval: about "
+                          "an hour and 20 GB each on the bundled car, docs/CERTIFICATES.md)")
     cer.add_argument("--output", default="displacement", choices=CERTIFIED_OUTPUTS,
                      help="performance channel from the rails (default displacement; "
                           "comfort: the Wd-weighted floor acceleration, the A95 signals)")

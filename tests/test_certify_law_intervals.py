@@ -100,13 +100,20 @@ def test_interval_certificate_refusals():
         loop_taylor_model(wide, 0.0, 1.0)
 
 
-def test_split_loop_is_checked_on_the_whole_loop_interval_by_interval():
+@pytest.fixture(scope="module")
+def tiny_pair():
+    """Two one-mass cars whose laws are coupled by 1e-8 (relative), and their interval
+    certificates (2 intervals, degree 8)."""
+    tiny = _two_masses(1e-8)
+    return tiny, law_envelope_certificates(tiny, ("hinf", "h2"), intervals=2, degree=8)
+
+
+def test_split_loop_is_checked_on_the_whole_loop_interval_by_interval(tiny_pair):
     # the law's round-off coupling between two blocks: certified apart, checked on the whole
     # loop with the coupling in (H-infinity and H2 at 1e-8); at 5e-7 H-infinity still
     # holds and the H2 check refuses (as the hybrid's does: a margin of 1e-7 in H2's
     # Lyapunov inequality cannot absorb it) -- a failure, never an assumed-away coupling
-    tiny = _two_masses(1e-8)
-    certs = law_envelope_certificates(tiny, ("hinf", "h2"), intervals=2, degree=8)
+    tiny, certs = tiny_pair
     truth = max(discrete_hinf_norm(*tiny.loop_matrices(float(s)), np.zeros((2, 2)), T)
                 for s in np.linspace(0.0, 1.0, 41))
     for kind in ("hinf", "h2"):
@@ -119,13 +126,12 @@ def test_split_loop_is_checked_on_the_whole_loop_interval_by_interval():
     assert loose.outcome == "solver_failure" and "whole loop" in loose.status
 
 
-def test_dynamic_law_report_shows_the_interval_certificates(tmp_path):
+def test_dynamic_law_report_shows_the_interval_certificates(tmp_path, tiny_pair):
     from elevdesign.certify.job import CertifyReport, not_requested
     from elevdesign.report.certificate import write_certificate
 
-    tiny = _two_masses(1e-8)
-    certs = law_envelope_certificates(tiny, ("hinf",), intervals=2, degree=8)
-    certs = {k: certs.get(k, not_requested(k, "ipm")) for k in ("stability", "hinf", "h2")}
+    tiny, found = tiny_pair
+    certs = {k: found.get(k, not_requested(k, "ipm")) for k in ("stability", "hinf", "h2")}
     loads = np.linspace(0.0, 1.0, 21)
     truth = [discrete_hinf_norm(*tiny.loop_matrices(float(s)), np.zeros((2, 2)), T)
              for s in loads]
@@ -133,7 +139,8 @@ def test_dynamic_law_report_shows_the_interval_certificates(tmp_path):
         problem="two masses", source="test", controller="lqg_comfort", output="displacement",
         solver="ipm", lyapunov="test", ke_tolerance=0.0, ce_tolerance=0.0, load_min_kg=400.0,
         load_max_kg=1000.0, enclosure_error=0.0, enclosure_loads=2, certificates=certs,
-        truth_loads_kg=list(400.0 + 600.0 * loads), true_hinf=truth, true_h2=[0.0] * 21, loop="sampled",
+        truth_loads_kg=list(400.0 + 600.0 * loads), true_hinf=truth, true_h2=[0.09] * 21,
+        loop="sampled",
         sample_time_s=T, delay_samples=1, clock_pieces=1,
         law={"meaning": "a test law", "states": 2, "sensors": ["acc_a", "acc_b"],
              "commands": ["f_a", "f_b"], "spectral_radius": 0.995})
@@ -142,7 +149,8 @@ def test_dynamic_law_report_shows_the_interval_certificates(tmp_path):
     text = (tmp_path / "CERTIFICATE.md").read_text()
     assert "## Interval certificates of the law's loop" in text
     assert "| 400 - 700 |" in text and "| 700 - 1000 |" in text
-    assert text.count("| H-infinity: load interval") == 1 and "| H2: load interval" not in text
+    assert text.count("| H-infinity: load interval") == 1 and "| H2: load interval" in text
+    assert "stability | not_requested" in text
     rows = json.loads((tmp_path / "certificate.json").read_text())[
         "certificates"]["hinf"]["details"]["intervals"]
     assert [r["lo"] for r in rows] == [0.0, 0.5] and all(r["bound"] > 0 for r in rows)
@@ -173,3 +181,21 @@ def test_a_running_interval_sdp_reports_progress(monkeypatch):
     beats = [ln for ln in lines if "Clarabel running" in ln]
     assert beats and "hinf SDP on 6 states, load interval [0, 1]" in beats[0]
     assert lines[-1] == "interval certificate: 1 of 1 SDPs solved"
+
+
+def test_interval_sdps_that_do_not_fit_in_memory_are_refused_or_run_one_at_a_time(monkeypatch):
+    # the estimate is calibrated on the bundled car (x block at degree 3: 3.4 GB measured,
+    # y block at degree 8: 10 GB)
+    from elevdesign.certify import law_envelope
+
+    assert law_envelope.interval_sdp_memory_bytes(49, 4, 3) == pytest.approx(3.4 * 2**30,
+                                                                           rel=0.05)
+    need = law_envelope.interval_sdp_memory_bytes(6, 1, 6)
+    monkeypatch.setattr(law_envelope, "available_memory_bytes", lambda: 0.5 * need)
+    with pytest.raises(ModelError, match="lower --taylor-degree"):
+        law_envelope_certificates(_one_mass(), ("hinf",), intervals=2, degree=6)
+    monkeypatch.setattr(law_envelope, "available_memory_bytes", lambda: 1.5 * need)
+    lines: list[str] = []
+    cert = law_envelope_certificates(_one_mass(), ("hinf",), intervals=2, degree=6, workers=2,
+                                     progress=lines.append)["hinf"]
+    assert cert.certified and any("one SDP at a time" in ln for ln in lines)

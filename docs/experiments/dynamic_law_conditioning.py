@@ -30,10 +30,10 @@ after 17 steps, 642 s. Pinning the Finsler multiplier's null directions (``Y0 +=
 (``NumericalError`` at step 30, as before). So neither the load dependence, nor Finsler's
 multiplier, nor the scaling alone is the obstacle: the hybrid formulation's performance
 terms for a loop with 24 law states held over the period are (its stability SDPs solve in 3-4
-steps and certify; a fixed-level H-infinity feasibility SDP at 1.44x the truth stalls). A
-next formulation to try: the law and the command buffer at the discrete level only (the flow
-on the car's states), or the discrete bounded-real LMI above with a certified polynomial
-enclosure of ``Phi(s)``, ``G(s)``.
+steps and certify; a fixed-level H-infinity feasibility SDP at 1.44x the truth stalls). The
+tool now certifies a dynamic law's H-infinity / H2 on the discrete loop in these peak-gain
+units, with a certified Taylor model of ``Phi(s)``, ``G(s)`` in the load, interval by
+interval (``elevdesign.certify.law_intervals``, ``law_envelope``; docs/CERTIFICATES.md).
 """
 
 from __future__ import annotations

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..errors import ModelError
 from ..problem.choices import DEFAULT_LOAD_INTERVALS, DEFAULT_TAYLOR_DEGREE
+from ..resources import available_memory_bytes
 from .law_intervals import (
     IntervalCertificate,
     _h2_matrices,
@@ -34,15 +35,38 @@ from .law_intervals import (
 from .lmi import Certificate, smallest_proven_level
 from .sampled import SampledSystem, _Hybrid, _picklable, _split_indices, _subsystem
 
-__all__ = ["law_envelope_certificates", "DEFAULT_LOAD_INTERVALS", "DEFAULT_TAYLOR_DEGREE",
-           "INTERVAL_KINDS"]
+__all__ = ["law_envelope_certificates", "interval_sdp_memory_bytes", "DEFAULT_LOAD_INTERVALS",
+           "DEFAULT_TAYLOR_DEGREE", "INTERVAL_KINDS", "MEMORY_PER_NONZERO_B"]
 
 #: the kinds certified interval by interval
 INTERVAL_KINDS = ("hinf", "h2")
+#: bytes of memory per nonzero of an interval SDP's constraint matrix (CVXPY's compilation
+#: and Clarabel's factorisation), measured on the bundled car: 15.2 (x block, 8 LMIs, 3.4
+#: GB) and 14.6 (y block, 18 LMIs, 10 GB) -- with a margin
+MEMORY_PER_NONZERO_B = 16 * 8
+#: share of the available memory the interval SDPs may plan to use together
+MEMORY_SHARE = 0.85
 #: seconds between the progress lines of a running interval SDP
 HEARTBEAT_S = 60.0
 #: the whole-loop check's split of a block's remainder into its own columns and the rest
 _TAU = 1e-3
+
+
+def interval_sdp_memory_bytes(states: int, rails: int, degree: int) -> float:
+    """Estimated peak memory of one interval SDP (:data:`MEMORY_PER_NONZERO_B` per nonzero
+    of its dense constraint matrix: ``2 q + 2`` Bernstein matrices of ``states + rails``
+    rows, each depending on all ``states (states + 1)`` entries of the two ``P``), bytes.
+
+    Parameters
+    ----------
+    states, rails : int
+        The block's ``chi`` states and rail inputs.
+    degree : int
+        The Taylor polynomial's degree.
+    """
+    rows = states + rails
+    return float(MEMORY_PER_NONZERO_B * (2 * degree + 2) * states * (states + 1)
+                 * rows * (rows + 1) / 2)
 
 
 def _job(args: tuple[str, SampledSystem, float, float, int, Any]) -> IntervalCertificate:
@@ -190,6 +214,18 @@ def law_envelope_certificates(sys: SampledSystem, kinds: Sequence[str] = INTERVA
     pieces = list(itertools.pairwise(edges.tolist()))
     keys = [(kind, bi, j) for kind in kinds for bi in range(len(blocks))
             for j in range(len(pieces))]
+    need = max(interval_sdp_memory_bytes(_Hybrid(b, "hinf").nchi, _Hybrid(b, "hinf").w_new,
+                                         int(degree)) for b in blocks)
+    room = MEMORY_SHARE * available_memory_bytes()
+    if need > room:
+        raise ModelError(f"the interval certificate's largest SDP needs about {need / 2**30:.1f} "
+                         f"GiB (Taylor degree {degree}), more than the {room / 2**30:.1f} GiB "
+                         "this machine has free for it: lower --taylor-degree and raise "
+                         "--load-intervals (the remainder falls with the interval's width too)")
+    if int(workers) > 1 and 2 * need > room:
+        say(f"interval certificate: one SDP at a time -- two would need about "
+            f"{2 * need / 2**30:.1f} GiB, {room / 2**30:.1f} GiB are free")
+        workers = 1
     beats = progress if progress is not None and (workers <= 1 or _picklable(progress)) \
         else None
     jobs = [(kind, blocks[bi], *pieces[j], int(degree), beats) for kind, bi, j in keys]

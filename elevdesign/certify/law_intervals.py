@@ -241,8 +241,11 @@ class _LoopFunction:
         # the jump depends on the load only through the accelerations: M(s)^-1 after(s) is
         # the same at every load (E(s) x / E(s) and the law's rows)
         J0 = np.linalg.solve(self.M0, A0)
+        z = 0.5 + 0.5j                          # and at a complex load: the Taylor model's
         J1 = np.linalg.solve(self.M0 + self.M1, A0 + A1)
-        if np.abs(J1 - J0).max() > _AFFINE_FIT * max(np.abs(J0).max(), 1.0):
+        Jz = np.linalg.solve(self.M0 + z * self.M1, A0 + z * A1)
+        if max(np.abs(J1 - J0).max(), np.abs(Jz - J0).max()) > _AFFINE_FIT * max(
+                np.abs(J0).max(), 1.0):
             raise ModelError("the interval certificate needs a jump that depends on the load "
                              "only through the accelerometers")
         self.J_fixed = J0[:, self.cw]

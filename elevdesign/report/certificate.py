@@ -248,8 +248,10 @@ def render_certificate(r: CertifyReport) -> str:
     hybrid = [k for k, c in r.certificates.items()
               if c.outcome != "not_requested" and "intervals" not in c.details]
     if hybrid:
+        kind_text = r.lyapunov if r.law is None else (
+            f"clock-dependent ({r.clock_pieces} piece(s) per sample), affine in the load")
         lines += ["", f"Lyapunov function{' (' + ', '.join(hybrid) + ')' if r.law else ''}: "
-                  f"{r.lyapunov} ({form}); strict LMIs with margin 1e-6 (scaled units); a "
+                  f"{kind_text} ({form}); strict LMIs with margin 1e-6 (scaled units); a "
                   "certificate is reported only if the solver says optimal and the "
                   "eigenvalues of the returned matrices confirm it."
                   + _lean_sentence(r) + _ipm_sentence(r), ""]
