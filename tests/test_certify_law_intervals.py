@@ -86,6 +86,8 @@ def test_unstable_law_is_not_certified_on_any_interval():
     sys = _one_mass(sky=-400.0)
     cert = interval_certificate(sys, 0.0, 0.5, "hinf", degree=6)
     assert not cert.certified and cert.bound == float("inf")
+    env = law_envelope_certificates(sys, ("hinf", "h2"))
+    assert all(c.outcome == "not_certified" and "unstable" in c.status for c in env.values())
 
 
 def test_interval_certificate_refusals():

@@ -330,9 +330,9 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         Called with a short message as each SDP of the sampled certificate finishes.
     certificates : sequence of str
         Which of :data:`LINEAR_KINDS` to solve (``"hinf"`` always, except for a dynamic law,
-        which may ask for stability alone; the others may be left out, e.g. H2 where it is
-        known to fail): the rest are reported as not requested and do not count in the
-        verdict.
+        which may ask for any, e.g. stability alone; the others may be left out, e.g. H2
+        where it is known to fail): the rest are reported as not requested and do not count
+        in the verdict.
     load_intervals, taylor_degree : int
         A dynamic law's H-infinity and H2 certificates
         (:func:`~elevdesign.certify.law_envelope.law_envelope_certificates`): equal load
@@ -343,7 +343,7 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
     unknown = sorted(set(certificates) - set(LINEAR_KINDS))
     dynamic = controller in DYNAMIC_CONTROLLERS
     # a dynamic law may ask for any (its stability alone takes minutes, its H-infinity and
-    # H2 interval certificates tens of minutes on the bundled car: docs/CERTIFICATES.md)
+    # H2 interval certificates about an hour each on the bundled car: docs/CERTIFICATES.md)
     if unknown or not wanted or ("hinf" not in wanted and not dynamic):
         raise ModelError(f"certificates {list(certificates)!r}: choose among "
                          f"{', '.join(LINEAR_KINDS)}, with hinf always (the truth check and "

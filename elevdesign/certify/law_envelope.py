@@ -46,6 +46,9 @@ INTERVAL_KINDS = ("hinf", "h2")
 MEMORY_PER_NONZERO_B = 16 * 8
 #: share of the available memory the interval SDPs may plan to use together
 MEMORY_SHARE = 0.85
+#: loads at which the loop's spectral radius is checked before any SDP (an unstable loop is
+#: reported as such, not as a failed solve)
+_STABILITY_LOADS = 21
 #: seconds between the progress lines of a running interval SDP
 HEARTBEAT_S = 60.0
 #: the whole-loop check's split of a block's remainder into its own columns and the rest
@@ -208,6 +211,14 @@ def law_envelope_certificates(sys: SampledSystem, kinds: Sequence[str] = INTERVA
                          "degree 1")
     say = progress or (lambda _msg: None)
     t0 = time.perf_counter()
+    for s in np.linspace(0.0, 1.0, _STABILITY_LOADS):
+        radius = float(np.abs(np.linalg.eigvals(sys.loop_matrices(float(s))[0])).max())
+        if not radius < 1.0:
+            why = (f"unstable: the discrete loop's spectral radius is {radius:.6g} at load "
+                   f"fraction {s:.3g}")
+            return {kind: Certificate(kind, "not_certified", None, "clarabel", why, 0.0, 0.0,
+                                      what_to_try="a stabilising law: no bound exists")
+                    for kind in kinds}
     block_idx, dropped = _split_indices(sys)
     blocks = [_subsystem(sys, b) for b in block_idx] if len(block_idx) > 1 else [sys]
     edges = np.linspace(0.0, 1.0, int(intervals) + 1)
