@@ -51,6 +51,7 @@ def test_taylor_model_remainder_covers_the_loop_at_every_load(lo, hi, degree):
     assert np.allclose(bern, tm.polynomial(lo + theta * (hi - lo)), atol=1e-12, rtol=0)
 
 
+@pytest.mark.slow   # the SDP tests of this file: ~50 s together (run with `pytest -m slow`)
 @pytest.mark.parametrize(("delay", "m1"), [(0, 1.2), (1, 2.0)])
 def test_interval_certificate_bounds_the_truth_tightly_over_the_envelope(delay, m1):
     # the hybrid certificate of the same loop is 1.024x / 1.111x the truth
@@ -64,6 +65,7 @@ def test_interval_certificate_bounds_the_truth_tightly_over_the_envelope(delay, 
     assert cert.bound <= 1.005 * truth
 
 
+@pytest.mark.slow
 def test_interval_certificates_cover_the_envelope_piece_by_piece():
     # each interval's bound covers that interval's truth; the pieces' largest is the
     # envelope's bound, tighter than one piece's with a constant Lyapunov matrix
@@ -110,6 +112,7 @@ def tiny_pair():
     return tiny, law_envelope_certificates(tiny, ("hinf", "h2"), intervals=2, degree=8)
 
 
+@pytest.mark.slow
 def test_split_loop_is_checked_on_the_whole_loop_interval_by_interval(tiny_pair):
     # the law's round-off coupling between two blocks: certified apart, checked on the whole
     # loop with the coupling in (H-infinity and H2 at 1e-8); at 5e-7 H-infinity still
@@ -128,6 +131,7 @@ def test_split_loop_is_checked_on_the_whole_loop_interval_by_interval(tiny_pair)
     assert loose.outcome == "solver_failure" and "whole loop" in loose.status
 
 
+@pytest.mark.slow
 def test_dynamic_law_report_shows_the_interval_certificates(tmp_path, tiny_pair):
     from elevdesign.certify.job import CertifyReport, not_requested
     from elevdesign.report.certificate import write_certificate
