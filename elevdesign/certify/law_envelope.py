@@ -25,15 +25,17 @@ import numpy as np
 from ..errors import ModelError
 from ..problem.choices import DEFAULT_LOAD_INTERVALS, DEFAULT_TAYLOR_DEGREE
 from ..resources import available_memory_bytes
-from .law_intervals import (
-    IntervalCertificate,
-    _h2_matrices,
-    _hinf_matrices,
-    interval_certificate,
-    loop_taylor_model,
+from .law_intervals import IntervalCertificate, _proven, interval_certificate, loop_taylor_model
+from .lmi import Certificate
+from .sampled import (
+    SampledSystem,
+    _Hybrid,
+    _picklable,
+    _split_indices,
+    _subsystem,
+    _unstable_at,
+    block_chi,
 )
-from .lmi import Certificate, smallest_proven_level
-from .sampled import SampledSystem, _Hybrid, _picklable, _split_indices, _subsystem
 
 __all__ = ["law_envelope_certificates", "interval_sdp_memory_bytes", "DEFAULT_LOAD_INTERVALS",
            "DEFAULT_TAYLOR_DEGREE", "INTERVAL_KINDS", "MEMORY_PER_NONZERO_B"]
@@ -46,9 +48,6 @@ INTERVAL_KINDS = ("hinf", "h2")
 MEMORY_PER_NONZERO_B = 16 * 8
 #: share of the available memory the interval SDPs may plan to use together
 MEMORY_SHARE = 0.85
-#: loads at which the loop's spectral radius is checked before any SDP (an unstable loop is
-#: reported as such, not as a failed solve)
-_STABILITY_LOADS = 21
 #: seconds between the progress lines of a running interval SDP
 HEARTBEAT_S = 60.0
 #: the whole-loop check's split of a block's remainder into its own columns and the rest
@@ -94,17 +93,6 @@ def _job(args: tuple[str, SampledSystem, float, float, int, Any]) -> IntervalCer
         stop.set()
 
 
-def _chi_indices(sys: SampledSystem, block: tuple) -> tuple[np.ndarray, np.ndarray]:
-    """Where a block's ``chi`` and rails sit in the whole loop's."""
-    h = _Hybrid(sys, "hinf")
-    st, us, ws, _zs, cs, _ys = block
-    n, nu = h.n, h.nu
-    chi = np.concatenate([st, n + us, n + nu + ws]
-                         + [h.ip.start + i * nu + us for i in range(h.d)]
-                         + [h.ixi.start + cs])
-    return chi.astype(int), np.asarray(ws, int)
-
-
 def _whole_check(sys: SampledSystem, kind: str, blocks: list[tuple],
                  parts: list[IntervalCertificate], degree: int) -> tuple[float, float]:
     """``(bound, largest eigenvalue at it)`` of the blocks' matrices on the whole loop over
@@ -119,7 +107,7 @@ def _whole_check(sys: SampledSystem, kind: str, blocks: list[tuple],
     W = np.zeros((h.w_new, h.w_new))
     rows = []
     for block, part in zip(blocks, parts, strict=True):
-        chi, ws = _chi_indices(sys, block)
+        chi, ws = block_chi(h, block), np.asarray(block[2], int)
         rows.append((chi, ws))
         scale[chi] = part.matrices["scale"]
         lam = part.details["young_lambda"]
@@ -146,29 +134,8 @@ def _whole_check(sys: SampledSystem, kind: str, blocks: list[tuple],
         weight = (1.0 + 1.0 / lam) * pbar
         penalty[mine[b]] += weight * (1.0 + _TAU) * own ** 2
         penalty[others[b]] += weight * (1.0 + 1.0 / _TAU) * rest ** 2
-    young = (weighted, penalty)
-
-    def largest(mats: list[np.ndarray]) -> float:
-        return max(float(np.linalg.eigvalsh(0.5 * (M + M.T))[-1]) for M in mats)
-
-    if kind == "hinf":
-        mu0 = max(p.bound for p in parts) ** 2
-
-        def worst(mu: float) -> float:
-            return largest(_hinf_matrices(tm, Ps, mu, 0.0, young))
-        mu = smallest_proven_level(worst, mu0)
-        return (float("inf"), worst(mu0)) if mu is None else (float(np.sqrt(mu)), worst(mu))
-    lyap, _gram = _h2_matrices(tm, Ps, W, 0.0, young)
-    if largest(lyap) >= 0:
-        return float("inf"), largest(lyap)
-    m = W.shape[0]
-
-    def gram_worst(delta: float) -> float:
-        return largest(_h2_matrices(tm, Ps, W + delta * np.eye(m), 0.0, young)[1])
-    delta = smallest_proven_level(gram_worst, 0.0)
-    if delta is None:
-        return float("inf"), gram_worst(0.0)
-    return float(np.sqrt(np.trace(W) + m * delta)), max(largest(lyap), gram_worst(delta))
+    level = max(p.bound for p in parts) ** 2 if kind == "hinf" else W
+    return _proven(tm, kind, Ps, level, 0.0, (weighted, penalty))
 
 
 def law_envelope_certificates(sys: SampledSystem, kinds: Sequence[str] = INTERVAL_KINDS,
@@ -211,22 +178,22 @@ def law_envelope_certificates(sys: SampledSystem, kinds: Sequence[str] = INTERVA
                          "degree 1")
     say = progress or (lambda _msg: None)
     t0 = time.perf_counter()
-    for s in np.linspace(0.0, 1.0, _STABILITY_LOADS):
-        radius = float(np.abs(np.linalg.eigvals(sys.loop_matrices(float(s))[0])).max())
-        if not radius < 1.0:
-            why = (f"unstable: the discrete loop's spectral radius is {radius:.6g} at load "
-                   f"fraction {s:.3g}")
-            return {kind: Certificate(kind, "not_certified", None, "clarabel", why, 0.0, 0.0,
-                                      what_to_try="a stabilising law: no bound exists")
-                    for kind in kinds}
+    bad = _unstable_at(sys)         # the hybrid certificate's own check (21 loads)
+    if bad is not None:
+        radius = float(np.abs(np.linalg.eigvals(sys.loop_matrices(bad[0])[0])).max())
+        why = (f"unstable: the discrete loop's spectral radius is {radius:.6g} at load "
+               f"fraction {bad[0]:.3g}")
+        return {kind: Certificate(kind, "not_certified", None, "clarabel", why, 0.0, 0.0,
+                                  what_to_try="a stabilising law: no bound exists")
+                for kind in kinds}
     block_idx, dropped = _split_indices(sys)
     blocks = [_subsystem(sys, b) for b in block_idx] if len(block_idx) > 1 else [sys]
     edges = np.linspace(0.0, 1.0, int(intervals) + 1)
     pieces = list(itertools.pairwise(edges.tolist()))
     keys = [(kind, bi, j) for kind in kinds for bi in range(len(blocks))
             for j in range(len(pieces))]
-    need = max(interval_sdp_memory_bytes(_Hybrid(b, "hinf").nchi, _Hybrid(b, "hinf").w_new,
-                                         int(degree)) for b in blocks)
+    sizes = [(h.nchi, h.w_new) for h in (_Hybrid(b, "hinf") for b in blocks)]
+    need = max(interval_sdp_memory_bytes(n, m, int(degree)) for n, m in sizes)
     room = MEMORY_SHARE * available_memory_bytes()
     if need > room:
         raise ModelError(f"the interval certificate's largest SDP needs about {need / 2**30:.1f} "
@@ -241,7 +208,7 @@ def law_envelope_certificates(sys: SampledSystem, kinds: Sequence[str] = INTERVA
         else None
     jobs = [(kind, blocks[bi], *pieces[j], int(degree), beats) for kind, bi, j in keys]
     # the largest SDPs first, so that two workers end together
-    order = sorted(range(len(jobs)), key=lambda i: -_Hybrid(jobs[i][1], "hinf").nchi)
+    order = sorted(range(len(jobs)), key=lambda i: -sizes[keys[i][1]][0])
     say(f"interval certificate: {len(jobs)} SDPs ({len(kinds)} kind(s) x {len(blocks)} "
         f"block(s) x {len(pieces)} load interval(s), Taylor degree {degree}) on "
         f"{max(1, int(workers))} worker(s), minutes each")

@@ -628,28 +628,28 @@ def interval_certificate(sys: SampledSystem, lo: float, hi: float, kind: str = "
 
 
 def _proven(tm: LoopTaylorModel, kind: str, Pv: list[np.ndarray], level: Any,
-            pbar: float) -> tuple[float, float]:
-    """``(bound, largest eigenvalue there)`` the returned matrices prove (inf, and the
-    eigenvalue at the solver's level, if none): the smallest level at which every Bernstein
-    matrix, recomputed with ``pbar`` the Lyapunov matrices' largest eigenvalue, is negative
-    definite."""
+            pbar: float, young: tuple[list[Any], Any] | None = None) -> tuple[float, float]:
+    """``(bound, largest eigenvalue there)`` fixed matrices prove (inf, and the eigenvalue at
+    ``level``, if none): the smallest level from ``level`` up (H-infinity: ``mu``; H2: ``W +
+    delta I``) at which every Bernstein matrix, recomputed with ``pbar`` (or the split
+    ``young``, :func:`_split`), is negative definite."""
     def largest(mats: list[np.ndarray]) -> float:
         return max(float(np.linalg.eigvalsh(0.5 * (M + M.T))[-1]) for M in mats)
 
     if kind == "hinf":
         def worst(lv: float) -> float:
-            return largest(_hinf_matrices(tm, Pv, lv, pbar))
+            return largest(_hinf_matrices(tm, Pv, lv, pbar, young))
         start = max(float(level), 0.0)
         mu = smallest_proven_level(worst, start)
         return (float("inf"), worst(start)) if mu is None else (float(np.sqrt(mu)), worst(mu))
     m = level.shape[0]
     W = 0.5 * (level + level.T)
-    lyap, _gram = _h2_matrices(tm, Pv, W, pbar)
+    lyap, _gram = _h2_matrices(tm, Pv, W, pbar, young)
     if largest(lyap) >= 0:
         return float("inf"), largest(lyap)
 
     def gram(dl: float) -> float:
-        return largest(_h2_matrices(tm, Pv, W + dl * np.eye(m), pbar)[1])
+        return largest(_h2_matrices(tm, Pv, W + dl * np.eye(m), pbar, young)[1])
     delta = smallest_proven_level(gram, 0.0)
     if delta is None:
         return float("inf"), gram(0.0)

@@ -852,6 +852,16 @@ def _for_kind(sys: SampledSystem, kind: str) -> SampledSystem:
     return replace(sys, B_w=np.zeros((sys.n, 0)), C=np.zeros((0, sys.n)), L=None, B_tol=())
 
 
+def block_chi(h: _Hybrid, block: _Block) -> np.ndarray:
+    """Where a block's ``chi = (x, u_h, w_h, p, xi)`` sits in the whole loop's (``h``: the
+    whole loop's hybrid system; its rails only if ``h`` has any)."""
+    st, us, ws, _zs, cs, _ys = block
+    ws = ws if h.nw else np.zeros(0, int)
+    return np.concatenate([st, h.n + us, h.n + h.nu + ws]
+                          + [h.ip.start + i * h.nu + us for i in range(h.d)]
+                          + [h.ixi.start + cs]).astype(int)
+
+
 def _checked_whole(sys: SampledSystem, kind: str, blocks: list[_Block], parts: list[Certificate],
                    combined: Certificate, dropped: float) -> Certificate:
     """The blocks' certificates of a dynamic law split at :data:`LAW_COUPLING_DUST`, checked
@@ -859,18 +869,14 @@ def _checked_whole(sys: SampledSystem, kind: str, blocks: list[_Block], parts: l
     loop's conditions (the law's dropped cross terms included), the bound the check proves
     (H-infinity: from the largest block level up)."""
     h = _Hybrid(_for_kind(sys, kind), kind)
-    n, nu = h.n, h.nu
     n_knots = len(parts[0].matrices["knots"])
     n_comp = len(parts[0].matrices["knots"][0])
     knots = [[np.zeros((h.nchi, h.nchi)) for _ in range(n_comp)] for _ in range(n_knots)]
     Y = (np.zeros((h.nv, h.na)), np.zeros((h.nv, h.na))) if h.na else None
-    for (st, us, ws, _zs, cs, _ys), part, sub in zip(blocks, parts,
-                                                      [_subsystem(sys, b) for b in blocks],
-                                                      strict=True):
-        ws = ws if h.nw else np.zeros(0, int)
-        chi = np.concatenate([st, n + us, n + nu + ws]
-                             + [h.ip.start + i * nu + us for i in range(h.d)]
-                             + [h.ixi.start + cs])
+    for block, part, sub in zip(blocks, parts, [_subsystem(sys, b) for b in blocks],
+                                strict=True):
+        st, ws = block[0], block[2] if h.nw else np.zeros(0, int)
+        chi = block_chi(h, block)
         for j, knot in enumerate(part.matrices["knots"]):
             for c, P in enumerate(knot):
                 knots[j][c][np.ix_(chi, chi)] = P
