@@ -150,7 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "gravity)")
     cer.add_argument("--solver", default="ipm", choices=LMI_SOLVERS,
                      help="SDP solver: ipm (built-in, Clarabel where it cannot decide; default), "
-                          "clarabel or scs")
+                          "clarabel or scs (lqg_comfort / mpc_comfort's H-infinity and H2 "
+                          "interval SDPs: ipm or clarabel)")
     cer.add_argument("--lyapunov", default="affine", choices=("affine", "common"),
                      help="Lyapunov matrix affine in the load (default) or common")
     cer.add_argument("--ke-tolerance", type=float, default=0.0, metavar="FRACTION",

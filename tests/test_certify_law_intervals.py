@@ -175,6 +175,10 @@ def test_run_certify_refuses_what_the_interval_certificate_does_not_cover():
         run_certify(problem, "pd", load_intervals=4)
     with pytest.raises(ModelError, match="a degree from 1 to 20"):
         run_certify(problem, "lqg_comfort", "comfort", taylor_degree=0)
+    with pytest.raises(ModelError, match="interval SDPs are solved by ipm or clarabel"):
+        run_certify(problem, "lqg_comfort", "comfort", solver="scs")
+    with pytest.raises(ModelError, match="choose one of ipm, clarabel"):
+        law_envelope_certificates(_one_mass(), ("hinf",), solver="scs")
 
 
 def test_a_running_interval_sdp_reports_progress(monkeypatch):
@@ -184,19 +188,24 @@ def test_a_running_interval_sdp_reports_progress(monkeypatch):
     lines: list[str] = []
     law_envelope_certificates(_one_mass(), ("hinf",), intervals=1, degree=6,
                               progress=lines.append)
-    beats = [ln for ln in lines if "Clarabel running" in ln]
-    assert beats and "hinf SDP on 6 states, load interval [0, 1]" in beats[0]
+    beats = [ln for ln in lines if ln.startswith("interval certificate: hinf SDP on")]
+    assert beats and "hinf SDP on 6 states, load interval [0, 1]: " in beats[0]
+    assert beats[0].endswith(" s") and ("IPM step" in beats[-1] or "running" in beats[-1])
     assert lines[-1] == "interval certificate: 1 of 1 SDPs solved"
 
 
 def test_interval_sdps_that_do_not_fit_in_memory_are_refused_or_run_one_at_a_time(monkeypatch):
-    # the estimate is calibrated on the bundled car (x block at degree 3: 3.4 GB measured,
-    # y block at degree 8: 10 GB)
+    # the estimate is calibrated on the bundled car: the x block at degree 3 measured 1.5 GB
+    # (IPM) and 3.2 GB (Clarabel), the y block at degree 8 2.9 GB (IPM) and 9.3 GB (Clarabel);
+    # the estimate covers each, with a margin of at most 60 %
     from elevdesign.certify import law_envelope
 
-    assert law_envelope.interval_sdp_memory_bytes(49, 4, 3) == pytest.approx(3.4 * 2**30,
-                                                                           rel=0.05)
-    need = law_envelope.interval_sdp_memory_bytes(6, 1, 6)
+    for (n, q), measured in {(49, 3): {"ipm": 1.5e9, "clarabel": 3.2e9},
+                             (53, 8): {"ipm": 2.9e9, "clarabel": 9.3e9}}.items():
+        for solver, peak in measured.items():
+            est = law_envelope.interval_sdp_memory_bytes(n, 4, q, "hinf", solver)
+            assert peak <= est <= 1.6 * peak, (n, solver, est / peak)
+    need = law_envelope.interval_sdp_memory_bytes(6, 1, 6, "hinf", "ipm")
     monkeypatch.setattr(law_envelope, "available_memory_bytes", lambda: 0.5 * need)
     with pytest.raises(ModelError, match="lower --taylor-degree"):
         law_envelope_certificates(_one_mass(), ("hinf",), intervals=2, degree=6)
@@ -205,3 +214,64 @@ def test_interval_sdps_that_do_not_fit_in_memory_are_refused_or_run_one_at_a_tim
     cert = law_envelope_certificates(_one_mass(), ("hinf",), intervals=2, degree=6, workers=2,
                                      progress=lines.append)["hinf"]
     assert cert.certified and any("one SDP at a time" in ln for ln in lines)
+
+
+@pytest.mark.parametrize("kind", ["hinf", "h2"])
+@pytest.mark.parametrize("affine", [True, False])
+def test_interval_cone_program_is_the_bernstein_conditions(kind, affine):
+    # the directly built SDP against the a-posteriori check's own matrices
+    # (law_intervals._hinf_matrices / _h2_matrices, built another way): at a random point
+    # every cone block's slack is svec(-margin I - condition), to round-off
+    from elevdesign.certify import law_intervals as li
+    from elevdesign.certify.interval_sdp import interval_cone_program, svec
+
+    tm = loop_taylor_model(_one_mass(delay=1), 0.1, 0.6, 4)
+    margin, young = 1e-7, li._young(tm)
+    sdp = interval_cone_program(tm, kind, margin, li.DECAY_MARGIN, young, affine)
+    prog = sdp.program
+    x = np.random.default_rng(7).normal(size=prog.c.size)
+    Ps, level, pbar = sdp.unpack(x)
+    s = prog.h - prog.G @ x
+    n = sdp.n
+    expected = [np.array([level])] if kind == "hinf" else []
+    expected.append(np.array([pbar]))
+    for P in Ps:
+        expected += [svec(P - margin * np.eye(n)), svec(pbar * np.eye(n) - P)]
+    K = 2 * tm.degree + 1
+    Pk = [(1 - k / K) * Ps[0] + (k / K) * Ps[1] for k in range(K + 1)]
+    if kind == "hinf":
+        for M, P in zip(li._hinf_matrices(tm, Ps, level, pbar), Pk, strict=True):
+            M = M.copy()
+            M[:n, :n] += li.DECAY_MARGIN * P
+            expected.append(svec(-M - margin * np.eye(M.shape[0])))
+    else:
+        lyap, gram = li._h2_matrices(tm, Ps, level, pbar)
+        for M, P in zip(lyap, Pk, strict=True):
+            expected.append(svec(-(M + li.DECAY_MARGIN * P) - margin * np.eye(n)))
+        expected += [svec(-M - margin * np.eye(M.shape[0])) for M in gram]
+    want = np.concatenate(expected)
+    assert s.shape == want.shape
+    assert np.abs(s - want).max() <= 1e-11 * max(1.0, np.abs(want).max())
+    # the objective: mu, or trace W
+    obj = level if kind == "hinf" else np.trace(level)
+    assert prog.c @ x == pytest.approx(obj, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["hinf", "h2"])
+def test_the_ipm_and_clarabel_prove_the_same_interval_bound(kind):
+    # two solvers on the same cone program; the a-posteriori check decides both
+    # (one-mass, [0, 0.5], degree 6: measured within 2e-6 of each other)
+    sys = _one_mass(delay=1)
+    tm = loop_taylor_model(sys, 0.0, 0.5, 6)
+    ipm = interval_certificate(sys, 0.0, 0.5, kind, 6, model=tm, solver="ipm", fallback=False)
+    cla = interval_certificate(sys, 0.0, 0.5, kind, 6, model=tm, solver="clarabel")
+    assert ipm.certified and cla.certified
+    assert ipm.details["solver"] == "ipm" and cla.details["solver"] == "clarabel"
+    assert ipm.bound == pytest.approx(cla.bound, rel=1e-4)
+    if kind == "hinf":
+        truth = _truth(sys, 0.0, 0.5)
+    else:
+        from elevdesign.certify.dynamic_loop import discrete_h2_norm
+
+        truth = max(discrete_h2_norm(*sys.loop_matrices(float(s))) for s in np.linspace(0, .5, 21))
+    assert truth * (1 - 1e-9) <= min(ipm.bound, cla.bound)

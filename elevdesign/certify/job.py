@@ -26,6 +26,7 @@ from ..problem.choices import CERTIFIED_CONTROLLERS, CERTIFIED_OUTPUTS
 from ..problem.specs import Problem
 from ..sim.excitation import pulse_energy_mm2_s
 from .dynamic_loop import DYNAMIC_CONTROLLERS, dynamic_law, dynamic_sampled_system, dynamic_true_norms
+from .interval_sdp import INTERVAL_SOLVERS
 from .law_envelope import (
     DEFAULT_LOAD_INTERVALS,
     DEFAULT_TAYLOR_DEGREE,
@@ -369,6 +370,10 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
                          "not built (its interval certificate takes the nominal car); certify "
                          "stability alone with tolerances (--certificates stability), or drop "
                          "the tolerances")
+    if dynamic and set(wanted) & set(INTERVAL_KINDS) and solver not in INTERVAL_SOLVERS:
+        raise ModelError(f"solver {solver!r} with a dynamic law's H-infinity or H2 certificate: "
+                         f"its interval SDPs are solved by {' or '.join(INTERVAL_SOLVERS)} "
+                         "(--solver ipm, the default, or --solver clarabel)")
     if not dynamic and (load_intervals != DEFAULT_LOAD_INTERVALS
                         or taylor_degree != DEFAULT_TAYLOR_DEGREE):
         raise ModelError("load intervals and the Taylor degree are for the dynamic laws' "
@@ -432,7 +437,8 @@ def run_certify(problem: Problem, controller: str = "pd", output: str = "displac
         performance = tuple(k for k in wanted if k in INTERVAL_KINDS)
         if performance:
             certs.update(law_envelope_certificates(sd, performance, load_intervals,
-                                                   taylor_degree, workers, progress))
+                                                   taylor_degree, workers, progress,
+                                                   solver=solver))
         certs = {k: certs[k] if k in certs else not_requested(k, solver) for k in LINEAR_KINDS}
 
         def truth(kf: float, cf: float) -> tuple[np.ndarray, np.ndarray]:

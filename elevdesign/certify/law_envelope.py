@@ -15,6 +15,7 @@ coupling in it), and the bound is the smallest level that check proves.
 from __future__ import annotations
 
 import itertools
+import os
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -25,6 +26,7 @@ import numpy as np
 from ..errors import ModelError
 from ..problem.choices import DEFAULT_LOAD_INTERVALS, DEFAULT_TAYLOR_DEGREE
 from ..resources import available_memory_bytes
+from .interval_sdp import INTERVAL_SOLVERS, interval_sdp_shape
 from .law_intervals import IntervalCertificate, _proven, interval_certificate, loop_taylor_model
 from .lmi import Certificate
 from .sampled import (
@@ -38,26 +40,30 @@ from .sampled import (
 )
 
 __all__ = ["law_envelope_certificates", "interval_sdp_memory_bytes", "DEFAULT_LOAD_INTERVALS",
-           "DEFAULT_TAYLOR_DEGREE", "INTERVAL_KINDS", "MEMORY_PER_NONZERO_B"]
+           "DEFAULT_TAYLOR_DEGREE", "INTERVAL_KINDS", "MEMORY_PER_ENTRY_B"]
 
 #: the kinds certified interval by interval
 INTERVAL_KINDS = ("hinf", "h2")
-#: bytes of memory per nonzero of an interval SDP's constraint matrix (CVXPY's compilation
-#: and Clarabel's factorisation), measured on the bundled car: 15.2 (x block, 8 LMIs, 3.4
-#: GB) and 14.6 (y block, 18 LMIs, 10 GB) -- with a margin
-MEMORY_PER_NONZERO_B = 16 * 8
+#: bytes of peak memory per entry of an interval SDP's dense constraint matrix
+#: (:func:`.interval_sdp.interval_sdp_shape`), by solver, measured on the bundled car's x
+#: block (16 350 x 2 452, Taylor degree 3) and y block (35 480 x 2 864, degree 8): the IPM
+#: 37 / 28 B (the matrix, its equilibrated copy and the products: 1.5 / 2.8 GB), Clarabel's
+#: factorisation 80 / 91 B (3.2 / 9.3 GB) -- with a margin
+MEMORY_PER_ENTRY_B = {"ipm": 40.0, "clarabel": 112.0}
 #: share of the available memory the interval SDPs may plan to use together
 MEMORY_SHARE = 0.85
 #: seconds between the progress lines of a running interval SDP
 HEARTBEAT_S = 60.0
-#: the whole-loop check's split of a block's remainder into its own columns and the rest
-_TAU = 1e-3
+#: the whole-loop check's splits of a block's remainder into its own columns and the rest
+#: (Young's ``tau``: ``(1 + tau)`` on the own part, ``(1 + 1/tau)`` on the rest), tried in turn
+_TAUS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 
 
-def interval_sdp_memory_bytes(states: int, rails: int, degree: int) -> float:
-    """Estimated peak memory of one interval SDP (:data:`MEMORY_PER_NONZERO_B` per nonzero
-    of its dense constraint matrix: ``2 q + 2`` Bernstein matrices of ``states + rails``
-    rows, each depending on all ``states (states + 1)`` entries of the two ``P``), bytes.
+def interval_sdp_memory_bytes(states: int, rails: int, degree: int, kind: str = "hinf",
+                              solver: str = "ipm") -> float:
+    """Estimated peak memory of one interval SDP: :data:`MEMORY_PER_ENTRY_B` per entry of
+    its dense constraint matrix (``2 q + 2`` Bernstein blocks of ``states + rails`` rows,
+    each reading all ``states (states + 1)`` entries of the two Lyapunov matrices), bytes.
 
     Parameters
     ----------
@@ -65,30 +71,42 @@ def interval_sdp_memory_bytes(states: int, rails: int, degree: int) -> float:
         The block's ``chi`` states and rail inputs.
     degree : int
         The Taylor polynomial's degree.
+    kind : str
+        ``"hinf"`` or ``"h2"``.
+    solver : str
+        One of :data:`.interval_sdp.INTERVAL_SOLVERS`.
     """
-    rows = states + rails
-    return float(MEMORY_PER_NONZERO_B * (2 * degree + 2) * states * (states + 1)
-                 * rows * (rows + 1) / 2)
+    rows, cols = interval_sdp_shape(states, rails, degree, kind)
+    return float(MEMORY_PER_ENTRY_B[solver] * rows * cols)
 
 
-def _job(args: tuple[str, SampledSystem, float, float, int, Any]) -> IntervalCertificate:
-    """One interval's SDP; with ``progress``, a line every :data:`HEARTBEAT_S` while
-    Clarabel runs (it reports nothing itself through CVXPY)."""
-    kind, block, lo, hi, degree, progress = args
+def _job(args: tuple[str, SampledSystem, float, float, int, str, bool, int, Any]
+         ) -> IntervalCertificate:
+    """One interval's SDP; with ``progress``, a line every :data:`HEARTBEAT_S` while it
+    runs (the IPM's step, or Clarabel's time: it reports nothing through its interface)."""
+    kind, block, lo, hi, degree, solver, fallback, threads, progress = args
     if progress is None:
-        return interval_certificate(block, lo, hi, kind, degree)
+        return interval_certificate(block, lo, hi, kind, degree, solver=solver,
+                                    fallback=fallback, threads=threads)
     label = (f"interval certificate: {kind} SDP on {_Hybrid(block, 'hinf').nchi} states, load "
              f"interval [{lo:.3g}, {hi:.3g}]")
     stop = threading.Event()
     t0 = time.perf_counter()
+    state = {"step": 0}
+
+    def on_step(step: int, *_residuals: float) -> None:
+        state["step"] = step
 
     def beat() -> None:
         while not stop.wait(HEARTBEAT_S):
-            progress(f"{label}: Clarabel running, {time.perf_counter() - t0:.0f} s")
+            where = f"IPM step {state['step']}" if solver == "ipm" and state["step"] else \
+                "running"
+            progress(f"{label}: {where}, {time.perf_counter() - t0:.0f} s")
     thread = threading.Thread(target=beat, daemon=True)
     thread.start()
     try:
-        return interval_certificate(block, lo, hi, kind, degree)
+        return interval_certificate(block, lo, hi, kind, degree, solver=solver,
+                                    fallback=fallback, threads=threads, on_step=on_step)
     finally:
         stop.set()
 
@@ -125,24 +143,33 @@ def _whole_check(sys: SampledSystem, kind: str, blocks: list[tuple],
     if min(float(np.linalg.eigvalsh(P)[0]) for P in Ps) <= 0:
         return float("inf"), float("inf")
     # R' P R = sum_b R_b' P_b R_b (R_b: block b's rows), and R_b = own columns + the others
-    # (the coupling's only): (1 + tau) on the own part, (1 + 1/tau) on the rest
-    penalty = np.zeros(ncol)
+    # (the coupling's only): (1 + tau) on the own part, (1 + 1/tau) on the rest -- any tau > 0
+    # holds, so the check takes the best of a few
+    weights, owns, rests = [], [], []
     for b, ((chi, _ws), part) in enumerate(zip(rows, parts, strict=True)):
         lam = part.details["young_lambda"]
         pbar = max(float(np.linalg.eigvalsh(P[np.ix_(chi, chi)])[-1]) for P in Ps)
-        own, rest = tm.group_remainders[2 * b], tm.group_remainders[2 * b + 1]
-        weight = (1.0 + 1.0 / lam) * pbar
-        penalty[mine[b]] += weight * (1.0 + _TAU) * own ** 2
-        penalty[others[b]] += weight * (1.0 + 1.0 / _TAU) * rest ** 2
+        weights.append((1.0 + 1.0 / lam) * pbar)
+        owns.append(tm.group_remainders[2 * b])
+        rests.append(tm.group_remainders[2 * b + 1])
     level = max(p.bound for p in parts) ** 2 if kind == "hinf" else W
-    return _proven(tm, kind, Ps, level, 0.0, (weighted, penalty))
+    best = (float("inf"), float("inf"))
+    for tau in _TAUS:
+        penalty = np.zeros(ncol)
+        for b in range(len(rows)):
+            penalty[mine[b]] += weights[b] * (1.0 + tau) * owns[b] ** 2
+            penalty[others[b]] += weights[b] * (1.0 + 1.0 / tau) * rests[b] ** 2
+        found = _proven(tm, kind, Ps, level, 0.0, (weighted, penalty))
+        if found[0] < best[0] or (not np.isfinite(best[0]) and found[1] < best[1]):
+            best = found
+    return best
 
 
 def law_envelope_certificates(sys: SampledSystem, kinds: Sequence[str] = INTERVAL_KINDS,
                               intervals: int = DEFAULT_LOAD_INTERVALS,
                               degree: int = DEFAULT_TAYLOR_DEGREE, workers: int = 1,
-                              progress: Callable[[str], None] | None = None
-                              ) -> dict[str, Certificate]:
+                              progress: Callable[[str], None] | None = None,
+                              solver: str = "ipm") -> dict[str, Certificate]:
     """H-infinity and H2 certificates of a dynamic law's discrete loop over the whole load
     envelope, interval by interval (module docstring).
 
@@ -162,6 +189,9 @@ def law_envelope_certificates(sys: SampledSystem, kinds: Sequence[str] = INTERVA
     progress : callable, optional
         Called with a short message as each SDP finishes and every :data:`HEARTBEAT_S`
         while one runs (from worker processes only if ``progress`` can be pickled).
+    solver : str
+        ``"ipm"`` (the dense normal-equations IPM, Clarabel on the same data where its point
+        proves nothing and Clarabel's memory fits) or ``"clarabel"``.
 
     Returns
     -------
@@ -171,6 +201,9 @@ def law_envelope_certificates(sys: SampledSystem, kinds: Sequence[str] = INTERVA
     """
     if sys.law is None:
         raise ModelError("the interval certificates are for a dynamic law's loop")
+    if solver not in INTERVAL_SOLVERS:
+        raise ModelError(f"solver {solver!r} for the interval certificates: choose one of "
+                         f"{', '.join(INTERVAL_SOLVERS)}")
     bad = sorted(set(kinds) - set(INTERVAL_KINDS))
     if bad or int(intervals) < 1 or int(degree) < 1:
         raise ModelError(f"kinds {list(kinds)!r}, {intervals!r} intervals, degree {degree!r}: "
@@ -183,7 +216,7 @@ def law_envelope_certificates(sys: SampledSystem, kinds: Sequence[str] = INTERVA
         radius = float(np.abs(np.linalg.eigvals(sys.loop_matrices(bad[0])[0])).max())
         why = (f"unstable: the discrete loop's spectral radius is {radius:.6g} at load "
                f"fraction {bad[0]:.3g}")
-        return {kind: Certificate(kind, "not_certified", None, "clarabel", why, 0.0, 0.0,
+        return {kind: Certificate(kind, "not_certified", None, solver, why, 0.0, 0.0,
                                   what_to_try="a stabilising law: no bound exists")
                 for kind in kinds}
     block_idx, dropped = _split_indices(sys)
@@ -193,7 +226,10 @@ def law_envelope_certificates(sys: SampledSystem, kinds: Sequence[str] = INTERVA
     keys = [(kind, bi, j) for kind in kinds for bi in range(len(blocks))
             for j in range(len(pieces))]
     sizes = [(h.nchi, h.w_new) for h in (_Hybrid(b, "hinf") for b in blocks)]
-    need = max(interval_sdp_memory_bytes(n, m, int(degree)) for n, m in sizes)
+    def memory(name: str) -> float:
+        return max(interval_sdp_memory_bytes(n, m, int(degree), kind, name)
+                   for n, m in sizes for kind in kinds)
+    need = memory(solver)
     room = MEMORY_SHARE * available_memory_bytes()
     if need > room:
         raise ModelError(f"the interval certificate's largest SDP needs about {need / 2**30:.1f} "
@@ -204,14 +240,22 @@ def law_envelope_certificates(sys: SampledSystem, kinds: Sequence[str] = INTERVA
         say(f"interval certificate: one SDP at a time -- two would need about "
             f"{2 * need / 2**30:.1f} GiB, {room / 2**30:.1f} GiB are free")
         workers = 1
+    # the IPM's fallback, Clarabel, only where its memory fits beside the other worker's
+    fallback = solver == "ipm" and memory("clarabel") + (
+        need if int(workers) > 1 else 0.0) <= room
+    if solver == "ipm" and not fallback:
+        say("interval certificate: no Clarabel fallback for the IPM -- it would need about "
+            f"{memory('clarabel') / 2**30:.1f} GiB")
+    threads = max(1, (os.cpu_count() or 1) // max(1, int(workers)))
     beats = progress if progress is not None and (workers <= 1 or _picklable(progress)) \
         else None
-    jobs = [(kind, blocks[bi], *pieces[j], int(degree), beats) for kind, bi, j in keys]
+    jobs = [(kind, blocks[bi], *pieces[j], int(degree), solver, fallback, threads, beats)
+            for kind, bi, j in keys]
     # the largest SDPs first, so that two workers end together
     order = sorted(range(len(jobs)), key=lambda i: -sizes[keys[i][1]][0])
     say(f"interval certificate: {len(jobs)} SDPs ({len(kinds)} kind(s) x {len(blocks)} "
         f"block(s) x {len(pieces)} load interval(s), Taylor degree {degree}) on "
-        f"{max(1, int(workers))} worker(s), minutes each")
+        f"{max(1, int(workers))} worker(s), {solver}, minutes each")
     from ..process_pool import map_in_pool
 
     solved = map_in_pool(_job, [jobs[i] for i in order], workers,
@@ -260,7 +304,7 @@ def law_envelope_certificates(sys: SampledSystem, kinds: Sequence[str] = INTERVA
         if failed:
             j = failed[0]
             out[kind] = Certificate(
-                kind, "solver_failure", None, "clarabel",
+                kind, "solver_failure", None, solver,
                 f"load interval [{pieces[j][0]:.3g}, {pieces[j][1]:.3g}]: "
                 + "; ".join(rows[j]["statuses"]) + (
                     "; the blocks' matrices fail on the whole loop"
@@ -271,7 +315,10 @@ def law_envelope_certificates(sys: SampledSystem, kinds: Sequence[str] = INTERVA
         else:
             worst = max([e for row in rows for e in row["check_max_eigenvalues"]]
                         + [c["max_eigenvalue"] for c in checks])
-            out[kind] = Certificate(kind, "certified", float(max(bounds)), "clarabel",
+            used = " + ".join(dict.fromkeys(
+                results[i].details.get("solver", solver) for i, key in enumerate(keys)
+                if key[0] == kind))
+            out[kind] = Certificate(kind, "certified", float(max(bounds)), used,
                                     "every load interval certified", solve_time, 0.0,
                                     check_max_eigenvalue=float(worst), details=details)
     return out

@@ -1,4 +1,4 @@
-"""H-infinity certificates of a dynamic law's sampled loop, one load interval at a time.
+"""H-infinity and H2 certificates of a dynamic law's sampled loop, one load interval at a time.
 
 The hybrid certificate of :mod:`.sampled` keeps the flow continuous and affine in the load;
 for the comfort LQG's loop on the bundled car its performance SDPs do not solve
@@ -33,6 +33,8 @@ This module certifies that discrete loop over a load interval ``[lo, hi]`` rigor
    observability Gramian). (The same condition in Schur form, affine in ``Psi`` with the
    remainder by Petersen's lemma, is as tight on the one-mass case but its PSD cones of
    ``3 n`` rows took Clarabel 22 GB on the car's block of 49 states.)
+   The SDP is built as a cone program directly and solved by the dense normal-equations
+   IPM (Clarabel on the same data where it proves nothing): :mod:`.interval_sdp`.
 3. **A-posteriori check**: the Bernstein matrices are recomputed from the solver's ``P``
    (``pbar`` its largest eigenvalue) and the bound is the smallest ``mu`` their eigenvalues
    prove (:func:`.lmi.smallest_proven_level`).
@@ -43,18 +45,16 @@ The state is scaled to each state's peak gain from the rails at the interval's c
 
 from __future__ import annotations
 
-import time
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from math import comb
 from typing import Any
 
-import cvxpy as cp
 import numpy as np
 from scipy.linalg import expm
 
 from ..errors import ModelError
+from .interval_sdp import interval_cone_program, solve_interval_sdp
 from .lmi import smallest_proven_level
 from .sampled import SampledSystem, _Hybrid
 
@@ -523,33 +523,15 @@ def _diagonal(penalty: Any, cols: slice, size: int) -> Any:
     return penalty * np.eye(size)
 
 
-def _embed(P: Any, size: int) -> Any:
-    """``diag(P, 0)`` of ``size`` rows."""
-    n = P.shape[0]
-    if size == n:
-        return P
-    Ex = np.zeros((size, n))
-    Ex[:n] = np.eye(n)
-    return Ex @ P @ Ex.T
-
-
-def _bmat(blocks: list[list[Any]]) -> Any:
-    """``cp.bmat`` if any block is a CVXPY expression, else ``np.block``."""
-    if any(isinstance(b, cp.Expression) for row in blocks for b in row):
-        return cp.bmat(blocks)
-    return np.block(blocks)
-
-
-def _min_eig(M: np.ndarray) -> float:
-    return float(np.linalg.eigvalsh(0.5 * (M + M.T))[0])
-
-
 def interval_certificate(sys: SampledSystem, lo: float, hi: float, kind: str = "hinf",
                          degree: int = 3, margin: float = 1e-7,
                          model: LoopTaylorModel | None = None,
-                         affine_in_load: bool = True) -> IntervalCertificate:
+                         affine_in_load: bool = True, solver: str = "ipm",
+                         fallback: bool = True, threads: int = 1,
+                         on_step: Any = None) -> IntervalCertificate:
     """Certify the H-infinity norm or the H2 norm of a dynamic law's discrete loop at every
-    load of ``[lo, hi]`` (module docstring), Clarabel.
+    load of ``[lo, hi]`` (module docstring): the SDP of :mod:`.interval_sdp`, then the
+    a-posteriori check of the solver's matrices.
 
     Parameters
     ----------
@@ -568,6 +550,16 @@ def interval_certificate(sys: SampledSystem, lo: float, hi: float, kind: str = "
     affine_in_load : bool
         The Lyapunov matrix affine in the load over the interval (default; False: one
         matrix for the whole interval, half the unknowns, looser where the modes move).
+    solver : str
+        One of :data:`.interval_sdp.INTERVAL_SOLVERS`: ``"ipm"`` (the dense
+        normal-equations IPM, 2-4x faster than Clarabel on the car's blocks with a third of
+        its memory) or ``"clarabel"``.
+    fallback : bool
+        With the IPM: Clarabel on the same data when the IPM's point proves nothing.
+    threads : int
+        Threads of Clarabel's factorisation.
+    on_step : callable, optional
+        The IPM's per-step report (step, primal and dual residuals, relative gap).
 
     Returns
     -------
@@ -576,55 +568,38 @@ def interval_certificate(sys: SampledSystem, lo: float, hi: float, kind: str = "
     if kind not in ("hinf", "h2"):
         raise ModelError(f"kind {kind!r}: the interval certificate is 'hinf' or 'h2'")
     tm = model if model is not None else loop_taylor_model(sys, lo, hi, degree)
-    n = tm.coefficients[0].shape[0]
-    m = tm.coefficients[0].shape[1] - n
-    Ps = [cp.Variable((n, n), symmetric=True) for _ in range(2 if affine_in_load else 1)]
-    pbar = cp.Variable(nonneg=True)
-    cons = [c for P in Ps for c in (P >> margin * np.eye(n), P << pbar * np.eye(n))]
-    Ps = Ps * (3 - len(Ps)) if len(Ps) == 1 else Ps
-    if kind == "hinf":
-        level = cp.Variable(nonneg=True)
-        groups = [_hinf_matrices(tm, Ps, level, pbar)]
-        objective = level
-    else:
-        level = cp.Variable((m, m), symmetric=True)
-        groups = list(_h2_matrices(tm, Ps, level, pbar))
-        objective = cp.trace(level)
-    # the decay margin: every Lyapunov decrease by DECAY_MARGIN of P at least, so that the
-    # blocks' matrices keep a slack relative to P on the whole loop (the law's round-off
-    # coupling between the blocks is relative to the entries too)
-    decay = _elevated(Ps, 2 * tm.degree + 1)
-    for g, group in enumerate(groups):
-        for Mk, Pk in zip(group, decay if g == 0 else [None] * len(group), strict=True):
-            slack = margin * np.eye(Mk.shape[0])
-            if Pk is not None:
-                slack = slack + DECAY_MARGIN * _embed(Pk, Mk.shape[0])
-            cons.append(0.5 * (Mk + Mk.T) << -slack)
-    prob = cp.Problem(cp.Minimize(objective), cons)
-    t0 = time.perf_counter()
-    try:
-        with warnings.catch_warnings():         # "inaccurate": the a-posteriori check decides
-            warnings.simplefilter("ignore", UserWarning)
-            prob.solve(solver=cp.CLARABEL)
-        status = str(prob.status)
-    except cp.SolverError as err:
-        status = f"solver_error: {err}"
-    elapsed = time.perf_counter() - t0
+    sdp = interval_cone_program(tm, kind, margin, DECAY_MARGIN, _young(tm), affine_in_load)
     details: dict[str, Any] = {"cauchy_radius": tm.radius, "analytic_bound": tm.analytic_bound,
                                "margin": margin, "young_lambda": _young(tm)}
+    tried = [solver] + (["clarabel"] if solver == "ipm" and fallback else [])
+    statuses, elapsed = [], 0.0
+    for name in tried:
+        status, x, seconds = solve_interval_sdp(sdp, name, threads=threads, on_step=on_step)
+        statuses.append(f"{name}: {status}")
+        elapsed += seconds
+        bound, matrices = _checked(tm, kind, sdp, x, details)
+        details["solver"] = name
+        if np.isfinite(bound):
+            break
+    return IntervalCertificate(float(lo), float(hi), bool(np.isfinite(bound)), bound,
+                               "; ".join(statuses), tm.remainder, tm.degree, elapsed, details,
+                               matrices)
+
+
+def _checked(tm: LoopTaylorModel, kind: str, sdp: Any, x: np.ndarray | None,
+             details: dict[str, Any]) -> tuple[float, dict[str, Any]]:
+    """``(bound, matrices)`` the solver's point proves (inf and no matrices if none);
+    ``details`` gets the Lyapunov matrices' eigenvalue range and the check's eigenvalue."""
+    if x is None or not np.all(np.isfinite(x)):
+        return float("inf"), {}
+    Pv, level, _pbar = sdp.unpack(x)
+    eigs = np.concatenate([np.linalg.eigvalsh(P) for P in Pv])
+    details["p_eigenvalues"] = [float(eigs.min()), float(eigs.max())]
     bound = float("inf")
-    if all(v is not None for v in [P.value for P in Ps] + [level.value]):
-        Pv = [0.5 * (P.value + P.value.T) for P in Ps]
-        eigs = np.concatenate([np.linalg.eigvalsh(P) for P in Pv])
-        details["p_eigenvalues"] = [float(eigs.min()), float(eigs.max())]
-        if eigs.min() > 0:
-            bound, details["check_max_eigenvalue"] = _proven(tm, kind, Pv, level.value,
-                                                             float(eigs.max()))
-        matrices = {"P": Pv, "level": level.value, "scale": tm.scale}
-    else:
-        matrices = {}
-    return IntervalCertificate(float(lo), float(hi), bool(np.isfinite(bound)), bound, status,
-                               tm.remainder, tm.degree, elapsed, details, matrices)
+    if eigs.min() > 0:
+        bound, details["check_max_eigenvalue"] = _proven(tm, kind, Pv, level,
+                                                         float(eigs.max()))
+    return bound, {"P": Pv, "level": level, "scale": tm.scale}
 
 
 def _proven(tm: LoopTaylorModel, kind: str, Pv: list[np.ndarray], level: Any,

@@ -66,8 +66,10 @@ class ConeProgram:
     ----------
     c : numpy.ndarray
         Objective, (n,).
-    G : scipy.sparse.csr_matrix
-        Constraint matrix, (m, n): the nonnegative rows first, then each PSD block's svec.
+    G : scipy.sparse.csr_matrix or numpy.ndarray
+        Constraint matrix, (m, n): the nonnegative rows first, then each PSD block's svec
+        (dense where every entry of the blocks reads every unknown: the interval
+        certificates of :mod:`.interval_sdp`; the products are then BLAS's).
     h : numpy.ndarray
         Right-hand side, (m,).
     n_nonneg : int
@@ -77,7 +79,7 @@ class ConeProgram:
     """
 
     c: np.ndarray
-    G: sp.csr_matrix
+    G: sp.csr_matrix | np.ndarray
     h: np.ndarray
     n_nonneg: int
     psd_dims: tuple[int, ...]
@@ -132,8 +134,12 @@ class _PSDBlock:
         self.iu, self.ju = (np.asarray(a) for a in zip(*[(i, j) for j in range(n)
                                                           for i in range(j + 1)], strict=True))
         self.scale = np.where(self.iu == self.ju, 1.0, _SQRT2)
-        self.G = G[rows].tocsc()
-        self.GT = self.G.T.tocsr()
+        if isinstance(G, np.ndarray):
+            self.G = G[rows]
+            self.GT = self.G.T
+        else:
+            self.G = G[rows].tocsc()
+            self.GT = self.G.T.tocsr()
 
     def mat(self, v: np.ndarray) -> np.ndarray:
         X = np.zeros((self.n, self.n))
@@ -240,11 +246,13 @@ def solve_cone_program(prog: ConeProgram, tol: float = 1e-8, max_iterations: int
     IPMResult
     """
     t0 = time.perf_counter()
-    c, G, h, nl = prog.c.astype(float), prog.G.tocsr(), prog.h.astype(float), prog.n_nonneg
+    dense = isinstance(prog.G, np.ndarray)
+    c, h, nl = prog.c.astype(float), prog.h.astype(float), prog.n_nonneg
+    G = np.asarray(prog.G, float) if dense else prog.G.tocsr()
     n = c.size
     blocks = _cone_blocks(prog)
-    Gl = G[:nl].tocsr()
-    GT = G.T.tocsr()
+    Gl = G[:nl] if dense else G[:nl].tocsr()
+    GT = G.T if dense else G.T.tocsr()
     degree = nl + sum(prog.psd_dims)
     nh, nc = max(1.0, float(np.linalg.norm(h))), max(1.0, float(np.linalg.norm(c)))
     history: list[tuple[float, float, float, float, float]] = []
@@ -254,7 +262,7 @@ def solve_cone_program(prog: ConeProgram, tol: float = 1e-8, max_iterations: int
                          time.perf_counter() - t0, history)
 
     # least-norm start (CVXOPT's): x = argmin |G x - h|, z = argmin |z| with G' z + c = 0
-    GtG = (GT @ G).toarray()
+    GtG = GT @ G if dense else (GT @ G).toarray()
     try:
         f0 = cho_factor(GtG + 1e-12 * np.trace(GtG) / n * np.eye(n))
     except LinAlgError:
@@ -357,7 +365,12 @@ class _Scaling:
         self.dl = np.sqrt(sl / zl)                     # W = diag(dl) on the orthant
         self.scalings = [b.scaling(s[b.rows], z[b.rows]) for b in blocks]
         n = G.shape[1]
-        M = (Gl.T @ sp.diags(zl / sl) @ Gl).toarray() if nl else np.zeros((n, n))
+        if not nl:
+            M = np.zeros((n, n))
+        elif isinstance(Gl, np.ndarray):
+            M = (Gl.T * (zl / sl)) @ Gl
+        else:
+            M = (Gl.T @ sp.diags(zl / sl) @ Gl).toarray()
         for b, w in zip(blocks, self.scalings, strict=True):
             GH = np.asarray(b.GT @ w.H)                # (n, d): G_b' H_b
             M += np.asarray(b.GT @ GH.T)               # G_b' H_b G_b (H_b symmetric)
