@@ -13,10 +13,13 @@ multithreaded ``faer`` factorisation). Measured on 2 cores: the x block on [0.45
 degree 3, IPM 112 s / 1.5 GB (bound 0.10951), Clarabel 205 s / 3.2 GB (0.10939; through
 CVXPY 381 s / 3.4 GB), truth 0.10902; the y block on [0, 0.5] at degree 8, IPM 9 min / 3.1 GB
 (bound 0.40508, 36 steps), Clarabel about 25 min / 9.3 GB (one minute per step; through
-CVXPY 0.40291), truth 0.39765. The IPM's dual residual stalls near 1e-3 on these SDPs: its
-best primal-feasible point with the objectives within 10 % is returned (``almost_estimate =
-0.1``) -- which is why its bound is 0.1-0.5 % looser than Clarabel's -- and the
-a-posteriori check decides.
+CVXPY 0.40291), truth 0.39765; on [0.5, 1] IPM 7 min (0.40959; Clarabel 0.40161; truth
+0.39926). The IPM's dual residual stalls near 1e-4..1e-3 on these SDPs: its best
+primal-feasible point with the objectives within 10 % is returned (``almost_estimate =
+0.1``), else, when it cannot go on, the primal-feasible point of least objective whatever
+its gap (``feasible_gap = inf``: on the y block's [0.5, 1] the iteration broke down one
+step after reaching primal feasibility) -- which is why its bound is 0.5-2 % looser than
+Clarabel's -- and the a-posteriori check decides.
 
 The problem (``n`` states, ``m`` rails, ``P`` affine in the load over the interval, its values
 ``P_0``, ``P_1`` at the ends, ``K = 2 q + 1``)::
@@ -314,7 +317,8 @@ def solve_interval_sdp(sdp: IntervalSDP, solver: str = "clarabel", threads: int 
     t0 = time.perf_counter()
     if solver == "ipm":
         scaled, col = _equilibrated(prog)
-        res = solve_cone_program(scaled, on_step=on_step, almost_estimate=0.1)
+        res = solve_cone_program(scaled, on_step=on_step, almost_estimate=0.1,
+                                 feasible_gap=np.inf)
         x = res.x * col if res.status in ("Solved", "AlmostSolved", "FeasiblePoint") else None
         return res.status, x, time.perf_counter() - t0
     import clarabel
