@@ -259,10 +259,13 @@ def render_certificate(r: CertifyReport) -> str:
         lines += ["", "Interval certificates: V = X' P(s) X on the discrete loop's state at the "
                   "samples (scaled to each state's peak gain from the rails), P affine in the "
                   "load on each interval; strict LMIs with margin 1e-7 and a decay of 1e-6 of "
-                  "V per sample; Clarabel's status is reported but the bound is the smallest "
-                  "level at which the eigenvalues of the recomputed Bernstein matrices prove "
-                  "it (the 'a-posteriori largest eigenvalue' is the worst over the intervals "
-                  "and the whole-loop checks).", ""]
+                  "V per sample; each interval SDP built as a cone program directly "
+                  "(elevdesign.certify.interval_sdp) and solved by the built-in IPM with dense "
+                  "blocks (Clarabel on the same data where its point proves nothing) or by "
+                  "Clarabel (--solver clarabel); the solver's status is reported but the bound "
+                  "is the smallest level at which the eigenvalues of the recomputed Bernstein "
+                  "matrices prove it (the 'a-posteriori largest eigenvalue' is the worst over "
+                  "the intervals and the whole-loop checks).", ""]
     if r.synthesis:
         s = r.synthesis
         lines += ["## Robust gain synthesis", "",
