@@ -47,33 +47,13 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ModelError
-from .normal_ipm import ConeProgram, solve_cone_program
+from .normal_ipm import ConeProgram, solve_cone_program, svec, svec_order, svec_scale
 
 __all__ = ["IntervalSDP", "interval_cone_program", "solve_interval_sdp", "INTERVAL_SOLVERS",
-           "interval_sdp_shape"]
+           "interval_sdp_shape", "svec"]
 
 #: solvers of the interval SDP: the dense normal-equations IPM, or Clarabel on the same data
 INTERVAL_SOLVERS = ("ipm", "clarabel")
-_SQRT2 = np.sqrt(2.0)
-
-
-def _upper(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Row and column of the upper triangle, column by column (the cone's svec order)."""
-    iu, ju = zip(*[(i, j) for j in range(n) for i in range(j + 1)], strict=True)
-    return np.asarray(iu), np.asarray(ju)
-
-
-def svec(X: np.ndarray) -> np.ndarray:
-    """The upper triangle column by column, off-diagonal entries times sqrt(2).
-
-    Parameters
-    ----------
-    X : numpy.ndarray
-        A symmetric matrix (its symmetric part is taken).
-    """
-    iu, ju = _upper(X.shape[0])
-    S = 0.5 * (X + X.T)
-    return S[iu, ju] * np.where(iu == ju, 1.0, _SQRT2)
 
 
 def interval_sdp_shape(states: int, rails: int, degree: int, kind: str = "hinf"
@@ -125,7 +105,7 @@ class IntervalSDP:
         the matrix ``W``)."""
         n, m = self.n, self.m
         nP = n * (n + 1) // 2
-        iu, ju = _upper(n)
+        iu, ju = svec_order(n)
 
         def mat(v: np.ndarray, k: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
             X = np.zeros((k, k))
@@ -139,7 +119,7 @@ class IntervalSDP:
             level: Any = float(x[off])
             off += 1
         else:
-            im, jm = _upper(m)
+            im, jm = svec_order(m)
             nW = m * (m + 1) // 2
             level = mat(x[off:off + nW], m, im, jm)
             off += nW
@@ -155,8 +135,7 @@ def _quadratic_columns(beta: list[np.ndarray], k: int, j: int, cols: slice,
     K = 2 * q + 1
     n = beta[0].shape[0]
     N = beta[0][:, cols].shape[1]
-    ir, jr = _upper(N)
-    scale = np.where(ir == jr, 1.0, _SQRT2)
+    ir, jr = svec_order(N)
     T = np.zeros((ir.size, n, n))
     for i1 in range(max(0, k - j - q), min(q, k - j) + 1):
         i2 = k - j - i1
@@ -165,20 +144,18 @@ def _quadratic_columns(beta: list[np.ndarray], k: int, j: int, cols: slice,
         # (beta1' e_a e_b' beta2)[r, c] = b1[a, r] b2[b, c], symmetrised over (r, c)
         T += (0.5 * w) * (np.einsum("ap,bp->pab", b1[:, ir], b2[:, jr])
                           + np.einsum("ap,bp->pab", b1[:, jr], b2[:, ir]))
-    iu, ju = _upper(n)
+    iu, ju = svec_order(n)
     out = T[:, iu, ju] + np.where(iu != ju, 1.0, 0.0)[None, :] * T[:, ju, iu]
-    return out * scale[:, None]
+    return out * svec_scale(N)[:, None]
 
 
 def _placed_columns(N: int, n: int) -> np.ndarray:
     """svec of ``diag(E_ab, 0)`` (``N`` rows, ``E_ab`` the symmetric unit matrix of ``n``
-    rows) for every upper entry ``(a, b)``: a sparse pattern, returned dense."""
-    ir, jr = _upper(N)
-    pos = {(int(a), int(b)): p for p, (a, b) in enumerate(zip(ir, jr, strict=True))}
-    iu, ju = _upper(n)
-    out = np.zeros((ir.size, iu.size))
-    for q, (a, b) in enumerate(zip(iu, ju, strict=True)):
-        out[pos[(int(a), int(b))], q] = 1.0 if a == b else _SQRT2
+    rows) for every upper entry ``(a, b)``: column by column, the upper triangle of the
+    leading ``n`` columns comes first in the svec order of either size."""
+    nP = n * (n + 1) // 2
+    out = np.zeros((N * (N + 1) // 2, nP))
+    out[:nP] = np.diag(svec_scale(n))
     return out
 
 
@@ -226,8 +203,7 @@ def interval_cone_program(tm: Any, kind: str, margin: float, decay_margin: float
     Gs.append(nonneg)
     hs.append(np.zeros(nonneg.shape[0]))
     eye_n = svec(np.eye(n))
-    iu, ju = _upper(n)
-    scale_n = np.where(iu == ju, 1.0, _SQRT2)
+    scale_n = svec_scale(n)
     dims = []
     for j in (0, 1):                          # margin I <= P_j <= pbar I
         block = np.zeros((nP, n_var))
@@ -260,8 +236,7 @@ def interval_cone_program(tm: Any, kind: str, margin: float, decay_margin: float
                 Ew[n:, n:] = np.eye(m)
                 block[:, i_lvl] = -svec(Ew)
             if name == "gram":                # - W
-                im, jm = _upper(m)
-                block[:, i_lvl:i_lvl + nW] = -np.eye(nW) * np.where(im == jm, 1.0, _SQRT2)
+                block[:, i_lvl:i_lvl + nW] = -np.diag(svec_scale(m))
             block[:, i_pbar] = pen * eye_N
             # block x + const <= -margin I  <=>  s = -(const + margin I) - block x >= 0
             Gs.append(block)
@@ -278,13 +253,13 @@ def interval_cone_program(tm: Any, kind: str, margin: float, decay_margin: float
     if kind == "hinf":
         c[i_lvl] = 1.0
     else:
-        im, jm = _upper(m)
-        c[i_lvl:i_lvl + nW] = np.where(im == jm, 1.0, 0.0)
+        im, jm = svec_order(m)
+        c[i_lvl:i_lvl + nW] = im == jm                  # trace W: its diagonal entries
     prog = ConeProgram(c, G, np.concatenate(hs), nonneg.shape[0], tuple(dims))
     return IntervalSDP(prog, kind, n, m, affine_in_load)
 
 
-def solve_interval_sdp(sdp: IntervalSDP, solver: str = "clarabel", threads: int = 1,
+def solve_interval_sdp(sdp: IntervalSDP, solver: str = "ipm", threads: int = 1,
                        on_step: Callable[[int, float, float, float], None] | None = None
                        ) -> tuple[str, np.ndarray | None, float]:
     """Solve the interval SDP: ``(status, x or None, seconds)``.

@@ -48,7 +48,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import LinAlgError, cho_factor, cho_solve, solve_triangular
 
-__all__ = ["ConeProgram", "IPMResult", "solve_cone_program", "solve_cvxpy_problem", "IPM_STATUSES"]
+__all__ = ["ConeProgram", "IPMResult", "solve_cone_program", "solve_cvxpy_problem", "IPM_STATUSES",
+           "svec", "svec_order", "svec_scale"]
 
 #: outcomes, named as Clarabel names them (so cvxpy's Clarabel interface reads them), and
 #: ``FeasiblePoint`` (see :func:`solve_cone_program`)
@@ -125,15 +126,52 @@ class IPMResult:
     history: list[tuple[float, float, float, float, float]] = field(default_factory=list)
 
 
+def svec_order(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column of each svec entry of an ``n x n`` block: the upper triangle, column
+    by column (the PSD cones' order, CVXPY's and Clarabel's).
+
+    Parameters
+    ----------
+    n : int
+        The block's order.
+    """
+    iu, ju = zip(*[(i, j) for j in range(n) for i in range(j + 1)], strict=True)
+    return np.asarray(iu), np.asarray(ju)
+
+
+def svec_scale(n: int) -> np.ndarray:
+    """Each svec entry's factor: 1 on the diagonal, sqrt(2) off it.
+
+    Parameters
+    ----------
+    n : int
+        The block's order.
+    """
+    iu, ju = svec_order(n)
+    return np.where(iu == ju, 1.0, _SQRT2)
+
+
+def svec(X: np.ndarray) -> np.ndarray:
+    """The svec of a block (of its symmetric part): the upper triangle column by column,
+    off-diagonal entries times sqrt(2).
+
+    Parameters
+    ----------
+    X : numpy.ndarray
+        A square matrix.
+    """
+    iu, ju = svec_order(X.shape[0])
+    return 0.5 * (X + X.T)[iu, ju] * svec_scale(X.shape[0])
+
+
 class _PSDBlock:
     """One PSD block: its rows of ``G``, svec <-> matrix maps, and the scaling at an iterate
     (:meth:`scaling`, returned, not stored)."""
 
     def __init__(self, n: int, rows: slice, G: sp.csr_matrix) -> None:
         self.n, self.rows = n, rows
-        self.iu, self.ju = (np.asarray(a) for a in zip(*[(i, j) for j in range(n)
-                                                          for i in range(j + 1)], strict=True))
-        self.scale = np.where(self.iu == self.ju, 1.0, _SQRT2)
+        self.iu, self.ju = svec_order(n)
+        self.scale = svec_scale(n)
         if isinstance(G, np.ndarray):
             self.G = G[rows]
             self.GT = self.G.T
